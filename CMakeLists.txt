@@ -1,0 +1,33 @@
+cmake_minimum_required(VERSION 3.25)
+project(shearjam VERSION 0.1.0 LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "" FORCE)
+endif()
+
+option(SHEARJAM_NATIVE "Compile the engine for this machine's CPU (-march=native)" OFF)
+option(SHEARJAM_BUILD_TESTS "Build the tests" ON)
+option(SHEARJAM_BUILD_BENCH "Build the benchmarks" ON)
+
+# Engine version: part of the job deduplication key, so results of a changed engine are not reused.
+set(SHEARJAM_ENGINE_VERSION "${PROJECT_VERSION}")
+
+find_package(OpenMP REQUIRED)
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+
+# Deterministic floating point: no contraction into FMA, no fast-math (as Box2D does).
+add_compile_options(-Wall -Wextra -ffp-contract=off)
+
+add_subdirectory(core)
+add_subdirectory(proto)
+add_subdirectory(server)
+add_subdirectory(client)
+
+if(SHEARJAM_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()

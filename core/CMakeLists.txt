@@ -1,0 +1,24 @@
+# dem_core: pure physics (Eigen only). No gRPC, SQLite, spdlog or file I/O.
+add_library(dem_core
+  src/config.cc
+  src/particles.cc
+  src/world.cc
+  src/measure.cc
+)
+target_include_directories(dem_core PUBLIC include)
+target_link_libraries(dem_core PUBLIC Eigen3::Eigen PRIVATE OpenMP::OpenMP_CXX)
+target_compile_options(dem_core PRIVATE -O3)
+if(SHEARJAM_NATIVE)
+  target_compile_options(dem_core PRIVATE -march=native)
+endif()
+
+# dem_protocols: compression, oscillation, moduli, classification on top of dem_core.
+if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/src/protocols.cc)
+  add_library(dem_protocols src/protocols.cc src/classify.cc)
+  target_link_libraries(dem_protocols PUBLIC dem_core)
+endif()
+
+# dem_codec: in-memory encodings of states (native binary, LAMMPS data/dump). Callers do the file I/O.
+if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/codec/CMakeLists.txt)
+  add_subdirectory(codec)
+endif()

@@ -1,0 +1,187 @@
+// The paper's protocols on top of World: preparation by slow compression, oscillatory shear
+// with a probe, the moduli, and the phase classification (docs/MODEL.md §7–9).
+// Pure library code: callbacks report progress and samples; nothing here does I/O.
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <functional>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "dem/config.h"
+#include "dem/world.h"
+
+namespace dem {
+
+struct Progress {
+    double fraction = 0;          // of the whole run, in [0, 1]
+    int cycle = 0;                // current cycle (oscillation), or compression increment
+    int cycles_total = 0;
+    double steps_per_second = 0;  // measured over the last report interval
+    double eta_seconds = 0;       // estimated remaining wall time
+    uint64_t step = 0;
+};
+
+// Cooperative stop: checked often enough (every ~1000 steps) that a cancel lands within a second.
+using StopToken = std::function<bool()>;
+
+// ---------- Preparation (MODEL.md §7) ----------
+
+struct PreparationSpec {
+    std::size_t n = 4000;
+    uint64_t seed = 1;
+    double phi_initial = 0.75;
+    double dphi = 1e-4;
+    double temperature_threshold = 1e-8;  // T_th
+    std::vector<double> phi_targets;      // sorted ascending on use; each >= phi_initial
+    uint64_t max_relax_steps = 20'000'000;  // per increment; exceeded -> error
+    int check_interval = 10;                // steps between temperature checks
+    ContactParams contact;
+    EngineParams engine;
+};
+std::vector<FieldError> validate(const PreparationSpec& spec);
+
+struct CompressionIncrement {
+    double phi = 0, pressure = 0, z = 0;
+    uint64_t relax_steps = 0;
+};
+
+// Resumable position of a compression: the world plus which targets are done.
+struct PreparationCheckpoint {
+    WorldState world;
+    std::size_t increments_done = 0;   // increments of dphi applied so far
+    std::size_t targets_emitted = 0;   // phi_targets (sorted) already emitted
+    bool relaxed = false;              // the current increment's relaxation has finished
+};
+
+struct PreparationCallbacks {
+    std::function<void(const CompressionIncrement&)> on_increment;
+    std::function<void(double phi, const WorldState& state)> on_prepared;  // once per target
+    std::function<void(const PreparationCheckpoint&)> on_checkpoint;      // after each emitted target
+    std::function<void(const Progress&)> on_progress;
+    StopToken stop;
+};
+
+enum class RunStatus { Finished, Stopped };
+
+// Runs (or resumes) a compression. Returns Stopped when stop() turned true; `checkpoint`
+// then holds where to resume. Throws SimulationError on numerical failure and
+// std::runtime_error when a relaxation exceeds max_relax_steps.
+RunStatus prepare(const PreparationSpec& spec, const PreparationCallbacks& callbacks,
+                  PreparationCheckpoint* checkpoint /* in: resume point if non-empty; out */);
+
+// ---------- Oscillation (MODEL.md §8) ----------
+
+struct OscillationSpec {
+    double gamma0_initial = 0.1;  // gamma0_I
+    double gamma0_probe = 1e-4;   // gamma0_F
+    double omega = 1e-4;
+    double theta = 0.0;
+    int cycles_initial = 10;      // Nc_I (0 allowed: G'0 measurement)
+    int cycles_probe = 10;        // Nc_F (>= 1)
+    int samples_per_cycle = 256;  // loop samples delivered per cycle (0: none)
+};
+std::vector<FieldError> validate(const OscillationSpec& spec);
+
+struct LoopSample {
+    uint64_t seq = 0;  // 0, 1, 2, ... over the whole run; gap-free
+    int cycle = 0;     // 0-based over initial then probe cycles
+    double t = 0, gamma = 0, shear_stress = 0, pressure = 0;
+};
+
+struct CycleModuli {
+    int cycle = 0;
+    bool probe = false;
+    double gamma0 = 0;
+    double storage_modulus = 0;  // G' of this cycle
+    double loss_modulus = 0;     // G''
+    double viscosity = 0;        // eta = G''/omega
+};
+
+struct OscillationResult {
+    double storage_modulus = 0, loss_modulus = 0, viscosity = 0;  // from the last probe cycle
+    Measurements after_switch;  // tau/P, R1-R2, Z right after the amplitude is reduced
+    std::vector<CycleModuli> cycles;
+    uint64_t steps = 0;
+    double dt = 0;  // the step actually used (a whole number of steps per cycle)
+};
+
+// Where an oscillation stands: enough to continue bit for bit.
+struct OscillationCheckpoint {
+    WorldState world;
+    uint64_t step_in_run = 0;
+    double acc_cos = 0, acc_sin = 0;  // running trapezoid sums of the current cycle
+    double sigma_prev = 0;            // stress at the previous step (trapezoid)
+    uint64_t next_seq = 0;
+    OscillationResult partial;
+};
+
+struct OscillationCallbacks {
+    std::function<void(const LoopSample&)> on_sample;
+    std::function<void(const CycleModuli&)> on_cycle;
+    std::function<void(const OscillationCheckpoint&)> on_checkpoint;  // at cycle boundaries
+    std::function<void(const Progress&)> on_progress;
+    StopToken stop;
+    int checkpoint_every_cycles = 1;  // 0: never
+};
+
+class OscillationRun {
+public:
+    // Starts from a prepared state at gamma = 0.
+    OscillationRun(const OscillationSpec& spec, const WorldState& prepared, int threads = 1);
+    // Continues from a checkpoint of a run with the same spec.
+    OscillationRun(const OscillationSpec& spec, const OscillationCheckpoint& checkpoint, int threads = 1);
+    ~OscillationRun();
+
+    RunStatus run(const OscillationCallbacks& callbacks);
+    OscillationCheckpoint checkpoint() const;
+    bool done() const;
+    const OscillationResult& result() const;
+    const World& world() const;
+
+private:
+    struct Impl;
+    std::unique_ptr<Impl> m_impl;
+};
+
+// G', G'' of one cycle from a stress record sampled at every step (trapezoid rule),
+// exposed for tests: sigma[k] at t_k = k T/steps, k = 0..steps (MODEL.md §6).
+struct FourierModuli { double storage = 0, loss = 0; };
+FourierModuli fourierModuli(const std::vector<double>& sigma, double omega, double theta, double gamma0);
+
+// ---------- Classification (MODEL.md §9) ----------
+
+enum class Phase { Jammed, ShearJammed, Fragile, Unjammed };
+const char* phaseName(Phase p);  // "J", "SJ", "F", "UJ"
+
+struct Thresholds {
+    double storage_modulus = 1e-4;  // G_th
+    double viscosity = 1e-3;        // eta_th
+};
+
+struct ModulusPoint {
+    double phi = 0, gamma0_initial = 0, theta = 0;
+    double storage_modulus = 0, viscosity = 0;
+};
+
+struct PhaseLabel {
+    double phi = 0, gamma0_initial = 0;
+    Phase phase = Phase::Unjammed;
+    double storage_modulus_zero = 0;  // G'0(phi): G' at the smallest gamma0_I for this phi
+};
+
+// One label per (phi, gamma0_I) present in the table (exact matches group).
+std::vector<PhaseLabel> classify(const std::vector<ModulusPoint>& points, const Thresholds& th = {});
+
+// gamma_DST(theta) per phi: the smallest gamma0_I whose eta exceeds eta_th (nullopt if none).
+struct DstPoint { double phi = 0, theta = 0; std::optional<double> gamma_dst; };
+std::vector<DstPoint> dstStrain(const std::vector<ModulusPoint>& points, const Thresholds& th = {});
+
+// phi_th(gamma0_I, theta): linear interpolation in phi of where G' crosses G_th (first upward
+// crossing in increasing phi); nullopt if no crossing in the table.
+struct ThresholdPoint { double gamma0_initial = 0, theta = 0; std::optional<double> phi_th; };
+std::vector<ThresholdPoint> thresholdDensity(const std::vector<ModulusPoint>& points, const Thresholds& th = {});
+
+}  // namespace dem
