@@ -1,0 +1,436 @@
+"""Plots of shearjam results, each saved as a PNG.
+
+Inputs are plain Python: dicts, lists of dicts and numpy arrays (what `shearjam.Client`
+returns), so every function can be driven by synthetic data in tests. Figures are built on
+matplotlib's object API with the Agg canvas (no pyplot, no display, no global state), so the
+functions are safe in scripts, threads and headless machines.
+
+Figures follow Otsuki & Hayakawa, PRE 101, 032905 (2020): Fig. 4/5 (G' vs gamma0_I, G' vs
+theta), Fig. 7/8 (G' and eta vs gamma0_I for several phi), Fig. 9 (phase diagram with
+circles/triangles/squares/crosses for J/SJ/F/UJ and gamma_DST lines per theta) and Fig. 3
+(force chains: line colour and width follow |F|).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections import defaultdict
+from typing import Any, Callable, Iterable, Mapping, Sequence
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.collections import EllipseCollection, LineCollection
+from matplotlib.figure import Figure
+from matplotlib import colormaps, colors
+
+# The paper's thresholds (SPEC §1): solid/liquid on G', DST on eta.
+G_TH = 1e-4
+ETA_TH = 1e-3
+
+# Fig. 9 of the paper: circles, triangles, squares and crosses for J, SJ, F and UJ.
+PHASE_MARKERS = {"J": "o", "SJ": "^", "F": "s", "UJ": "x"}
+PHASE_COLORS = {"J": "tab:blue", "SJ": "tab:green", "F": "tab:orange", "UJ": "tab:gray"}
+PHASE_NAMES = {"J": "jammed (J)", "SJ": "shear jammed (SJ)", "F": "fragile (F)", "UJ": "unjammed (UJ)"}
+
+
+def _field(obj: Any, name: str, default: Any = None) -> Any:
+    """Reads `name` from a dict or an object with attributes (e.g. a protobuf message)."""
+    if isinstance(obj, Mapping):
+        return obj.get(name, default)
+    return getattr(obj, name, default)
+
+
+def _new_figure(width: float = 6.4, height: float = 4.8) -> Figure:
+    fig = Figure(figsize=(width, height), dpi=100)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _save(fig: Figure, path: str | os.PathLike) -> str:
+    path = os.fspath(path)
+    parent = os.path.dirname(path)
+    if parent:
+        os.makedirs(parent, exist_ok=True)
+    # Write to a temporary file and rename, so a viewer watching a live PNG never sees half a file.
+    tmp = path + ".tmp.png"
+    fig.savefig(tmp, format="png")
+    os.replace(tmp, path)
+    return path
+
+
+def _theta_label(theta: float) -> str:
+    """theta as a multiple of pi: 0, pi/4, pi/2, 3pi/4 ..."""
+    q = theta / math.pi
+    for den in (1, 2, 3, 4, 6, 8):
+        num = round(q * den)
+        if abs(q * den - num) < 1e-6:
+            if num == 0:
+                return "0"
+            g = math.gcd(num, den)
+            num, den = num // g, den // g
+            head = "π" if num == 1 else ("-π" if num == -1 else f"{num}π")
+            return head if den == 1 else f"{head}/{den}"
+    return f"{theta:.3g}"
+
+
+def _title(text: str, n: int | None) -> str:
+    # SPEC §8: report the N used beside every figure (finite-size effects shift the points).
+    return f"{text} (N = {n})" if n else text
+
+
+# ---------------------------------------------------------------- stress-strain loop
+
+class LiveLoop:
+    """A σ(γ) loop that redraws as samples arrive.
+
+    Feed it samples (dicts or messages with `gamma`, `shear_stress` and `cycle`) via `add()`;
+    every `redraw_every` samples the figure is updated and, if `live_path` is set, rewritten
+    so that an image viewer that reloads the file shows the loop growing. `on_redraw(fig)` is
+    called after each redraw for callers that display the figure elsewhere (e.g. a notebook).
+    Each cycle gets its own colour; the last `max_cycles` cycles are kept.
+    """
+
+    def __init__(self, title: str = "stress–strain loop", n: int | None = None,
+                 redraw_every: int = 64, live_path: str | os.PathLike | None = None,
+                 on_redraw: Callable[[Figure], None] | None = None, max_cycles: int = 40):
+        self.fig = _new_figure()
+        self.ax = self.fig.add_subplot(1, 1, 1)
+        self.ax.set_xlabel("strain γ")
+        self.ax.set_ylabel("shear stress σ  [k_n]")
+        self.ax.set_title(_title(title, n))
+        self.ax.axhline(0.0, color="0.8", lw=0.8, zorder=0)
+        self.redraw_every = max(1, int(redraw_every))
+        self.live_path = live_path
+        self.on_redraw = on_redraw
+        self.max_cycles = max_cycles
+        self._lines: dict[int, Any] = {}
+        self._data: dict[int, tuple[list[float], list[float]]] = defaultdict(lambda: ([], []))
+        self._since_redraw = 0
+        self.count = 0
+        self.redraws = 0
+
+    def add(self, sample: Any) -> None:
+        cycle = int(_field(sample, "cycle", 0))
+        gammas, sigmas = self._data[cycle]
+        gammas.append(float(_field(sample, "gamma")))
+        sigmas.append(float(_field(sample, "shear_stress")))
+        self.count += 1
+        self._since_redraw += 1
+        if self._since_redraw >= self.redraw_every:
+            self.redraw()
+
+    def redraw(self) -> None:
+        self._since_redraw = 0
+        cycles = sorted(self._data)
+        for old in cycles[:-self.max_cycles]:
+            del self._data[old]
+            line = self._lines.pop(old, None)
+            if line is not None:
+                line.remove()
+        cycles = sorted(self._data)
+        cmap = colormaps["viridis"]
+        span = max(1, cycles[-1] - cycles[0]) if cycles else 1
+        for c in cycles:
+            g, s = self._data[c]
+            color = cmap((c - cycles[0]) / span)
+            if c not in self._lines:
+                (self._lines[c],) = self.ax.plot(g, s, lw=1.0, color=color, label=f"cycle {c}")
+            else:
+                self._lines[c].set_data(g, s)
+                self._lines[c].set_color(color)
+        self.ax.relim()
+        self.ax.autoscale_view()
+        if len(cycles) <= 10 and cycles:
+            self.ax.legend(loc="upper left", fontsize="small")
+        self.fig.canvas.draw()
+        self.redraws += 1
+        if self.live_path is not None:
+            _save(self.fig, self.live_path)
+        if self.on_redraw is not None:
+            self.on_redraw(self.fig)
+
+    def save(self, path: str | os.PathLike) -> str:
+        self.redraw()
+        return _save(self.fig, path)
+
+
+def live_loop(samples: Iterable[Any], path: str | os.PathLike, *, title: str = "stress–strain loop",
+              n: int | None = None, redraw_every: int = 64, live: bool = True,
+              on_redraw: Callable[[Figure], None] | None = None, max_cycles: int = 40) -> LiveLoop:
+    """Consumes an iterator of loop samples (e.g. `Client.stream_loop(job)`), redrawing as they
+    arrive (rewriting `path` on each redraw when `live`), and saves the final loop to `path`."""
+    view = LiveLoop(title=title, n=n, redraw_every=redraw_every,
+                    live_path=path if live else None, on_redraw=on_redraw, max_cycles=max_cycles)
+    for s in samples:
+        view.add(s)
+    if view.count == 0:
+        raise ValueError("live_loop: the sample stream was empty; nothing to plot")
+    view.save(path)
+    return view
+
+
+# ---------------------------------------------------------------- moduli
+
+def _group(records: Iterable[Any], key: Callable[[Any], Any]) -> dict[Any, list[Any]]:
+    out: dict[Any, list[Any]] = defaultdict(list)
+    for r in records:
+        out[key(r)].append(r)
+    return dict(sorted(out.items()))
+
+
+def _positive(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Log axes cannot show G' <= 0 (an unjammed state): those points are left out of the curve;
+    the threshold line tells the reader where "zero" lies."""
+    keep = (y > 0) & (x > 0)
+    return x[keep], y[keep]
+
+
+def _close(a: float, b: float) -> bool:
+    return abs(a - b) <= 1e-9 * max(1.0, abs(a), abs(b))
+
+
+def plot_moduli_vs_amplitude(records: Iterable[Any], path: str | os.PathLike, *, theta: float | None = 0.0,
+                             n: int | None = None, g_th: float = G_TH, eta_th: float = ETA_TH) -> str:
+    """G' and eta against gamma0_I, one curve per phi, log axes (paper Figs. 7 and 8).
+
+    `records`: dicts with phi, gamma0_initial, theta, storage_modulus, viscosity (one per
+    oscillation result). Only records at `theta` are used (None: all, one curve per (phi, theta)).
+    """
+    recs = [r for r in records if theta is None or _close(float(_field(r, "theta", 0.0)), theta)]
+    if not recs:
+        raise ValueError(f"plot_moduli_vs_amplitude: no results at theta = {theta}")
+    groups = _group(recs, lambda r: (float(_field(r, "phi")), float(_field(r, "theta", 0.0))))
+    fig = _new_figure(11.0, 4.6)
+    ax_g = fig.add_subplot(1, 2, 1)
+    ax_e = fig.add_subplot(1, 2, 2)
+    phis = sorted({k[0] for k in groups})
+    cmap = colormaps["plasma"]
+    for (phi, th), rs in groups.items():
+        rs = sorted(rs, key=lambda r: float(_field(r, "gamma0_initial")))
+        g0 = np.array([float(_field(r, "gamma0_initial")) for r in rs])
+        gp = np.array([float(_field(r, "storage_modulus")) for r in rs])
+        eta = np.array([float(_field(r, "viscosity")) for r in rs])
+        color = cmap(0.85 * phis.index(phi) / max(1, len(phis) - 1))
+        label = f"φ = {phi:.4g}" + ("" if theta is not None else f", θ = {_theta_label(th)}")
+        ax_g.plot(*_positive(g0, gp), "o-", color=color, ms=4, label=label)
+        ax_e.plot(*_positive(g0, eta), "o-", color=color, ms=4, label=label)
+    ax_g.axhline(g_th, color="k", ls="--", lw=0.8, label=f"G_th = {g_th:g}")
+    ax_e.axhline(eta_th, color="k", ls="--", lw=0.8, label=f"η_th = {eta_th:g}")
+    for ax, ylabel in ((ax_g, "storage modulus G′  [k_n]"), (ax_e, "viscosity η  [√(m0 kn)]")):
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("initial strain amplitude γ0_I")
+        ax.set_ylabel(ylabel)
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize="small")
+    suffix = "" if theta is None else f", θ = {_theta_label(theta)}"
+    fig.suptitle(_title(f"G′ and η against γ0_I{suffix}", n))
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_modulus_vs_theta(records: Iterable[Any], path: str | os.PathLike, *, phi: float | None = None,
+                          gamma0_initial: float | None = None, n: int | None = None,
+                          g_th: float = G_TH) -> str:
+    """G' against theta (paper Fig. 5, inset), one curve per (phi, gamma0_I).
+
+    `records`: dicts with phi, gamma0_initial, theta, storage_modulus. `phi` and
+    `gamma0_initial` select one curve when given.
+    """
+    recs = [r for r in records
+            if (phi is None or _close(float(_field(r, "phi")), phi))
+            and (gamma0_initial is None or _close(float(_field(r, "gamma0_initial")), gamma0_initial))]
+    if not recs:
+        raise ValueError(f"plot_modulus_vs_theta: no results at phi = {phi}, gamma0_initial = {gamma0_initial}")
+    groups = _group(recs, lambda r: (float(_field(r, "phi")), float(_field(r, "gamma0_initial"))))
+    fig = _new_figure()
+    ax = fig.add_subplot(1, 1, 1)
+    for (ph, g0), rs in groups.items():
+        rs = sorted(rs, key=lambda r: float(_field(r, "theta", 0.0)))
+        th = np.array([float(_field(r, "theta", 0.0)) for r in rs])
+        gp = np.array([float(_field(r, "storage_modulus")) for r in rs])
+        ax.plot(th / math.pi, gp, "o-", ms=4, label=f"φ = {ph:.4g}, γ0_I = {g0:.3g}")
+    ax.axhline(g_th, color="k", ls="--", lw=0.8, label=f"G_th = {g_th:g}")
+    ax.set_xlabel("phase θ / π")
+    ax.set_ylabel("storage modulus G′  [k_n]")
+    ax.set_title(_title("G′ against θ", n))
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize="small")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+# ---------------------------------------------------------------- phase diagram
+
+def _dst_style(theta: float, others: list[float]) -> dict[str, Any]:
+    # Fig. 9: thick black at theta = 0, thin blue at pi/4, thin red at pi/2; other thetas get a colormap.
+    if _close(theta, 0.0):
+        return {"color": "black", "lw": 2.5}
+    if _close(theta, math.pi / 4):
+        return {"color": "tab:blue", "lw": 1.2}
+    if _close(theta, math.pi / 2):
+        return {"color": "tab:red", "lw": 1.2}
+    return {"color": colormaps["tab10"]((others.index(theta) + 3) % 10), "lw": 1.2}
+
+
+def plot_phase_diagram(labels: Iterable[Any], path: str | os.PathLike, *, dst: Iterable[Any] = (),
+                       n: int | None = None) -> str:
+    """The phase diagram in the (phi, gamma0_I) plane (paper Fig. 9).
+
+    `labels`: dicts with phi, gamma0_initial and phase ("J", "SJ", "F", "UJ").
+    `dst`: dicts with phi, theta and gamma_dst (None/NaN/absent where eta never exceeds eta_th);
+    drawn as one gamma_DST(phi) line per theta.
+    """
+    labels = list(labels)
+    if not labels:
+        raise ValueError("plot_phase_diagram: no phase labels to plot")
+    fig = _new_figure(7.0, 5.2)
+    ax = fig.add_subplot(1, 1, 1)
+    by_phase = _group(labels, lambda r: str(_field(r, "phase")))
+    for phase in ("J", "SJ", "F", "UJ"):
+        rs = by_phase.pop(phase, [])
+        if not rs:
+            continue
+        x = [float(_field(r, "phi")) for r in rs]
+        y = [float(_field(r, "gamma0_initial")) for r in rs]
+        marker = PHASE_MARKERS[phase]
+        style = ({"c": PHASE_COLORS[phase]} if marker == "x"  # an unfilled marker takes one colour
+                 else {"facecolors": "none", "edgecolors": PHASE_COLORS[phase]})
+        ax.scatter(x, y, marker=marker, s=46, linewidths=1.3, label=PHASE_NAMES[phase], zorder=3, **style)
+    if by_phase:
+        raise ValueError(f"plot_phase_diagram: unknown phase label(s) {sorted(by_phase)}; "
+                         f"allowed {list(PHASE_MARKERS)}")
+    dst_by_theta = _group(dst, lambda r: float(_field(r, "theta", 0.0)))
+    thetas = list(dst_by_theta)
+    for th, rs in dst_by_theta.items():
+        pts = sorted((float(_field(r, "phi")), _field(r, "gamma_dst")) for r in rs)
+        pts = [(p, float(g)) for p, g in pts if g is not None and np.isfinite(float(g)) and float(g) > 0]
+        if not pts:
+            continue
+        px, py = zip(*pts)
+        ax.plot(px, py, "-", label=f"γ_DST, θ = {_theta_label(th)}", zorder=2, **_dst_style(th, thetas))
+    ys = [float(_field(r, "gamma0_initial")) for r in labels]
+    if min(ys) > 0:
+        ax.set_yscale("log")
+    ax.set_xlabel("area fraction φ")
+    ax.set_ylabel("initial strain amplitude γ0_I")
+    ax.set_title(_title("phase diagram", n))
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize="small", loc="best")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+# ---------------------------------------------------------------- force chains
+
+def min_image(dx: np.ndarray, dy: np.ndarray, box: float, gamma: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """Lees–Edwards minimum image (SPEC §4 / MODEL.md §5): wrap y, shift x by the image's
+    strain offset gamma*L, then wrap x."""
+    k = np.round(dy / box)
+    dy = dy - k * box
+    dx = dx - k * gamma * box
+    dx = dx - box * np.round(dx / box)
+    return dx, dy
+
+
+def contacts_from_positions(positions: np.ndarray, diameters: np.ndarray, box: float, gamma: float = 0.0,
+                            kn: float = 1.0) -> dict[str, np.ndarray]:
+    """Overlapping pairs and their elastic normal force |F| = kn |u_n| (MODEL.md §2).
+
+    For a state that carries no per-contact forces: the elastic normal part is what makes
+    the chains visible; the dashpot and tangential parts are left out (a picture, not a
+    measurement). O(N^2) in blocks, fine for the N of a force-chain picture (<= ~10^4).
+    """
+    pos = np.asarray(positions, dtype=float)
+    d = np.asarray(diameters, dtype=float)
+    n = len(pos)
+    ii, jj, ff = [], [], []
+    block = max(1, 2_000_000 // max(1, n))
+    for start in range(0, n, block):
+        i = np.arange(start, min(n, start + block))
+        dx = pos[i, 0][:, None] - pos[None, :, 0]
+        dy = pos[i, 1][:, None] - pos[None, :, 1]
+        dx, dy = min_image(dx, dy, box, gamma)
+        r = np.hypot(dx, dy)
+        dij = 0.5 * (d[i][:, None] + d[None, :])
+        mask = (r < dij) & (i[:, None] < np.arange(n)[None, :])
+        a, b = np.nonzero(mask)
+        ii.append(i[a])
+        jj.append(b)
+        ff.append(kn * (dij[a, b] - r[a, b]))
+    cat = (lambda xs: np.concatenate(xs) if xs else np.zeros(0))
+    return {"i": cat(ii).astype(int), "j": cat(jj).astype(int), "force": cat(ff).astype(float)}
+
+
+def plot_force_chains(positions: np.ndarray, diameters: np.ndarray, box: float, path: str | os.PathLike, *,
+                      contacts: Mapping[str, Sequence] | None = None, gamma: float = 0.0,
+                      title: str = "force chains", n: int | None = None, max_width: float = 3.0) -> str:
+    """Snapshot of the disks and the contact network (paper Fig. 3).
+
+    `positions` (N, 2), `diameters` (N,), square box side `box`, Lees–Edwards strain `gamma`.
+    `contacts`: {"i": (M,), "j": (M,), "force": (M,) |F|}; computed from the overlaps when None.
+    Each contact is a line between the two centres (through the minimum image; a line that
+    leaves the box is drawn from both ends), its width and colour following |F|/max|F|.
+    """
+    pos = np.asarray(positions, dtype=float)
+    d = np.asarray(diameters, dtype=float)
+    if pos.ndim != 2 or pos.shape[1] != 2 or len(d) != len(pos):
+        raise ValueError(f"plot_force_chains: positions must be (N, 2) and diameters (N,); got "
+                         f"{pos.shape} and {d.shape}")
+    if not box > 0:
+        raise ValueError(f"plot_force_chains: box = {box} must be > 0")
+    if contacts is None:
+        contacts = contacts_from_positions(pos, d, box, gamma)
+    ci = np.asarray(contacts["i"], dtype=int)
+    cj = np.asarray(contacts["j"], dtype=int)
+    f = np.abs(np.asarray(contacts["force"], dtype=float))
+    fig = _new_figure(7.0, 7.0)
+    ax = fig.add_subplot(1, 1, 1)
+    ax.add_collection(EllipseCollection(d, d, np.zeros(len(d)), units="xy", offsets=pos,
+                                        offset_transform=ax.transData, facecolors="0.92",
+                                        edgecolors="0.6", linewidths=0.3))
+    if len(f):
+        fmax = float(f.max()) if f.max() > 0 else 1.0
+        dx, dy = min_image(pos[ci, 0] - pos[cj, 0], pos[ci, 1] - pos[cj, 1], box, gamma)
+        # From i towards j (i - r_ij) and from j towards i (j + r_ij): inside the box these are
+        # the same segment; across a boundary they are the two visible halves.
+        seg_i = np.stack([pos[ci], pos[ci] - np.stack([dx, dy], axis=1)], axis=1)
+        seg_j = np.stack([pos[cj], pos[cj] + np.stack([dx, dy], axis=1)], axis=1)
+        wrapped = ~(np.isclose(pos[ci, 0] - pos[cj, 0], dx) & np.isclose(pos[ci, 1] - pos[cj, 1], dy))
+        segs = np.concatenate([seg_i, seg_j[wrapped]])
+        fs = np.concatenate([f, f[wrapped]])
+        norm = colors.Normalize(vmin=0.0, vmax=fmax)
+        lc = LineCollection(segs, linewidths=0.2 + max_width * fs / fmax, cmap="inferno_r", norm=norm)
+        lc.set_array(fs)
+        ax.add_collection(lc)
+        fig.colorbar(lc, ax=ax, fraction=0.046, pad=0.04, label="|F|  [k_n d0]")
+    ax.set_xlim(0, box)
+    ax.set_ylim(0, box)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x  [d0]")
+    ax.set_ylabel("y  [d0]")
+    ax.set_title(_title(f"{title}, {len(f)} contacts", n or len(pos)))
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_loop(samples: Iterable[Any], path: str | os.PathLike, *, title: str = "stress–strain loop",
+              n: int | None = None, cycles: Iterable[int] | None = None) -> str:
+    """A stored σ(γ) record as a static figure; `cycles` selects which cycles to draw."""
+    keep = None if cycles is None else set(int(c) for c in cycles)
+    view = LiveLoop(title=title, n=n, redraw_every=1 << 62)
+    for s in samples:
+        if keep is None or int(_field(s, "cycle", 0)) in keep:
+            view.add(s)
+    if view.count == 0:
+        raise ValueError("plot_loop: no samples to plot")
+    return view.save(path)
+
+
+__all__ = [
+    "G_TH", "ETA_TH", "PHASE_MARKERS", "LiveLoop", "live_loop", "plot_loop", "plot_moduli_vs_amplitude",
+    "plot_modulus_vs_theta", "plot_phase_diagram", "plot_force_chains", "contacts_from_positions",
+    "min_image",
+]
+
