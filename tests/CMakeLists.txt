@@ -1,1 +1,9 @@
-# filled in by the tests work
+# Test areas; each is optional so that parts can land independently.
+find_package(GTest REQUIRED)
+include(GoogleTest)
+
+foreach(area core server client bench)
+  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${area}/CMakeLists.txt)
+    add_subdirectory(${area})
+  endif()
+endforeach()

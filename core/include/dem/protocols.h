@@ -54,6 +54,7 @@ struct PreparationCheckpoint {
     std::size_t increments_done = 0;   // increments of dphi applied so far
     std::size_t targets_emitted = 0;   // phi_targets (sorted) already emitted
     bool relaxed = false;              // the current increment's relaxation has finished
+    uint64_t relax_steps_done = 0;     // steps of the current increment's relaxation so far
 };
 
 struct PreparationCallbacks {
@@ -183,5 +184,11 @@ std::vector<DstPoint> dstStrain(const std::vector<ModulusPoint>& points, const T
 // crossing in increasing phi); nullopt if no crossing in the table.
 struct ThresholdPoint { double gamma0_initial = 0, theta = 0; std::optional<double> phi_th; };
 std::vector<ThresholdPoint> thresholdDensity(const std::vector<ModulusPoint>& points, const Thresholds& th = {});
+
+// phi_iso = lim_{gamma0_I -> 0} phi_th (the table's smallest gamma0_I, averaged over the thetas that
+// cross there) and phi_SJ = phi_th(gamma0_sj, theta_sj), paper: gamma0_I = 4, theta = 0 (MODEL.md §9).
+struct CharacteristicDensities { std::optional<double> phi_iso, phi_sj; };
+CharacteristicDensities characteristicDensities(const std::vector<ModulusPoint>& points, const Thresholds& th = {},
+                                                double gamma0_sj = 4.0, double theta_sj = 0.0);
 
 }  // namespace dem

@@ -1,0 +1,528 @@
+// The paper's protocols on top of World (docs/MODEL.md §7, §8): preparation by slow affine
+// compression with relaxation, and oscillatory shear with an initial and a probe amplitude,
+// measuring G', G'' of every cycle by trapezoid Fourier integrals evaluated at every step.
+//
+// Determinism: both protocols are restartable bit for bit. Everything that decides what the
+// engine does (which step, which strain schedule, when the relaxation stops) is a function of
+// integer counters kept in the checkpoints, never of wall time or of how a run was split.
+#include <algorithm>
+#include <charconv>
+#include <chrono>
+#include <cmath>
+#include <limits>
+#include <sstream>
+#include <stdexcept>
+#include <string>
+#include <type_traits>
+#include <utility>
+
+#include "dem/protocols.h"
+
+namespace dem {
+namespace {
+
+constexpr double kTwoPi = 2.0 * M_PI;
+// A target phi counts as reached when the increment's nominal phi passes it within this margin,
+// so that a target written as 0.8 is hit by 0.75 + 500 * 1e-4 = 0.80000000000000004.
+constexpr double kTargetTolerance = 1e-12;
+// The stop token is polled every this many steps: well under a second at any size we run.
+constexpr uint64_t kStopCheckSteps = 1000;
+// Progress is reported at most this often (wall clock), plus once at the end.
+constexpr double kProgressInterval = 1.0;  // seconds
+
+// Shortest decimal text that reads back to the same double (for error messages).
+std::string num(double v) {
+    char buf[32];
+    auto r = std::to_chars(buf, buf + sizeof buf, v);
+    return std::string(buf, r.ptr);
+}
+template <class T>
+std::string num(T v) requires std::is_integral_v<T> {
+    return std::to_string(v);
+}
+
+// Adds an error for `field` unless `ok`. NaN fails every comparison, so `ok` written as a
+// range test (lo <= v && v <= hi) rejects it as well.
+void require(std::vector<FieldError>& errors, bool ok, std::string field, std::string value, std::string allowed) {
+    if (!ok) errors.push_back(FieldError{std::move(field), std::move(value), std::move(allowed)});
+}
+
+void append(std::vector<FieldError>& errors, std::vector<FieldError> more) {
+    for (auto& e : more) errors.push_back(std::move(e));
+}
+
+using Clock = std::chrono::steady_clock;
+double secondsSince(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
+
+// Throttled progress reporting; rates are measured over the interval since the last report.
+class ProgressMeter {
+public:
+    explicit ProgressMeter(uint64_t step0) : m_last_time(Clock::now()), m_last_step(step0) {}
+    bool due() const { return secondsSince(m_last_time) >= kProgressInterval; }
+    // Fills the rate fields from the steps done since the last report and restarts the interval.
+    void stamp(Progress& p, uint64_t steps_now) {
+        const double dt = secondsSince(m_last_time);
+        if (dt > 0 && steps_now > m_last_step) m_rate = static_cast<double>(steps_now - m_last_step) / dt;
+        p.steps_per_second = m_rate;
+        m_last_time = Clock::now();
+        m_last_step = steps_now;
+    }
+
+private:
+    Clock::time_point m_last_time;
+    uint64_t m_last_step;
+    double m_rate = 0;
+};
+
+}  // namespace
+
+// ======================================================================================
+// Preparation (MODEL.md §7)
+// ======================================================================================
+
+std::vector<FieldError> validate(const PreparationSpec& s) {
+    std::vector<FieldError> e;
+    require(e, s.n >= 2 && s.n <= 10'000'000, "n", num(s.n), "[2, 10000000]");
+    require(e, s.phi_initial > 0.0 && s.phi_initial <= 0.95, "phi_initial", num(s.phi_initial), "(0, 0.95]");
+    require(e, s.dphi > 0.0 && s.dphi <= 0.1, "dphi", num(s.dphi), "(0, 0.1]");
+    require(e, s.temperature_threshold > 0.0 && std::isfinite(s.temperature_threshold), "temperature_threshold",
+            num(s.temperature_threshold), "a finite number > 0");
+    require(e, !s.phi_targets.empty(), "phi_targets", "[] (empty)", "at least one target");
+    for (std::size_t i = 0; i < s.phi_targets.size(); ++i) {
+        const double t = s.phi_targets[i];
+        require(e, t >= s.phi_initial - kTargetTolerance && t <= 0.95, "phi_targets[" + num(i) + "]", num(t),
+                "[phi_initial = " + num(s.phi_initial) + ", 0.95]");
+    }
+    // Bound the number of increments so that phi_k = phi_initial + k dphi stays exact enough and a
+    // typo (dphi = 1e-9) is caught here rather than after days of compression.
+    if (!s.phi_targets.empty() && s.dphi > 0.0 && std::isfinite(s.phi_initial)) {
+        const double top = *std::max_element(s.phi_targets.begin(), s.phi_targets.end());
+        const double increments = (top - s.phi_initial) / s.dphi;
+        require(e, !(increments > 1e7), "dphi", num(s.dphi),
+                "at least (max phi_target - phi_initial) / 1e7 = " + num((top - s.phi_initial) / 1e7));
+    }
+    require(e, s.max_relax_steps >= 1, "max_relax_steps", num(s.max_relax_steps), ">= 1");
+    require(e, s.check_interval >= 1 && s.check_interval <= 1'000'000, "check_interval", num(s.check_interval),
+            "[1, 1000000]");
+    append(e, validate(s.contact));  // fields come named "contact.*", "engine.*"
+    append(e, validate(s.engine));
+    return e;
+}
+
+namespace {
+
+// Nominal area fraction after k increments, computed from the integer k (not summed) so that the
+// sequence of compressions is the same whatever targets were requested (MODEL.md §7).
+double phiAfter(const PreparationSpec& s, std::size_t k) { return s.phi_initial + static_cast<double>(k) * s.dphi; }
+
+// Number of increments needed to reach phi (the first k with phi_k >= phi - tolerance).
+std::size_t incrementsToReach(const PreparationSpec& s, double phi) {
+    double k = std::ceil((phi - s.phi_initial - kTargetTolerance) / s.dphi);
+    std::size_t n = k > 0 ? static_cast<std::size_t>(k) : 0;
+    // Guard the division's rounding both ways; the reached-test below is the definition.
+    while (n > 0 && phiAfter(s, n - 1) >= phi - kTargetTolerance) --n;
+    while (phiAfter(s, n) < phi - kTargetTolerance) ++n;
+    return n;
+}
+
+}  // namespace
+
+RunStatus prepare(const PreparationSpec& spec, const PreparationCallbacks& cb, PreparationCheckpoint* checkpoint) {
+    if (auto errors = validate(spec); !errors.empty())
+        throw std::invalid_argument("invalid preparation spec: " + describe(errors));
+
+    std::vector<double> targets = spec.phi_targets;
+    std::sort(targets.begin(), targets.end());
+    const std::size_t k_final = incrementsToReach(spec, targets.back());
+
+    PreparationCheckpoint pos;
+    std::unique_ptr<World> world;
+    const bool resume = checkpoint != nullptr && checkpoint->world.particles.size() > 0;
+    if (resume) {
+        const PreparationCheckpoint& c = *checkpoint;
+        if (c.world.particles.size() != spec.n || c.targets_emitted > targets.size() || c.increments_done > k_final)
+            throw std::invalid_argument(
+                "preparation checkpoint does not belong to this spec: it has n = " + num(c.world.particles.size()) +
+                ", increments_done = " + num(c.increments_done) + ", targets_emitted = " + num(c.targets_emitted) +
+                "; the spec has n = " + num(spec.n) + ", " + num(targets.size()) + " targets, " + num(k_final) +
+                " increments");
+        pos.increments_done = c.increments_done;
+        pos.targets_emitted = c.targets_emitted;
+        pos.relaxed = c.relaxed;
+        pos.relax_steps_done = c.relax_steps_done;
+        world = std::make_unique<World>(c.world, spec.engine.threads);
+    } else {
+        // MODEL.md §7 step 1: uniform random placement at phi_initial, overlaps allowed, from the seed.
+        Particles p = makeBidisperse(spec.n);
+        const double L = boxSideForPhi(p, spec.phi_initial);
+        placeUniformly(p, L, spec.seed);
+        EngineParams first = spec.engine;
+        first.max_overlap_fraction = std::max(first.max_overlap_fraction, 1.0);  // see the first relaxation
+        world = std::make_unique<World>(spec.contact, first, std::move(p), L);
+    }
+
+    auto save = [&]() {
+        pos.world = world->state();
+        if (checkpoint) *checkpoint = pos;
+        if (cb.on_checkpoint) cb.on_checkpoint(pos);
+    };
+
+    const auto t_start = Clock::now();
+    const std::size_t k_start = pos.increments_done;
+    ProgressMeter meter(world->stepCount());
+    auto report = [&](bool force) {
+        if (!cb.on_progress || (!force && !meter.due())) return;
+        Progress p;
+        const std::size_t k = pos.increments_done;
+        p.fraction = k_final > 0 ? static_cast<double>(k) / static_cast<double>(k_final) : 1.0;
+        if (pos.targets_emitted == targets.size()) p.fraction = 1.0;
+        p.cycle = static_cast<int>(k);
+        p.cycles_total = static_cast<int>(k_final);
+        p.step = world->stepCount();
+        meter.stamp(p, p.step);
+        // Relaxation gets longer near jamming, so the estimate extrapolates increments, not steps.
+        const double done = static_cast<double>(k - k_start);
+        if (done > 0) p.eta_seconds = secondsSince(t_start) / done * static_cast<double>(k_final - k);
+        cb.on_progress(p);
+    };
+
+    uint64_t steps_since_stop_check = 0;
+    while (true) {
+        const std::size_t k = pos.increments_done;
+        const double phi = phiAfter(spec, k);
+
+        if (!pos.relaxed) {
+            // MODEL.md §7 step 2: relax until T < T_th, testing every check_interval steps. The first
+            // test comes after one interval: right after a placement or an affine compression the
+            // velocities are those of the previous (relaxed) state, and the new overlaps have not yet
+            // had any time to act on them.
+            while (true) {
+                world->step(static_cast<uint64_t>(spec.check_interval));
+                pos.relax_steps_done += static_cast<uint64_t>(spec.check_interval);
+                steps_since_stop_check += static_cast<uint64_t>(spec.check_interval);
+                const double T = world->kineticTemperature();
+                if (T < spec.temperature_threshold) break;
+                if (pos.relax_steps_done >= spec.max_relax_steps) {
+                    std::ostringstream os;
+                    os << "preparation: relaxation at phi = " << num(phi) << " (increment " << k << ") did not reach T < "
+                       << num(spec.temperature_threshold) << " within max_relax_steps = " << spec.max_relax_steps
+                       << " steps (T = " << num(T) << " at step " << world->stepCount() << ", t = " << num(world->time())
+                       << ")";
+                    throw std::runtime_error(os.str());
+                }
+                // Stops only ever land after a step: right after scaleBox the World has no Verlet
+                // list, and its state() would then lack the tangential histories.
+                if (steps_since_stop_check >= kStopCheckSteps) {
+                    steps_since_stop_check = 0;
+                    if (cb.stop && cb.stop()) {
+                        save();
+                        return RunStatus::Stopped;
+                    }
+                    report(false);
+                }
+            }
+            pos.relaxed = true;
+            if (k == 0 && world->engineParams().max_overlap_fraction != spec.engine.max_overlap_fraction) {
+                // The random placement overlaps by up to a whole diameter, which the runaway check
+                // (engine.max_overlap_fraction) is meant to catch during a run. The first relaxation
+                // therefore runs with the check open; from here on the user's engine applies.
+                WorldState st = world->state();
+                st.engine = spec.engine;
+                world = std::make_unique<World>(st, spec.engine.threads);
+            }
+            if (cb.on_increment) {
+                const Measurements m = world->measure();
+                cb.on_increment(CompressionIncrement{phi, m.pressure, m.z, pos.relax_steps_done});
+            }
+        }
+
+        while (pos.targets_emitted < targets.size() && targets[pos.targets_emitted] <= phi + kTargetTolerance) {
+            const double target = targets[pos.targets_emitted];
+            WorldState state = world->state();
+            ++pos.targets_emitted;
+            if (cb.on_prepared) cb.on_prepared(target, state);
+            if (cb.on_checkpoint) {
+                pos.world = std::move(state);
+                cb.on_checkpoint(pos);
+            }
+        }
+        if (pos.targets_emitted == targets.size()) break;
+
+        if (cb.stop && cb.stop()) {  // cheap enough to poll at every increment boundary too
+            save();
+            return RunStatus::Stopped;
+        }
+        report(false);
+
+        // Affine compression to the next nominal phi: phi ∝ 1/L^2, so L scales by sqrt(phi_k / phi_{k+1}).
+        world->scaleBox(std::sqrt(phi / phiAfter(spec, k + 1)));
+        pos.increments_done = k + 1;
+        pos.relaxed = false;
+        pos.relax_steps_done = 0;
+    }
+
+    if (checkpoint) {
+        pos.world = world->state();
+        *checkpoint = std::move(pos);
+    }
+    report(true);
+    return RunStatus::Finished;
+}
+
+// ======================================================================================
+// Oscillation (MODEL.md §8)
+// ======================================================================================
+
+std::vector<FieldError> validate(const OscillationSpec& s) {
+    std::vector<FieldError> e;
+    require(e, s.gamma0_initial >= 0.0 && s.gamma0_initial <= 100.0, "gamma0_initial", num(s.gamma0_initial),
+            "[0, 100]");
+    require(e, s.gamma0_probe > 0.0 && s.gamma0_probe <= 100.0, "gamma0_probe", num(s.gamma0_probe), "(0, 100]");
+    // With dt = 0.05 the bounds give 126 to 1.3e10 steps per cycle.
+    require(e, s.omega >= 1e-8 && s.omega <= 1.0, "omega", num(s.omega), "[1e-8, 1]");
+    require(e, std::isfinite(s.theta) && std::abs(s.theta) <= 1e3, "theta", num(s.theta), "[-1000, 1000]");
+    require(e, s.cycles_initial >= 0 && s.cycles_initial <= 100'000, "cycles_initial", num(s.cycles_initial),
+            "[0, 100000]");
+    require(e, s.cycles_probe >= 1 && s.cycles_probe <= 100'000, "cycles_probe", num(s.cycles_probe), "[1, 100000]");
+    require(e, s.samples_per_cycle >= 0 && s.samples_per_cycle <= 1'000'000, "samples_per_cycle",
+            num(s.samples_per_cycle), "[0, 1000000]");
+    return e;
+}
+
+FourierModuli fourierModuli(const std::vector<double>& sigma, double omega, double theta, double gamma0) {
+    // MODEL.md §8: G' = -(omega/pi) ∫_0^T sigma cos(omega t + theta) dt / gamma0,
+    //              G'' = (omega/pi) ∫_0^T sigma sin(omega t + theta) dt / gamma0, T = 2 pi / omega,
+    // by the trapezoid rule on t_k = k T / S. (omega/pi) * (T/S) = 2/S: omega cancels, and the
+    // phase of sample k is 2 pi k / S + theta exactly, whatever rounding the clock has.
+    if (sigma.size() < 2) throw std::invalid_argument("fourierModuli: need at least 2 samples (one interval)");
+    (void)omega;
+    const std::size_t S = sigma.size() - 1;
+    double acc_cos = 0, acc_sin = 0;
+    double prev_c = sigma[0] * std::cos(theta), prev_s = sigma[0] * std::sin(theta);
+    for (std::size_t k = 1; k <= S; ++k) {
+        const double ph = kTwoPi * static_cast<double>(k) / static_cast<double>(S) + theta;
+        const double c = sigma[k] * std::cos(ph), s = sigma[k] * std::sin(ph);
+        acc_cos += 0.5 * (prev_c + c);
+        acc_sin += 0.5 * (prev_s + s);
+        prev_c = c;
+        prev_s = s;
+    }
+    const double w = 2.0 / static_cast<double>(S);
+    return FourierModuli{-w * acc_cos / gamma0, w * acc_sin / gamma0};
+}
+
+struct OscillationRun::Impl {
+    OscillationSpec spec;
+    std::unique_ptr<World> world;
+    uint64_t steps_per_cycle = 0;
+    uint64_t samples_per_cycle = 0;  // min(spec.samples_per_cycle, steps_per_cycle)
+    uint64_t total_steps = 0;
+    uint64_t step_in_run = 0;
+    double acc_cos = 0, acc_sin = 0, sigma_prev = 0;
+    uint64_t next_seq = 0;
+    OscillationResult result;
+
+    int cyclesTotal() const { return spec.cycles_initial + spec.cycles_probe; }
+    bool done() const { return step_in_run >= total_steps; }
+    double phaseAt(uint64_t k) const {
+        return kTwoPi * static_cast<double>(k) / static_cast<double>(steps_per_cycle) + spec.theta;
+    }
+    // Whether in-cycle step k carries a loop sample: samples sit at k_j = floor(j S / n), j < n.
+    bool sampled(uint64_t k) const {
+        if (samples_per_cycle == 0) return false;
+        const uint64_t S = steps_per_cycle, n = samples_per_cycle;
+        const uint64_t j = (k * n + S - 1) / S;  // the first j with k_j >= k
+        return j < n && (j * S) / n == k;
+    }
+    void setAmplitude(double gamma0) {
+        Oscillation o = world->shear();  // keeps omega, theta, t_origin, base: one phase clock
+        o.gamma0 = gamma0;
+        world->setShear(o);
+    }
+    void init() {
+        samples_per_cycle = std::min<uint64_t>(static_cast<uint64_t>(spec.samples_per_cycle), steps_per_cycle);
+        total_steps = steps_per_cycle * static_cast<uint64_t>(cyclesTotal());
+    }
+    void closeCycle(const OscillationCallbacks& cb, uint64_t cycle);
+};
+
+namespace {
+
+void requireValid(const OscillationSpec& spec) {
+    if (auto errors = validate(spec); !errors.empty())
+        throw std::invalid_argument("invalid oscillation spec: " + describe(errors));
+}
+
+}  // namespace
+
+OscillationRun::OscillationRun(const OscillationSpec& spec, const WorldState& prepared, int threads)
+    : m_impl(std::make_unique<Impl>()) {
+    requireValid(spec);
+    if (prepared.particles.size() == 0) throw std::invalid_argument("oscillation: the prepared state has no particles");
+    Impl& s = *m_impl;
+    s.spec = spec;
+    s.world = std::make_unique<World>(prepared, threads);
+
+    // MODEL.md §8: a whole number of steps per cycle, so that every cycle boundary (gamma back at
+    // its base, the amplitude switch, the Fourier windows) falls exactly on a step; the step is
+    // shortened, never lengthened, from the engine's dt.
+    const double period = kTwoPi / spec.omega;
+    const double dt0 = s.world->engineParams().dt;
+    s.steps_per_cycle = static_cast<uint64_t>(std::ceil(period / dt0));
+    if (s.steps_per_cycle < 2) s.steps_per_cycle = 2;
+    const double dt = period / static_cast<double>(s.steps_per_cycle);
+    s.world->setTimeStep(dt);
+    s.result.dt = dt;
+    s.init();
+
+    // One phase clock for the whole run: t_origin = now, and gamma starts from the prepared
+    // state's strain (0 for a fresh preparation), MODEL.md §8.
+    const double gamma0_first = spec.cycles_initial > 0 ? spec.gamma0_initial : spec.gamma0_probe;
+    s.world->setShear(Oscillation{gamma0_first, spec.omega, spec.theta, s.world->time(), s.world->strain()});
+    if (spec.cycles_initial == 0) s.result.after_switch = s.world->measure();
+}
+
+OscillationRun::OscillationRun(const OscillationSpec& spec, const OscillationCheckpoint& c, int threads)
+    : m_impl(std::make_unique<Impl>()) {
+    requireValid(spec);
+    Impl& s = *m_impl;
+    s.spec = spec;
+    const Oscillation& sh = c.world.shear;
+    if (c.world.particles.size() == 0 || !(c.partial.dt > 0) || sh.omega != spec.omega || sh.theta != spec.theta)
+        throw std::invalid_argument("oscillation checkpoint does not belong to this spec (omega = " + num(sh.omega) +
+                                    ", theta = " + num(sh.theta) + ", dt = " + num(c.partial.dt) +
+                                    "; the spec has omega = " + num(spec.omega) + ", theta = " + num(spec.theta) + ")");
+    s.world = std::make_unique<World>(c.world, threads);
+    s.steps_per_cycle = static_cast<uint64_t>(std::llround(kTwoPi / spec.omega / c.partial.dt));
+    s.init();
+    if (c.step_in_run > s.total_steps)
+        throw std::invalid_argument("oscillation checkpoint is at step " + num(c.step_in_run) + " of a run of " +
+                                    num(s.total_steps) + " steps");
+    s.step_in_run = c.step_in_run;
+    s.acc_cos = c.acc_cos;
+    s.acc_sin = c.acc_sin;
+    s.sigma_prev = c.sigma_prev;
+    s.next_seq = c.next_seq;
+    s.result = c.partial;
+}
+
+OscillationRun::~OscillationRun() = default;
+
+void OscillationRun::Impl::closeCycle(const OscillationCallbacks& cb, uint64_t cycle) {
+    // The last trapezoid interval needs sigma at t = T, i.e. at the first step of the next cycle.
+    // measure() evaluates the contact law on the same r^n, c^{n-1/2} that step's force evaluation
+    // will use, under the schedule of the cycle that is ending.
+    const double sigma_end = world->measure().sigma.shear();
+    const uint64_t S = steps_per_cycle;
+    acc_cos += 0.5 * (sigma_prev * std::cos(phaseAt(S - 1)) + sigma_end * std::cos(phaseAt(S)));
+    acc_sin += 0.5 * (sigma_prev * std::sin(phaseAt(S - 1)) + sigma_end * std::sin(phaseAt(S)));
+
+    const int c = static_cast<int>(cycle);
+    const bool probe = c >= spec.cycles_initial;
+    const double gamma0 = probe ? spec.gamma0_probe : spec.gamma0_initial;
+    CycleModuli m;
+    m.cycle = c;
+    m.probe = probe;
+    m.gamma0 = gamma0;
+    // (omega/pi) * dt = 2/S (see fourierModuli). A cycle at gamma0_I = 0 has no defined modulus.
+    const double w = 2.0 / static_cast<double>(S);
+    m.storage_modulus = gamma0 > 0 ? -w * acc_cos / gamma0 : 0.0;
+    m.loss_modulus = gamma0 > 0 ? w * acc_sin / gamma0 : 0.0;
+    m.viscosity = m.loss_modulus / spec.omega;  // eta = G''/omega (MODEL.md §8)
+    result.cycles.push_back(m);
+    acc_cos = acc_sin = 0;
+    if (cb.on_cycle) cb.on_cycle(m);
+
+    if (c == spec.cycles_initial - 1) {
+        // The switch: gamma is back at its base here, so lowering the amplitude keeps it continuous.
+        setAmplitude(spec.gamma0_probe);
+        result.after_switch = world->measure();
+    }
+    if (c == cyclesTotal() - 1) {
+        result.storage_modulus = m.storage_modulus;
+        result.loss_modulus = m.loss_modulus;
+        result.viscosity = m.viscosity;
+    }
+}
+
+RunStatus OscillationRun::run(const OscillationCallbacks& cb) {
+    Impl& s = *m_impl;
+    if (s.done()) return RunStatus::Finished;
+
+    const uint64_t S = s.steps_per_cycle;
+    ProgressMeter meter(s.step_in_run);
+    auto report = [&]() {
+        Progress p;
+        p.fraction = static_cast<double>(s.step_in_run) / static_cast<double>(s.total_steps);
+        p.cycle = static_cast<int>(std::min<uint64_t>(s.step_in_run / S, static_cast<uint64_t>(s.cyclesTotal() - 1)));
+        p.cycles_total = s.cyclesTotal();
+        p.step = s.step_in_run;
+        meter.stamp(p, s.step_in_run);
+        if (p.steps_per_second > 0)
+            p.eta_seconds = static_cast<double>(s.total_steps - s.step_in_run) / p.steps_per_second;
+        cb.on_progress(p);
+    };
+    auto stopHere = [&]() {
+        s.result.steps = s.step_in_run;
+        if (cb.on_checkpoint) cb.on_checkpoint(checkpoint());
+        return RunStatus::Stopped;
+    };
+
+    const uint64_t first = s.step_in_run;
+    while (!s.done()) {
+        // Poll the stop token every kStopCheckSteps steps of the run, but not before this call has
+        // made progress: run() after a stop always moves on.
+        if (s.step_in_run % kStopCheckSteps == 0 && s.step_in_run != first) {
+            if (cb.stop && cb.stop()) return stopHere();
+            if (cb.on_progress && meter.due()) report();
+        }
+        const uint64_t cycle = s.step_in_run / S, k = s.step_in_run % S;
+        const double t = s.world->time(), gamma = s.world->strain();
+        // The stress of this step's force evaluation, at t^n = the start of the step (MODEL.md §4).
+        const StressTensor st = s.world->stepMeasuringStress();
+        const double sigma = st.shear();
+        // Trapezoid over [t_{k-1}, t_k] with the phase of each end taken from the in-cycle index.
+        if (k > 0) {
+            s.acc_cos += 0.5 * (s.sigma_prev * std::cos(s.phaseAt(k - 1)) + sigma * std::cos(s.phaseAt(k)));
+            s.acc_sin += 0.5 * (s.sigma_prev * std::sin(s.phaseAt(k - 1)) + sigma * std::sin(s.phaseAt(k)));
+        }
+        s.sigma_prev = sigma;
+        if (cb.on_sample && s.sampled(k)) {
+            cb.on_sample(LoopSample{s.next_seq, static_cast<int>(cycle), t, gamma, sigma, st.pressure()});
+        }
+        if (s.sampled(k)) ++s.next_seq;  // numbered whether or not anyone listens: gap-free either way
+        ++s.step_in_run;
+        s.result.steps = s.step_in_run;
+
+        if (k == S - 1) {
+            s.closeCycle(cb, cycle);
+            if (!s.done()) {
+                if (cb.stop && cb.stop()) return stopHere();  // a stop lands on the boundary (with its checkpoint)
+                const int every = cb.checkpoint_every_cycles;
+                if (every > 0 && (cycle + 1) % static_cast<uint64_t>(every) == 0 && cb.on_checkpoint)
+                    cb.on_checkpoint(checkpoint());
+            }
+        }
+    }
+    if (cb.on_progress) report();
+    return RunStatus::Finished;
+}
+
+OscillationCheckpoint OscillationRun::checkpoint() const {
+    const Impl& s = *m_impl;
+    OscillationCheckpoint c;
+    c.world = s.world->state();
+    c.step_in_run = s.step_in_run;
+    c.acc_cos = s.acc_cos;
+    c.acc_sin = s.acc_sin;
+    c.sigma_prev = s.sigma_prev;
+    c.next_seq = s.next_seq;
+    c.partial = s.result;
+    return c;
+}
+
+bool OscillationRun::done() const { return m_impl->done(); }
+const OscillationResult& OscillationRun::result() const { return m_impl->result; }
+const World& OscillationRun::world() const { return *m_impl->world; }
+
+}  // namespace dem

@@ -1,0 +1,440 @@
+// Preparation by compression, oscillatory shear and the moduli (docs/MODEL.md §7, §8).
+// Small systems, large dphi and large omega keep each test to about a second.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstring>
+#include <map>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "dem/protocols.h"
+
+namespace dem {
+namespace {
+
+bool sameBits(double a, double b) { return std::memcmp(&a, &b, sizeof a) == 0; }
+
+template <class T>
+bool sameBits(const std::vector<T>& a, const std::vector<T>& b) {
+    return a.size() == b.size() && (a.empty() || std::memcmp(a.data(), b.data(), a.size() * sizeof(T)) == 0);
+}
+
+void expectSameState(const WorldState& a, const WorldState& b) {
+    EXPECT_TRUE(sameBits(a.L, b.L));
+    EXPECT_TRUE(sameBits(a.time, b.time));
+    EXPECT_EQ(a.step, b.step);
+    EXPECT_TRUE(sameBits(a.particles.x, b.particles.x));
+    EXPECT_TRUE(sameBits(a.particles.y, b.particles.y));
+    EXPECT_TRUE(sameBits(a.particles.cx, b.particles.cx));
+    EXPECT_TRUE(sameBits(a.particles.cy, b.particles.cy));
+    EXPECT_TRUE(sameBits(a.particles.w, b.particles.w));
+    EXPECT_EQ(a.particles.id, b.particles.id);
+    ASSERT_EQ(a.pairs.size(), b.pairs.size());
+    for (std::size_t k = 0; k < a.pairs.size(); ++k) {
+        EXPECT_EQ(a.pairs[k].i, b.pairs[k].i);
+        EXPECT_EQ(a.pairs[k].j, b.pairs[k].j);
+        EXPECT_TRUE(sameBits(a.pairs[k].ut, b.pairs[k].ut)) << "pair " << k;
+    }
+}
+
+PreparationSpec smallPreparation(std::size_t n, double mu, std::vector<double> targets, double dphi = 0.01) {
+    PreparationSpec s;
+    s.n = n;
+    s.seed = 7;
+    s.dphi = dphi;
+    s.phi_targets = std::move(targets);
+    s.contact.mu = mu;
+    return s;
+}
+
+std::map<double, WorldState> prepared(const PreparationSpec& spec) {
+    std::map<double, WorldState> out;
+    PreparationCallbacks cb;
+    cb.on_prepared = [&](double phi, const WorldState& s) { out[phi] = s; };
+    EXPECT_EQ(prepare(spec, cb, nullptr), RunStatus::Finished);
+    return out;
+}
+
+bool hasField(const std::vector<FieldError>& errors, const std::string& field) {
+    for (const auto& e : errors)
+        if (e.field == field) return true;
+    return false;
+}
+
+// ---------- Fourier integrals ----------
+
+TEST(FourierModuli, RecoversStorageAndLossOfALinearViscoelasticStress) {
+    // sigma = a gamma + b gdot with gamma = gamma0 (cos theta - cos(omega t + theta)) has
+    // G' = a and G'' = b omega exactly; the trapezoid rule on a whole period is exact for
+    // the trigonometric integrands up to rounding.
+    const double a = 2.5, b = 7.0, gamma0 = 0.01, omega = 0.05;
+    const std::size_t S = 10000;
+    for (double theta : {0.0, 0.7, M_PI / 2, 2.0}) {
+        std::vector<double> sigma(S + 1);
+        for (std::size_t k = 0; k <= S; ++k) {
+            const double t = (2 * M_PI / omega) * static_cast<double>(k) / static_cast<double>(S);
+            const double ph = omega * t + theta;
+            sigma[k] = a * gamma0 * (std::cos(theta) - std::cos(ph)) + b * gamma0 * omega * std::sin(ph);
+        }
+        const FourierModuli m = fourierModuli(sigma, omega, theta, gamma0);
+        EXPECT_NEAR(m.storage, a, 1e-9 * a) << "theta " << theta;
+        EXPECT_NEAR(m.loss, b * omega, 1e-9 * b * omega) << "theta " << theta;
+    }
+}
+
+TEST(FourierModuli, ConstantStressCarriesNoModulus) {
+    // A pre-stress (e.g. the residual shear stress of a packing) must not leak into G', G''.
+    const std::vector<double> sigma(1001, 0.37);
+    const FourierModuli m = fourierModuli(sigma, 0.01, 0.3, 1e-4);
+    EXPECT_NEAR(m.storage, 0.0, 1e-9);
+    EXPECT_NEAR(m.loss, 0.0, 1e-9);
+    EXPECT_THROW(fourierModuli({1.0}, 0.01, 0.0, 1e-4), std::invalid_argument);
+}
+
+// ---------- Validation ----------
+
+TEST(Validation, DefaultsAreValid) {
+    PreparationSpec p;
+    p.phi_targets = {0.8};
+    EXPECT_TRUE(validate(p).empty()) << describe(validate(p));
+    EXPECT_TRUE(validate(OscillationSpec{}).empty()) << describe(validate(OscillationSpec{}));
+}
+
+TEST(Validation, PreparationErrorsNameFieldValueAndRange) {
+    PreparationSpec p;
+    p.n = 1;
+    p.dphi = -1e-4;
+    p.phi_initial = 0.75;
+    p.phi_targets = {0.8, 0.7};
+    p.check_interval = 0;
+    p.contact.mu = -1;
+    const auto errors = validate(p);
+    EXPECT_TRUE(hasField(errors, "n"));
+    EXPECT_TRUE(hasField(errors, "dphi"));
+    EXPECT_TRUE(hasField(errors, "phi_targets[1]"));
+    EXPECT_FALSE(hasField(errors, "phi_targets[0]"));
+    EXPECT_TRUE(hasField(errors, "check_interval"));
+    EXPECT_TRUE(hasField(errors, "contact.mu"));
+    for (const auto& e : errors) {
+        if (e.field != "dphi") continue;
+        EXPECT_EQ(e.value, "-1e-04");
+        EXPECT_EQ(e.allowed, "(0, 0.1]");
+    }
+    PreparationSpec none;
+    EXPECT_TRUE(hasField(validate(none), "phi_targets"));  // no target: nothing to prepare
+    PreparationSpec nan;
+    nan.phi_targets = {0.8};
+    nan.temperature_threshold = std::nan("");
+    EXPECT_TRUE(hasField(validate(nan), "temperature_threshold"));
+    try {
+        prepare(p, {}, nullptr);
+        ADD_FAILURE() << "prepare accepted an invalid spec";
+    } catch (const std::invalid_argument& e) {
+        EXPECT_NE(std::string(e.what()).find("dphi = -1e-04"), std::string::npos) << e.what();
+    }
+}
+
+TEST(Validation, OscillationErrorsNameTheField) {
+    OscillationSpec s;
+    s.gamma0_probe = 0;
+    s.omega = 5;
+    s.cycles_probe = 0;
+    s.cycles_initial = -1;
+    s.samples_per_cycle = -3;
+    s.theta = std::nan("");
+    const auto errors = validate(s);
+    for (const char* f : {"gamma0_probe", "omega", "cycles_probe", "cycles_initial", "samples_per_cycle", "theta"})
+        EXPECT_TRUE(hasField(errors, f)) << f;
+    EXPECT_FALSE(hasField(errors, "gamma0_initial"));
+    EXPECT_THROW(OscillationRun(s, WorldState{}), std::invalid_argument);
+}
+
+// ---------- Preparation ----------
+
+TEST(Preparation, PassesTheSameStatesWhateverTargetsAreRequested) {
+    // Frictional, so the tangential histories must match too. Targets unsorted and repeated.
+    const auto both = prepared(smallPreparation(64, 1.0, {0.79, 0.77, 0.79}));
+    const auto high = prepared(smallPreparation(64, 1.0, {0.79}));
+    const auto low = prepared(smallPreparation(64, 1.0, {0.77}));
+    ASSERT_EQ(both.size(), 2u);
+    ASSERT_EQ(high.size(), 1u);
+    ASSERT_EQ(low.size(), 1u);
+    expectSameState(both.at(0.79), high.at(0.79));
+    expectSameState(both.at(0.77), low.at(0.77));
+    // The states are where they claim to be: phi from the box, and relaxed.
+    for (const auto& [phi, s] : both) {
+        World w(s);
+        EXPECT_NEAR(w.areaFraction(), phi, 1e-12);
+        EXPECT_LT(w.kineticTemperature(), 1e-8);
+    }
+}
+
+TEST(Preparation, ReportsEveryIncrement) {
+    const PreparationSpec spec = smallPreparation(64, 0.0, {0.80});
+    std::vector<CompressionIncrement> incs;
+    std::vector<Progress> progress;
+    PreparationCallbacks cb;
+    cb.on_increment = [&](const CompressionIncrement& c) { incs.push_back(c); };
+    cb.on_progress = [&](const Progress& p) { progress.push_back(p); };
+    PreparationCheckpoint end;
+    ASSERT_EQ(prepare(spec, cb, &end), RunStatus::Finished);
+    ASSERT_EQ(incs.size(), 6u);  // 0.75, 0.76, ..., 0.80
+    for (std::size_t k = 0; k < incs.size(); ++k) {
+        EXPECT_EQ(incs[k].phi, spec.phi_initial + static_cast<double>(k) * spec.dphi);
+        EXPECT_GT(incs[k].relax_steps, 0u);
+        EXPECT_EQ(incs[k].relax_steps % static_cast<uint64_t>(spec.check_interval), 0u);
+        EXPECT_GE(incs[k].pressure, 0.0);
+        EXPECT_GE(incs[k].z, 0.0);
+    }
+    ASSERT_FALSE(progress.empty());
+    EXPECT_EQ(progress.back().fraction, 1.0);
+    EXPECT_EQ(end.increments_done, 5u);
+    EXPECT_EQ(end.targets_emitted, 1u);
+}
+
+TEST(Preparation, StopAndResumeGivesTheSameStates) {
+    const PreparationSpec spec = smallPreparation(64, 1.0, {0.77, 0.79});
+    const auto whole = prepared(spec);
+
+    std::map<double, WorldState> split;
+    PreparationCallbacks cb;
+    cb.on_prepared = [&](double phi, const WorldState& s) { split[phi] = s; };
+    int polls = 0;
+    cb.stop = [&] { return ++polls % 3 == 0; };  // stop now and then, mid-relaxation or between increments
+    PreparationCheckpoint ck;
+    int stops = 0;
+    while (prepare(spec, cb, &ck) == RunStatus::Stopped) {
+        ASSERT_LT(++stops, 10000);
+    }
+    EXPECT_GT(stops, 1);
+    ASSERT_EQ(split.size(), 2u);
+    expectSameState(split.at(0.77), whole.at(0.77));
+    expectSameState(split.at(0.79), whole.at(0.79));
+
+    PreparationSpec other = spec;
+    other.n = 32;
+    EXPECT_THROW(prepare(other, {}, &ck), std::invalid_argument);  // a checkpoint of another spec
+}
+
+TEST(Preparation, RelaxationThatDoesNotConvergeIsAnError) {
+    PreparationSpec spec = smallPreparation(64, 1.0, {0.8});
+    spec.max_relax_steps = 10;  // the fresh random placement is far from relaxed after 10 steps
+    try {
+        prepare(spec, {}, nullptr);
+        ADD_FAILURE() << "expected an error";
+    } catch (const std::runtime_error& e) {
+        EXPECT_NE(std::string(e.what()).find("max_relax_steps = 10"), std::string::npos) << e.what();
+    }
+}
+
+// ---------- Oscillation ----------
+
+// A frictionless packing well above jamming (phi_J ≈ 0.84 for mu = 0), and a dilute one.
+WorldState jammed() { return prepared(smallPreparation(64, 0.0, {0.90}, 0.03)).at(0.90); }
+WorldState dilute() {
+    PreparationSpec s = smallPreparation(64, 0.0, {0.60});
+    s.phi_initial = 0.60;
+    s.temperature_threshold = 1e-6;
+    return prepared(s).at(0.60);
+}
+
+OscillationSpec quickSpec() {
+    OscillationSpec s;
+    s.gamma0_initial = 1e-2;
+    s.gamma0_probe = 1e-3;
+    s.omega = 0.05;
+    s.theta = 0.4;
+    s.cycles_initial = 2;
+    s.cycles_probe = 2;
+    s.samples_per_cycle = 64;
+    return s;
+}
+
+TEST(Oscillation, JammedPackingIsSolidAndDiluteIsLiquid) {
+    const OscillationSpec spec = quickSpec();
+    OscillationRun solid(spec, jammed());
+    ASSERT_EQ(solid.run({}), RunStatus::Finished);
+    const Thresholds th;
+    EXPECT_GT(solid.result().storage_modulus, th.storage_modulus);
+    EXPECT_GT(solid.result().loss_modulus, 0.0);  // dashpots dissipate: the loop has positive area
+    EXPECT_DOUBLE_EQ(solid.result().viscosity, solid.result().loss_modulus / spec.omega);
+    EXPECT_GT(solid.result().after_switch.pressure, 0.0);
+    EXPECT_GT(solid.result().after_switch.z, 3.0);
+
+    OscillationRun liquid(spec, dilute());
+    ASSERT_EQ(liquid.run({}), RunStatus::Finished);
+    EXPECT_LT(liquid.result().storage_modulus, th.storage_modulus);
+}
+
+TEST(Oscillation, FitsAWholeNumberOfStepsPerCycleAndReportsEveryCycle) {
+    const OscillationSpec spec = quickSpec();
+    OscillationRun run(spec, jammed());
+    std::vector<CycleModuli> cycles;
+    OscillationCallbacks cb;
+    cb.on_cycle = [&](const CycleModuli& c) { cycles.push_back(c); };
+    const double t0 = run.world().time();
+    ASSERT_EQ(run.run(cb), RunStatus::Finished);
+    const OscillationResult& r = run.result();
+    const double period = 2 * M_PI / spec.omega;
+    const uint64_t S = static_cast<uint64_t>(std::ceil(period / 0.05));
+    EXPECT_NEAR(r.dt * static_cast<double>(S), period, 1e-9);
+    EXPECT_LE(r.dt, 0.05);
+    EXPECT_EQ(r.steps, 4 * S);
+    EXPECT_NEAR(run.world().time() - t0, 4 * period, 1e-8);
+    EXPECT_NEAR(run.world().strain(), 0.0, 1e-12);  // back at the base strain after whole cycles
+    ASSERT_EQ(cycles.size(), 4u);
+    ASSERT_EQ(r.cycles.size(), 4u);
+    for (int c = 0; c < 4; ++c) {
+        EXPECT_EQ(cycles[c].cycle, c);
+        EXPECT_EQ(cycles[c].probe, c >= 2);
+        EXPECT_EQ(cycles[c].gamma0, c >= 2 ? spec.gamma0_probe : spec.gamma0_initial);
+        EXPECT_TRUE(sameBits(cycles[c].storage_modulus, r.cycles[c].storage_modulus));
+    }
+    EXPECT_TRUE(sameBits(r.storage_modulus, r.cycles[3].storage_modulus));
+    EXPECT_TRUE(sameBits(r.loss_modulus, r.cycles[3].loss_modulus));
+}
+
+TEST(Oscillation, LoopSamplesAreDownsampledAndGapFree) {
+    OscillationSpec spec = quickSpec();
+    spec.samples_per_cycle = 50;
+    OscillationRun run(spec, jammed());
+    std::vector<LoopSample> samples;
+    OscillationCallbacks cb;
+    cb.on_sample = [&](const LoopSample& s) { samples.push_back(s); };
+    ASSERT_EQ(run.run(cb), RunStatus::Finished);
+    ASSERT_EQ(samples.size(), 4u * 50u);
+    double gmax = 0;
+    for (std::size_t k = 0; k < samples.size(); ++k) {
+        EXPECT_EQ(samples[k].seq, k);
+        EXPECT_EQ(samples[k].cycle, static_cast<int>(k / 50));
+        if (k > 0) {
+            EXPECT_GT(samples[k].t, samples[k - 1].t);
+        }
+        if (samples[k].cycle < 2) gmax = std::max(gmax, std::abs(samples[k].gamma));
+    }
+    // gamma = gamma0 (cos theta - cos(...)) spans up to gamma0 (1 + cos theta) in the initial cycles.
+    EXPECT_NEAR(gmax, spec.gamma0_initial * (1 + std::cos(spec.theta)), 1e-3 * spec.gamma0_initial);
+    EXPECT_NEAR(samples[0].gamma, 0.0, 1e-15);  // each cycle starts at gamma = 0
+    EXPECT_NEAR(samples[100].gamma, 0.0, 1e-12);
+
+    spec.samples_per_cycle = 0;  // none wanted: none delivered
+    OscillationRun quiet(spec, jammed());
+    std::size_t n = 0;
+    cb.on_sample = [&](const LoopSample&) { ++n; };
+    quiet.run(cb);
+    EXPECT_EQ(n, 0u);
+}
+
+void expectSameResult(const OscillationResult& a, const OscillationResult& b) {
+    EXPECT_TRUE(sameBits(a.storage_modulus, b.storage_modulus));
+    EXPECT_TRUE(sameBits(a.loss_modulus, b.loss_modulus));
+    EXPECT_TRUE(sameBits(a.viscosity, b.viscosity));
+    EXPECT_TRUE(sameBits(a.after_switch.stress_anisotropy, b.after_switch.stress_anisotropy));
+    EXPECT_TRUE(sameBits(a.after_switch.fabric_anisotropy, b.after_switch.fabric_anisotropy));
+    EXPECT_TRUE(sameBits(a.after_switch.pressure, b.after_switch.pressure));
+    EXPECT_EQ(a.after_switch.contacts, b.after_switch.contacts);
+    EXPECT_EQ(a.steps, b.steps);
+    ASSERT_EQ(a.cycles.size(), b.cycles.size());
+    for (std::size_t c = 0; c < a.cycles.size(); ++c) {
+        EXPECT_TRUE(sameBits(a.cycles[c].storage_modulus, b.cycles[c].storage_modulus)) << "cycle " << c;
+        EXPECT_TRUE(sameBits(a.cycles[c].loss_modulus, b.cycles[c].loss_modulus)) << "cycle " << c;
+    }
+}
+
+TEST(Oscillation, RunSplitByStopsAndCheckpointsEqualsTheUnsplitRun) {
+    // Frictional, so that the histories carried by the checkpoint matter.
+    const WorldState start = prepared(smallPreparation(64, 1.0, {0.86}, 0.03)).at(0.86);
+    const OscillationSpec spec = quickSpec();
+
+    OscillationRun whole(spec, start);
+    std::vector<LoopSample> whole_samples;
+    OscillationCallbacks cb;
+    cb.on_sample = [&](const LoopSample& s) { whole_samples.push_back(s); };
+    ASSERT_EQ(whole.run(cb), RunStatus::Finished);
+
+    // Stop every 3 polls (mid-cycle and on boundaries); each time, rebuild the run from its
+    // checkpoint in a fresh object, as a restarted server would.
+    std::vector<LoopSample> split_samples;
+    OscillationCallbacks scb;
+    scb.on_sample = [&](const LoopSample& s) { split_samples.push_back(s); };
+    int polls = 0;
+    scb.stop = [&] { return ++polls % 3 == 0; };
+    OscillationCheckpoint last;
+    int checkpoints = 0;
+    scb.on_checkpoint = [&](const OscillationCheckpoint& c) {
+        last = c;
+        ++checkpoints;
+    };
+    auto run = std::make_unique<OscillationRun>(spec, start);
+    int stops = 0;
+    while (run->run(scb) == RunStatus::Stopped) {
+        ASSERT_LT(++stops, 1000);
+        EXPECT_EQ(last.step_in_run, run->checkpoint().step_in_run);
+        run = std::make_unique<OscillationRun>(spec, last, 2);  // another thread count, too
+    }
+    EXPECT_GT(stops, 3);
+    EXPECT_GT(checkpoints, stops);  // the cycle-boundary ones besides those of the stops
+    EXPECT_TRUE(run->done());
+    expectSameResult(run->result(), whole.result());
+    expectSameState(run->world().state(), whole.world().state());
+    ASSERT_EQ(split_samples.size(), whole_samples.size());
+    for (std::size_t k = 0; k < whole_samples.size(); ++k) {
+        EXPECT_EQ(split_samples[k].seq, k);
+        EXPECT_TRUE(sameBits(split_samples[k].shear_stress, whole_samples[k].shear_stress)) << "sample " << k;
+    }
+
+    // The same object continues after a stop, too.
+    OscillationRun again(spec, start);
+    int n = 0;
+    OscillationCallbacks once;
+    once.stop = [&] { return ++n == 2; };
+    EXPECT_EQ(again.run(once), RunStatus::Stopped);
+    EXPECT_FALSE(again.done());
+    EXPECT_EQ(again.run(once), RunStatus::Finished);
+    expectSameResult(again.result(), whole.result());
+}
+
+TEST(Oscillation, AfterSwitchIsMeasuredRightAtTheSwitch) {
+    const OscillationSpec spec = quickSpec();
+    OscillationRun run(spec, jammed());
+    std::vector<OscillationCheckpoint> boundaries;
+    OscillationCallbacks cb;
+    cb.on_checkpoint = [&](const OscillationCheckpoint& c) { boundaries.push_back(c); };
+    ASSERT_EQ(run.run(cb), RunStatus::Finished);
+    ASSERT_EQ(boundaries.size(), 3u);  // after cycles 0, 1, 2 (none after the last)
+    // The boundary after the last initial cycle: the probe amplitude is in force, and measuring
+    // there gives exactly the after-switch record.
+    const OscillationCheckpoint& sw = boundaries[1];
+    EXPECT_EQ(sw.world.shear.gamma0, spec.gamma0_probe);
+    EXPECT_EQ(boundaries[0].world.shear.gamma0, spec.gamma0_initial);
+    const Measurements m = World(sw.world).measure();
+    EXPECT_TRUE(sameBits(m.stress_anisotropy, run.result().after_switch.stress_anisotropy));
+    EXPECT_TRUE(sameBits(m.fabric_anisotropy, run.result().after_switch.fabric_anisotropy));
+    EXPECT_EQ(m.contacts, run.result().after_switch.contacts);
+}
+
+TEST(Oscillation, WithoutInitialCyclesMeasuresAtTheStart) {
+    OscillationSpec spec = quickSpec();
+    spec.cycles_initial = 0;
+    spec.cycles_probe = 1;
+    OscillationRun run(spec, jammed());
+    const Measurements at_start = run.world().measure();
+    ASSERT_EQ(run.run({}), RunStatus::Finished);
+    EXPECT_TRUE(sameBits(at_start.pressure, run.result().after_switch.pressure));
+    ASSERT_EQ(run.result().cycles.size(), 1u);
+    EXPECT_TRUE(run.result().cycles[0].probe);
+    EXPECT_GT(run.result().storage_modulus, 1e-4);
+}
+
+TEST(Oscillation, RejectsACheckpointOfAnotherSpec) {
+    const OscillationSpec spec = quickSpec();
+    OscillationRun run(spec, jammed());
+    OscillationSpec other = spec;
+    other.omega = 0.1;
+    EXPECT_THROW(OscillationRun(other, run.checkpoint()), std::invalid_argument);
+}
+
+}  // namespace
+}  // namespace dem
