@@ -21,7 +21,7 @@ struct ContactParams {
 struct EngineParams {
     double dt = 0.05;                   // leapfrog step (paper: 0.05 t0)
     double skin = 0.1;                  // Verlet skin in units of d0 (docs/MODEL.md §5)
-    double max_overlap_fraction = 0.1;  // |u_n| / d_ij beyond which the run is declared runaway
+    double max_overlap_fraction = 0.2;  // |u_n| / d_ij beyond which the run is declared runaway
     int threads = 1;                    // worker threads in the step loop (results do not depend on it)
 };
 

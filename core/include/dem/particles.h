@@ -36,7 +36,7 @@ double totalDiskArea(const Particles& p);
 double boxSideForPhi(const Particles& p, double phi);
 
 // Places all disks uniformly at random in [0, L)^2 (overlaps allowed) with zero velocities.
-// The generator is a splitmix64/xoshiro-free 64-bit stream defined in the source, so the
+// The generator is splitmix64, defined in the source, so the
 // same seed gives the same packing on every platform and standard library.
 void placeUniformly(Particles& p, double L, uint64_t seed);
 

@@ -62,7 +62,7 @@ struct Measurements {
     double kinetic_temperature = 0;                       // (1/2N) sum m |c|^2
     std::size_t contacts = 0;
     double z = 0;                 // 2 contacts / N
-    std::size_t rattlers = 0;     // disks with fewer than 3 contacts, removed recursively
+    std::size_t rattlers = 0;     // disks with too few contacts to be stable, removed recursively (MODEL.md §6)
     double z_nonrattler = 0;      // 2 contacts among non-rattlers / non-rattlers
     double elastic_energy = 0;    // sum kn u_n^2/2 + kt u_t^2/2
     double max_overlap_fraction = 0;
@@ -141,8 +141,10 @@ public:
     Measurements measure() const;
     std::vector<ContactForce> contactForces() const;
 
-private:
+    // Opaque engine state; defined in core/src/world_impl.h for the engine's own sources.
     struct Impl;
+
+private:
     std::unique_ptr<Impl> m_impl;
 };
 

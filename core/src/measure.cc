@@ -1,0 +1,130 @@
+// Measurements of the current configuration (docs/MODEL.md §6). They evaluate the contact law
+// on the stored positions and half-step velocities without touching the history.
+#include <algorithm>
+#include <cmath>
+
+#include "world_impl.h"
+
+namespace dem {
+
+double World::kineticTemperature() const {
+    const Particles& p = m_impl->p;
+    double sum = 0.0;  // T = (1/2N) sum m |c|^2, translational, peculiar (MODEL.md §6)
+    for (std::size_t k = 0; k < p.size(); ++k) sum += p.m[k] * (p.cx[k] * p.cx[k] + p.cy[k] * p.cy[k]);
+    return p.size() ? sum / (2.0 * static_cast<double>(p.size())) : 0.0;
+}
+
+namespace {
+
+// Visits every overlapping Verlet pair with its geometry and contact evaluation.
+template <class F>
+void forEachContact(const World::Impl& m, F&& visit) {
+    const Particles& p = m.p;
+    const double off = m.offset();
+    const double gdot_half = m.shear.rate(m.time - 0.5 * m.ep.dt);
+    for (const auto& q : m.pairs) {
+        const PairGeometry g = m.geometry(q, off);
+        if (g.r2 >= g.dij * g.dij) continue;
+        const double dvx = p.cx[q.i] - p.cx[q.j] + gdot_half * g.dy;
+        const double dvy = p.cy[q.i] - p.cy[q.j];
+        const double spin = p.d[q.i] * p.w[q.i] + p.d[q.j] * p.w[q.j];
+        visit(q, g, evalContact(m.cp, g, dvx, dvy, spin, q.ut));
+    }
+}
+
+}  // namespace
+
+Measurements World::measure() const {
+    // A World that has not stepped yet has no list; measuring must not mutate, so build on a copy.
+    if (m_impl->rebuild_pending) {
+        World copy(state());
+        copy.m_impl->rebuild();
+        return copy.measure();
+    }
+    const Impl& m = *m_impl;
+    const Particles& p = m.p;
+    const std::size_t n = p.size();
+    Measurements out;
+    std::vector<int> contacts_of(n, 0);
+    std::vector<std::pair<uint32_t, uint32_t>> links;
+    double sxx = 0, sxy = 0, syx = 0, syy = 0, rxx = 0, rxy = 0, ryy = 0, energy = 0, max_ov = 0;
+    forEachContact(m, [&](const NeighborPair& q, const PairGeometry& g, const ContactEval& c) {
+        const double fx = c.fn * c.nx - c.ft * c.ny;
+        const double fy = c.fn * c.ny + c.ft * c.nx;
+        sxx += g.dx * fx;
+        sxy += g.dx * fy;
+        syx += g.dy * fx;
+        syy += g.dy * fy;
+        rxx += c.nx * c.nx;
+        rxy += c.nx * c.ny;
+        ryy += c.ny * c.ny;
+        energy += 0.5 * m.cp.kn * c.un * c.un + 0.5 * m.cp.kt * q.ut * q.ut;
+        max_ov = std::max(max_ov, -c.un / g.dij);
+        ++contacts_of[q.i];
+        ++contacts_of[q.j];
+        links.emplace_back(q.i, q.j);
+    });
+    const double a = -1.0 / (m.L * m.L);
+    out.sigma = {a * sxx, a * sxy, a * syx, a * syy};
+    out.shear_stress = out.sigma.shear();
+    out.pressure = out.sigma.pressure();
+    // Principal values of the symmetrized tensor.
+    const double mean = 0.5 * (out.sigma.xx + out.sigma.yy);
+    const double rad = std::hypot(0.5 * (out.sigma.xx - out.sigma.yy), out.shear_stress);
+    out.sigma1 = mean + rad;
+    out.sigma2 = mean - rad;
+    out.tau = rad;
+    out.stress_anisotropy = out.pressure != 0.0 ? out.tau / out.pressure : 0.0;
+    const double inv_n = n ? 1.0 / static_cast<double>(n) : 0.0;
+    out.fabric_xx = rxx * inv_n;
+    out.fabric_xy = rxy * inv_n;
+    out.fabric_yy = ryy * inv_n;
+    // R1 - R2 = 2 sqrt(((Rxx - Ryy)/2)^2 + Rxy^2)
+    out.fabric_anisotropy = 2.0 * std::hypot(0.5 * (out.fabric_xx - out.fabric_yy), out.fabric_xy);
+    out.kinetic_temperature = kineticTemperature();
+    out.contacts = links.size();
+    out.z = n ? 2.0 * static_cast<double>(links.size()) * inv_n : 0.0;
+    out.elastic_energy = energy;
+    out.max_overlap_fraction = max_ov;
+
+    // Rattlers (MODEL.md §6): a disk with fewer than d+1 = 3 contacts (frictionless) or 2
+    // (frictional) cannot be mechanically stable; removing it can destabilize its partners,
+    // so remove repeatedly until nothing changes.
+    const int min_contacts = m.cp.mu > 0.0 ? 2 : 3;
+    std::vector<char> rattler(n, 0);
+    bool changed = true;
+    while (changed) {
+        changed = false;
+        for (std::size_t k = 0; k < n; ++k)
+            if (!rattler[k] && contacts_of[k] < min_contacts) {
+                rattler[k] = 1;
+                changed = true;
+            }
+        if (!changed) break;
+        std::fill(contacts_of.begin(), contacts_of.end(), 0);
+        for (auto [i, j] : links)
+            if (!rattler[i] && !rattler[j]) ++contacts_of[i], ++contacts_of[j];
+    }
+    std::size_t nr = 0, backbone_contacts = 0;
+    for (std::size_t k = 0; k < n; ++k) nr += rattler[k];
+    for (auto [i, j] : links) backbone_contacts += !rattler[i] && !rattler[j];
+    out.rattlers = nr;
+    out.z_nonrattler = n > nr ? 2.0 * static_cast<double>(backbone_contacts) / static_cast<double>(n - nr) : 0.0;
+    return out;
+}
+
+std::vector<ContactForce> World::contactForces() const {
+    if (m_impl->rebuild_pending) {
+        World copy(state());
+        copy.m_impl->rebuild();
+        return copy.contactForces();
+    }
+    std::vector<ContactForce> out;
+    const Particles& p = m_impl->p;
+    forEachContact(*m_impl, [&](const NeighborPair& q, const PairGeometry& g, const ContactEval& c) {
+        out.push_back({p.id[q.i], p.id[q.j], c.nx, c.ny, std::sqrt(g.r2), c.fn, c.ft});
+    });
+    return out;
+}
+
+}  // namespace dem

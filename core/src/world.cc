@@ -1,0 +1,476 @@
+// The step loop: Verlet list with Lees–Edwards images, the contact law, SLLOD leapfrog.
+//
+// Determinism: every floating-point sum has a fixed order that does not depend on the thread
+// count. Pair forces are computed per pair (pass 1) and gathered per particle in the order of
+// the incidence lists (pass 2); stress sums go through fixed-size blocks. Hence the same state
+// steps to the same bits on 1 or 2 threads.
+#include <omp.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <numeric>
+#include <sstream>
+
+#include "world_impl.h"
+
+namespace dem {
+namespace {
+
+constexpr std::size_t kStressBlock = 2048;  // pairs per stress partial sum
+
+std::string describePosition(const Particles& p, std::size_t k) {
+    std::ostringstream s;
+    s.precision(17);
+    s << "particle id " << p.id[k] << " at (" << p.x[k] << ", " << p.y[k] << ") with velocity (" << p.cx[k]
+      << ", " << p.cy[k] << ") and spin " << p.w[k];
+    return s.str();
+}
+
+}  // namespace
+
+double World::Impl::maxDiameter() const {
+    double dmax = 0;
+    for (double d : p.d) dmax = std::max(dmax, d);
+    return dmax;
+}
+
+void World::Impl::deriveInverseMasses() {
+    const std::size_t n = p.size();
+    inv_m.resize(n);
+    inv_I.resize(n);
+    for (std::size_t k = 0; k < n; ++k) {
+        inv_m[k] = 1.0 / p.m[k];
+        inv_I[k] = 1.0 / diskInertia(p.m[k], p.d[k]);
+    }
+}
+
+// docs/MODEL.md §5: the list stays valid while no pair can have closed a gap of `skin`:
+// |Δr_ij| <= 2 max_k |non-affine displacement of k| + |Δγ| |Δy_ij|, with |Δy_ij| bounded by
+// the largest pair cutoff plus one skin.
+void World::Impl::maybeRebuild() {
+    if (!rebuild_pending) {
+        const double dgamma = shear.strain(time) - strain_ref;
+        double max2 = max_disp2;
+        if (!max_disp2_valid) {  // after setShear or a restore: recompute what the last drift measured
+            max2 = 0;
+            for (std::size_t k = 0; k < p.size(); ++k) {
+                const double ux = p.x[k] - x_ref[k] - dgamma * y_ref[k];
+                const double uy = p.y[k] - y_ref[k];
+                max2 = std::max(max2, ux * ux + uy * uy);
+            }
+        }
+        const double reach = m_dmax + 2.0 * ep.skin;
+        if (2.0 * std::sqrt(max2) + std::fabs(dgamma) * reach <= ep.skin) return;
+    }
+    rebuild();
+}
+
+void World::Impl::rebuild() {
+    const std::size_t n = p.size();
+    const double off = offset();
+
+    // Wrap into [0, L)^2 through the Lees–Edwards images (MODEL.md §5): crossing the top
+    // shifts x by -gamma L; peculiar velocities are unchanged.
+    for (std::size_t k = 0; k < n; ++k) {
+        const double ky = std::floor(p.y[k] / L);
+        if (ky != 0.0) {
+            p.y[k] -= ky * L;
+            p.x[k] -= ky * off;
+        }
+        const double kx = std::floor(p.x[k] / L);
+        if (kx != 0.0) p.x[k] -= kx * L;
+        // floor() can leave exactly L after the subtraction of a tiny negative coordinate.
+        if (p.y[k] >= L) p.y[k] -= L;
+        if (p.x[k] >= L) p.x[k] -= L;
+    }
+
+    // Cells of at least the largest cutoff; fewer than 5 per side and the stencil would meet
+    // itself, so small boxes use the all-pairs search instead.
+    m_dmax = maxDiameter();
+    const double rc = m_dmax + ep.skin;
+    const int nc = static_cast<int>(std::floor(L / rc));
+    const bool use_cells = nc >= 5;
+    const int ncell = use_cells ? nc : 1;
+    const double cs = L / ncell;
+    auto cellOf = [&](std::size_t k) {
+        int cx = std::min(ncell - 1, static_cast<int>(p.x[k] / cs));
+        int cy = std::min(ncell - 1, static_cast<int>(p.y[k] / cs));
+        return cy * ncell + cx;
+    };
+
+    // Spatial sort by cell (counting sort, stable): neighbors end up close in memory.
+    cell_start.assign(static_cast<std::size_t>(ncell) * ncell + 1, 0);
+    for (std::size_t k = 0; k < n; ++k) ++cell_start[cellOf(k) + 1];
+    std::partial_sum(cell_start.begin(), cell_start.end(), cell_start.begin());
+    perm.resize(n);
+    {
+        std::vector<uint32_t> fill(cell_start.begin(), cell_start.end() - 1);
+        for (std::size_t k = 0; k < n; ++k) perm[fill[cellOf(k)]++] = static_cast<uint32_t>(k);
+    }
+    scratch.resize(n);
+    for (std::size_t k = 0; k < n; ++k) p.copyTo(perm[k], scratch, k);
+    std::swap(p, scratch);
+    deriveInverseMasses();
+
+    // History of the old list, keyed by the id pair (order-free: u_t is symmetric in i, j).
+    struct Keyed {
+        uint64_t key;
+        double ut;
+    };
+    std::vector<Keyed> old;
+    old.reserve(pairs.size());
+    for (const auto& q : pairs) {
+        if (q.ut == 0.0) continue;
+        const uint32_t a = scratch.id[q.i], b = scratch.id[q.j];  // scratch holds the old order
+        const uint64_t key = (static_cast<uint64_t>(std::min(a, b)) << 32) | std::max(a, b);
+        old.push_back({key, q.ut});
+    }
+    std::sort(old.begin(), old.end(), [](const Keyed& u, const Keyed& v) { return u.key < v.key; });
+
+    pairs.clear();
+    auto consider = [&](uint32_t i, uint32_t j, int ky) {
+        double dx = p.x[i] - p.x[j] - ky * off;
+        const double kx = std::nearbyint(dx / L);
+        dx -= kx * L;
+        const double dy = p.y[i] - p.y[j] - ky * L;
+        const double cut = 0.5 * (p.d[i] + p.d[j]) + ep.skin;
+        if (dx * dx + dy * dy >= cut * cut) return;
+        NeighborPair q;
+        q.i = i;
+        q.j = j;
+        q.kx = static_cast<int32_t>(kx);
+        q.ky = ky;
+        pairs.push_back(q);
+    };
+    if (use_cells) {
+        for (uint32_t i = 0; i < n; ++i) {
+            const int cyi = std::min(ncell - 1, static_cast<int>(p.y[i] / cs));
+            for (int drow = -1; drow <= 1; ++drow) {
+                int row = cyi + drow;
+                int ky = 0;
+                if (row < 0) row += ncell, ky = -1;
+                if (row >= ncell) row -= ncell, ky = 1;
+                // Across the y boundary the neighbor row is shifted by the offset (MODEL.md §5).
+                const double xs = p.x[i] - ky * off;
+                const int c0 = static_cast<int>(std::floor((xs - rc) / cs));
+                const int c1 = static_cast<int>(std::floor((xs + rc) / cs));
+                for (int c = c0; c <= c1; ++c) {
+                    const int col = ((c % ncell) + ncell) % ncell;
+                    const int cell = row * ncell + col;
+                    for (uint32_t j = cell_start[cell]; j < cell_start[cell + 1]; ++j)
+                        if (j > i) consider(i, j, ky);
+                }
+            }
+        }
+    } else {
+        for (uint32_t i = 0; i < n; ++i)
+            for (uint32_t j = i + 1; j < n; ++j) {
+                const double dy = p.y[i] - p.y[j];
+                consider(i, j, static_cast<int>(std::nearbyint(dy / L)));
+            }
+    }
+
+    for (auto& q : pairs) {
+        const uint32_t a = p.id[q.i], b = p.id[q.j];
+        const uint64_t key = (static_cast<uint64_t>(std::min(a, b)) << 32) | std::max(a, b);
+        auto it = std::lower_bound(old.begin(), old.end(), key, [](const Keyed& u, uint64_t k) { return u.key < k; });
+        if (it != old.end() && it->key == key) q.ut = it->ut;
+    }
+
+    x_ref = p.x;
+    y_ref = p.y;
+    strain_ref = shear.strain(time);
+    rebuild_pending = false;
+    ++stats.rebuilds;
+    buildIncidence();
+}
+
+void World::Impl::buildIncidence() {
+    const std::size_t n = p.size();
+    inc_start.assign(n + 1, 0);
+    for (const auto& q : pairs) {
+        ++inc_start[q.i + 1];
+        ++inc_start[q.j + 1];
+    }
+    std::partial_sum(inc_start.begin(), inc_start.end(), inc_start.begin());
+    inc.resize(2 * pairs.size());
+    std::vector<uint32_t> fill(inc_start.begin(), inc_start.end() - 1);
+    for (std::size_t k = 0; k < pairs.size(); ++k) {
+        inc[fill[pairs[k].i]++] = static_cast<uint32_t>(2 * k);
+        inc[fill[pairs[k].j]++] = static_cast<uint32_t>(2 * k + 1);
+    }
+    pfx.assign(pairs.size(), 0.0);
+    pfy.assign(pairs.size(), 0.0);
+    pft.assign(pairs.size(), 0.0);
+    stats.pairs = pairs.size();
+}
+
+// One leapfrog step (MODEL.md §4). Time levels:
+//  - positions r^n at time t^n; velocities c, w at t^n - dt/2;
+//  - dashpots and the SLLOD term use those half-step velocities and gdot(t^n - dt/2);
+//  - the drift streams with the exact strain increment gamma(t^{n+1}) - gamma(t^n) at the
+//    midpoint height, so a contact-free affine flow stays affine to rounding.
+template <bool kStress>
+StressTensor World::Impl::advance() {
+    maybeRebuild();
+
+    const std::size_t n = p.size();
+    const std::size_t np = pairs.size();
+    const double dt = ep.dt;
+    const double off = offset();
+    const double gdot_half = shear.rate(time - 0.5 * dt);
+    const double dgamma = shear.strain(time + dt) - shear.strain(time);
+    const double max_step2 = 0.25 * ep.skin * ep.skin;
+    const std::size_t nblocks = kStress ? (np + kStressBlock - 1) / kStressBlock : 0;
+    if constexpr (kStress) block_sums.resize(4 * nblocks);  // grows once; no allocation in steady state
+
+    double max_overlap = 0.0;
+    double max_disp2_new = 0.0;
+    const double dgamma_ref = shear.strain(time + dt) - strain_ref;
+    int bad_particle = 0;  // any non-finite or over-fast particle (located after the loop)
+
+    const ContactParams cp = this->cp;
+    const double* x = p.x.data();
+    const double* y = p.y.data();
+    const double* d = p.d.data();
+    NeighborPair* pr = pairs.data();
+    double* fxp = pfx.data();
+    double* fyp = pfy.data();
+    double* ftp = pft.data();
+
+    const int threads = ep.threads;
+#pragma omp parallel num_threads(threads) if (threads > 1)
+    {
+        // ---- pass 1: pair forces (MODEL.md §2) ----
+        auto pairForce = [&](std::size_t k, double* acc) {
+            NeighborPair& q = pr[k];
+            PairGeometry g;
+            const double sx = q.kx * L + q.ky * off;
+            g.dx = (x[q.i] - x[q.j]) - sx;
+            g.dy = (y[q.i] - y[q.j]) - q.ky * L;
+            g.r2 = g.dx * g.dx + g.dy * g.dy;
+            g.dij = 0.5 * (d[q.i] + d[q.j]);
+            if (g.r2 >= g.dij * g.dij) {  // apart: no force, history erased (MODEL.md §2)
+                fxp[k] = fyp[k] = ftp[k] = 0.0;
+                q.ut = 0.0;
+                return 0.0;
+            }
+            // Laboratory relative velocity: c_i - c_j + gdot dy e_x (MODEL.md §3).
+            const double dvx = p.cx[q.i] - p.cx[q.j] + gdot_half * g.dy;
+            const double dvy = p.cy[q.i] - p.cy[q.j];
+            const double spin = d[q.i] * p.w[q.i] + d[q.j] * p.w[q.j];
+            const ContactEval c = evalContact(cp, g, dvx, dvy, spin, q.ut);
+            if (!c.sliding) q.ut += c.vt * dt;  // du_t/dt = v_t while sticking, frozen while sliding
+            const double fx = c.fn * c.nx - c.ft * c.ny;
+            const double fy = c.fn * c.ny + c.ft * c.nx;
+            fxp[k] = fx;
+            fyp[k] = fy;
+            ftp[k] = c.ft;
+            if constexpr (kStress) {
+                acc[0] += g.dx * fx;
+                acc[1] += g.dx * fy;
+                acc[2] += g.dy * fx;
+                acc[3] += g.dy * fy;
+            }
+            return -c.un / g.dij;
+        };
+        if constexpr (kStress) {
+#pragma omp for schedule(static) reduction(max : max_overlap)
+            for (std::size_t b = 0; b < nblocks; ++b) {
+                double acc[4] = {0, 0, 0, 0};
+                const std::size_t end = std::min(np, (b + 1) * kStressBlock);
+                for (std::size_t k = b * kStressBlock; k < end; ++k) max_overlap = std::max(max_overlap, pairForce(k, acc));
+                for (int c = 0; c < 4; ++c) block_sums[4 * b + c] = acc[c];
+            }
+        } else {
+#pragma omp for schedule(static) reduction(max : max_overlap)
+            for (std::size_t k = 0; k < np; ++k) max_overlap = std::max(max_overlap, pairForce(k, nullptr));
+        }
+
+        // ---- pass 2: gather, kick, drift (MODEL.md §4) ----
+#pragma omp for schedule(static) reduction(| : bad_particle) reduction(max : max_disp2_new)
+        for (std::size_t i = 0; i < n; ++i) {
+            double fx = 0.0, fy = 0.0, ft = 0.0;
+            for (uint32_t e = inc_start[i]; e < inc_start[i + 1]; ++e) {
+                const uint32_t k = inc[e] >> 1;
+                const double sign = (inc[e] & 1u) ? -1.0 : 1.0;
+                fx += sign * fxp[k];
+                fy += sign * fyp[k];
+                ft += ftp[k];
+            }
+            const double torque = -0.5 * d[i] * ft;  // -(d_i/2) F_t on both disks (MODEL.md §2)
+            const double cy_old = p.cy[i];
+            const double cx = p.cx[i] + dt * (fx * inv_m[i] - gdot_half * cy_old);  // SLLOD: -gdot c_y e_x
+            const double cy = cy_old + dt * fy * inv_m[i];
+            const double w = p.w[i] + dt * torque * inv_I[i];
+            const double y_mid = p.y[i] + 0.5 * dt * cy;
+            const double xn = p.x[i] + dt * cx + dgamma * y_mid;
+            const double yn = p.y[i] + dt * cy;
+            p.cx[i] = cx;
+            p.cy[i] = cy;
+            p.w[i] = w;
+            p.x[i] = xn;
+            p.y[i] = yn;
+            const double step2 = dt * dt * (cx * cx + cy * cy);
+            bad_particle |= !std::isfinite(xn + yn + cx + cy + w) || step2 > max_step2;
+            const double ux = xn - x_ref[i] - dgamma_ref * y_ref[i];  // non-affine, for the rebuild test
+            const double uy = yn - y_ref[i];
+            max_disp2_new = std::max(max_disp2_new, ux * ux + uy * uy);
+        }
+    }
+
+    StressTensor s;
+    if constexpr (kStress) {
+        const double a = -1.0 / (L * L);  // sigma_ab = -(1/L^2) sum r_a F_b (MODEL.md §6)
+        for (std::size_t b = 0; b < nblocks; ++b) {
+            s.xx += block_sums[4 * b + 0];
+            s.xy += block_sums[4 * b + 1];
+            s.yx += block_sums[4 * b + 2];
+            s.yy += block_sums[4 * b + 3];
+        }
+        s.xx *= a;
+        s.xy *= a;
+        s.yx *= a;
+        s.yy *= a;
+    }
+
+    // Failures are flagged in the loops and located here, so the hot path stays branch-light.
+    if (max_overlap > ep.max_overlap_fraction) {
+        std::ostringstream m;
+        m.precision(6);
+        m << "runaway overlap at step " << step << " (t = " << time << "): an overlap reached " << max_overlap
+          << " of the contact diameter, beyond engine.max_overlap_fraction = " << ep.max_overlap_fraction;
+        // Name the pair with the largest overlap at the new positions (the one that tripped it, to O(dt)).
+        double worst = -1;
+        std::size_t wk = 0;
+        for (std::size_t k = 0; k < np; ++k) {
+            const PairGeometry g = geometry(pairs[k], shear.strain(time + dt) * L);
+            const double ov = g.r2 < g.dij * g.dij ? (g.dij - std::sqrt(g.r2)) / g.dij : 0.0;
+            if (ov > worst) worst = ov, wk = k;
+        }
+        uint32_t pid = np ? p.id[pairs[wk].i] : 0;
+        if (np) m << "; worst pair: ids " << p.id[pairs[wk].i] << " and " << p.id[pairs[wk].j] << ", "
+                  << describePosition(p, pairs[wk].i);
+        throw SimulationError(SimulationError::Kind::RunawayOverlap, step, time, pid, max_overlap, m.str());
+    }
+    if (bad_particle) {
+        for (std::size_t i = 0; i < n; ++i) {
+            const double cx = p.cx[i], cy = p.cy[i];
+            const bool finite = std::isfinite(p.x[i] + p.y[i] + cx + cy + p.w[i]);
+            const double step2 = dt * dt * (cx * cx + cy * cy);
+            if (finite && !(step2 > max_step2)) continue;
+            std::ostringstream m;
+            m.precision(6);
+            if (!finite) {
+                m << "non-finite value at step " << step << " (t = " << time << "): " << describePosition(p, i);
+                throw SimulationError(SimulationError::Kind::NotFinite, step, time, p.id[i], cx, m.str());
+            }
+            m << "particle outran the Verlet skin at step " << step << " (t = " << time << "): it moved "
+              << std::sqrt(step2) << " in one step, more than skin/2 = " << 0.5 * ep.skin << "; "
+              << describePosition(p, i);
+            throw SimulationError(SimulationError::Kind::OutranSkin, step, time, p.id[i], std::sqrt(step2), m.str());
+        }
+    }
+
+    time += dt;
+    ++step;
+    max_disp2 = max_disp2_new;
+    max_disp2_valid = true;
+    return s;
+}
+
+World::World(const ContactParams& contact, const EngineParams& engine, Particles particles, double L)
+    : m_impl(std::make_unique<Impl>()) {
+    m_impl->cp = contact;
+    m_impl->ep = engine;
+    m_impl->p = std::move(particles);
+    m_impl->L = L;
+    m_impl->deriveInverseMasses();
+    m_impl->rebuild_pending = true;
+}
+
+World::World(const WorldState& s, int threads) : m_impl(std::make_unique<Impl>()) {
+    Impl& m = *m_impl;
+    m.cp = s.contact;
+    m.ep = s.engine;
+    m.ep.threads = threads;
+    m.L = s.L;
+    m.time = s.time;
+    m.step = s.step;
+    m.shear = s.shear;
+    m.p = s.particles;
+    m.pairs = s.pairs;
+    m.x_ref = s.x_ref;
+    m.y_ref = s.y_ref;
+    m.strain_ref = s.strain_ref;
+    m.deriveInverseMasses();
+    m.m_dmax = m.maxDiameter();
+    // A state without a list (e.g. imported) gets one built at the first step.
+    m.rebuild_pending = m.x_ref.size() != m.p.size();
+    m.buildIncidence();
+}
+
+World::~World() = default;
+World::World(World&&) noexcept = default;
+World& World::operator=(World&&) noexcept = default;
+
+WorldState World::state() const {
+    const Impl& m = *m_impl;
+    WorldState s;
+    s.contact = m.cp;
+    s.engine = m.ep;
+    s.L = m.L;
+    s.time = m.time;
+    s.step = m.step;
+    s.shear = m.shear;
+    s.particles = m.p;
+    if (!m.rebuild_pending) {
+        s.pairs = m.pairs;
+        s.x_ref = m.x_ref;
+        s.y_ref = m.y_ref;
+        s.strain_ref = m.strain_ref;
+    }
+    return s;
+}
+
+void World::setShear(const Oscillation& shear) {
+    m_impl->shear = shear;
+    m_impl->max_disp2_valid = false;
+}
+const Oscillation& World::shear() const { return m_impl->shear; }
+
+void World::step(uint64_t n) {
+    for (uint64_t k = 0; k < n; ++k) m_impl->advance<false>();
+}
+
+StressTensor World::stepMeasuringStress() { return m_impl->advance<true>(); }
+
+void World::scaleBox(double factor) {
+    Impl& m = *m_impl;
+    for (std::size_t k = 0; k < m.p.size(); ++k) {
+        m.p.x[k] *= factor;
+        m.p.y[k] *= factor;
+    }
+    m.L *= factor;
+    m.rebuild_pending = true;
+}
+
+void World::setTimeStep(double dt) {
+    m_impl->ep.dt = dt;
+    m_impl->max_disp2_valid = false;
+}
+
+double World::time() const { return m_impl->time; }
+uint64_t World::stepCount() const { return m_impl->step; }
+double World::strain() const { return m_impl->shear.strain(m_impl->time); }
+double World::strainRate() const { return m_impl->shear.rate(m_impl->time); }
+double World::boxSide() const { return m_impl->L; }
+double World::areaFraction() const { return totalDiskArea(m_impl->p) / (m_impl->L * m_impl->L); }
+std::size_t World::size() const { return m_impl->p.size(); }
+const Particles& World::particles() const { return m_impl->p; }
+const ContactParams& World::contactParams() const { return m_impl->cp; }
+const EngineParams& World::engineParams() const { return m_impl->ep; }
+WorldStats World::stats() const { return m_impl->stats; }
+
+}  // namespace dem

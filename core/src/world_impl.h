@@ -1,0 +1,108 @@
+// Private state of World, shared by the step loop (world.cc) and the measurements (measure.cc).
+#pragma once
+
+#include <cmath>
+#include <vector>
+
+#include "dem/world.h"
+
+namespace dem {
+
+// Geometry of one Verlet pair at the current positions (docs/MODEL.md §5).
+struct PairGeometry {
+    double dx, dy;  // r_ij through the Lees–Edwards image stored with the pair
+    double r2;
+    double dij;  // (d_i + d_j) / 2
+};
+
+// The contact law of docs/MODEL.md §2 for one overlapping pair: inputs are the geometry, the
+// laboratory relative velocity and the spins; outputs the force on i and the new history.
+struct ContactEval {
+    double nx, ny;  // unit normal, j -> i
+    double un;      // overlap r - d_ij (< 0)
+    double fn_el;   // elastic normal force -kn u_n
+    double fn;      // total normal force (not clipped at zero: MODEL.md §2)
+    double ft;      // tangential force, Coulomb-capped on fn_el
+    double vt;      // tangential relative velocity at the contact
+    bool sliding;
+};
+
+inline ContactEval evalContact(const ContactParams& cp, const PairGeometry& g, double dvx, double dvy,
+                               double spin_sum /* d_i w_i + d_j w_j */, double ut) {
+    ContactEval c;
+    const double r = std::sqrt(g.r2);
+    const double inv_r = 1.0 / r;
+    c.nx = g.dx * inv_r;
+    c.ny = g.dy * inv_r;
+    // t = (-n_y, n_x); v_n, v_t with laboratory velocities (MODEL.md §2)
+    const double vn = dvx * c.nx + dvy * c.ny;
+    c.vt = -dvx * c.ny + dvy * c.nx - 0.5 * spin_sum;
+    c.un = r - g.dij;
+    c.fn_el = -cp.kn * c.un;
+    c.fn = c.fn_el - cp.zeta_n * vn;
+    const double ft_trial = -cp.kt * ut - cp.zeta_t * c.vt;
+    const double cap = cp.mu * c.fn_el;
+    c.sliding = !(std::fabs(ft_trial) < cap);
+    c.ft = c.sliding ? std::copysign(cap, ft_trial) : ft_trial;
+    return c;
+}
+
+struct World::Impl {
+    ContactParams cp;
+    EngineParams ep;
+    double L = 0;
+    double time = 0;
+    uint64_t step = 0;
+    Oscillation shear;
+    Particles p;
+
+    // Derived, per storage index.
+    std::vector<double> inv_m, inv_I;
+
+    // Verlet list and its per-pair force results from the last force evaluation.
+    std::vector<NeighborPair> pairs;
+    std::vector<double> pfx, pfy, pft;
+    // Incidence lists: for particle i, inc[inc_start[i] .. inc_start[i+1]) = 2*pair + role
+    // (role 0: i of the pair, 1: j). Summation in this fixed order makes the result independent
+    // of how many threads run the loop.
+    std::vector<uint32_t> inc_start;
+    std::vector<uint32_t> inc;
+
+    std::vector<double> x_ref, y_ref;
+    double strain_ref = 0;
+    bool rebuild_pending = true;
+    double max_disp2 = 0;          // largest squared non-affine displacement since the rebuild
+    bool max_disp2_valid = false;  // measured by the last drift under the current schedule
+    double m_dmax = 0;             // largest diameter, at the last rebuild
+    std::vector<double> block_sums;
+
+    // Cell list scratch (reused between rebuilds; never touched by the step loop).
+    std::vector<uint32_t> cell_start, cell_order, perm;
+    Particles scratch;
+
+    WorldStats stats;
+
+    double offset() const { return shear.strain(time) * L; }  // unwrapped image shift gamma L
+    double maxDiameter() const;
+    double strainRate() const { return shear.rate(time); }
+
+    void deriveInverseMasses();
+    void maybeRebuild();
+    void rebuild();
+    void buildIncidence();
+    template <bool kStress>
+    StressTensor advance();
+
+    PairGeometry geometry(const NeighborPair& q, double off) const {
+        PairGeometry g;
+        const double sx = q.kx * L + q.ky * off;
+        const double sy = q.ky * L;
+        g.dx = (p.x[q.i] - p.x[q.j]) - sx;
+        g.dy = (p.y[q.i] - p.y[q.j]) - sy;
+        g.r2 = g.dx * g.dx + g.dy * g.dy;
+        g.dij = 0.5 * (p.d[q.i] + p.d[q.j]);
+        return g;
+    }
+};
+
+}  // namespace dem

@@ -1,0 +1,286 @@
+// The engine's machinery: Lees–Edwards neighbor search, history bookkeeping, determinism,
+// restore, failure detection (docs/MODEL.md §5).
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstring>
+#include <map>
+#include <set>
+
+#include "dem/world.h"
+
+namespace dem {
+namespace {
+
+Particles randomPacking(std::size_t n, double phi, uint64_t seed, double* L) {
+    Particles p = makeBidisperse(n);
+    *L = boxSideForPhi(p, phi);
+    placeUniformly(p, *L, seed);
+    return p;
+}
+
+// SPEC's minimum image under Lees–Edwards: wrap y, shift x by the image's offset, wrap x.
+std::pair<double, double> minImage(double dx, double dy, double L, double gamma) {
+    const double k = std::nearbyint(dy / L);
+    dy -= k * L;
+    dx -= k * gamma * L;
+    dx -= L * std::nearbyint(dx / L);
+    return {dx, dy};
+}
+
+// Random placement overlaps disks almost fully; the runaway-overlap guard is for runs that
+// started sane, so these tests relax it.
+EngineParams randomStartEngine(int threads = 1) {
+    EngineParams ep;
+    ep.max_overlap_fraction = 0.999;
+    ep.threads = threads;
+    return ep;
+}
+
+uint64_t key(uint32_t a, uint32_t b) { return (uint64_t(std::min(a, b)) << 32) | std::max(a, b); }
+
+TEST(NeighborList, MatchesAllPairsSearchAtManyStrains) {
+    double L;
+    const Particles p0 = randomPacking(700, 0.8, 21, &L);
+    uint64_t s = 99;
+    for (int trial = 0; trial < 25; ++trial) {
+        s = s * 6364136223846793005ull + 1442695040888963407ull;
+        const double gamma = -10.0 + 20.0 * ((s >> 11) * 0x1.0p-53);
+        EngineParams ep = randomStartEngine();
+        ep.dt = 1e-12;  // one step builds the list without moving anything measurably
+        World w(ContactParams{}, ep, p0, L);
+        Oscillation constant;
+        constant.base = gamma;
+        w.setShear(constant);
+        w.step();
+        const WorldState st = w.state();
+        const Particles& q = st.particles;
+        std::set<uint64_t> listed;
+        for (const auto& pr : st.pairs) {
+            // The stored image must be the minimum image.
+            const double dx = q.x[pr.i] - q.x[pr.j] - (pr.kx * L + pr.ky * gamma * L);
+            const double dy = q.y[pr.i] - q.y[pr.j] - pr.ky * L;
+            const auto [mx, my] = minImage(q.x[pr.i] - q.x[pr.j], q.y[pr.i] - q.y[pr.j], L, gamma);
+            EXPECT_NEAR(dx, mx, 1e-9);
+            EXPECT_NEAR(dy, my, 1e-9);
+            EXPECT_TRUE(listed.insert(key(q.id[pr.i], q.id[pr.j])).second) << "duplicate pair";
+        }
+        int needed = 0;
+        for (std::size_t i = 0; i < q.size(); ++i)
+            for (std::size_t j = i + 1; j < q.size(); ++j) {
+                const auto [dx, dy] = minImage(q.x[i] - q.x[j], q.y[i] - q.y[j], L, gamma);
+                const double r = std::hypot(dx, dy);
+                const double cut = 0.5 * (q.d[i] + q.d[j]) + ep.skin;
+                if (std::fabs(r - cut) < 1e-9) continue;  // too close to call
+                const bool in = listed.count(key(q.id[i], q.id[j])) > 0;
+                EXPECT_EQ(in, r < cut) << "gamma " << gamma << " ids " << q.id[i] << "," << q.id[j] << " r " << r;
+                needed += r < cut;
+            }
+        EXPECT_GT(needed, 500);
+    }
+}
+
+// A pair straddling the sheared boundary feels exactly the force of the same pair in the bulk.
+TEST(LeesEdwards, PairAcrossTheBoundaryFeelsTheBulkForce) {
+    const double L = 20.0, gamma = 3.37, gdot_target = 0.02;
+    auto world = [&](bool across) {
+        Particles p;
+        p.resize(2);
+        p.id = {0, 1};
+        p.d = {1.0, 1.0 / 1.4};
+        p.m = {1.0, 1.0 / 1.96};
+        const double rx = 0.52, ry = 0.61;  // r_i - r_j, overlapping
+        p.x = {7.0, 7.0 - rx};
+        p.y = {across ? L - 0.2 : 10.0, across ? L - 0.2 - ry : 10.0 - ry};
+        if (across) {
+            // put disk 1 at the bottom so that only its upper image touches disk 0
+            p.y[0] = 0.2;
+            p.y[1] = 0.2 - ry + L;
+            p.x[1] = std::fmod(7.0 - rx + gamma * L, L);  // its image at y - L is shifted by -gamma L
+        }
+        p.cx = {0.01, -0.02};
+        p.cy = {0.03, 0.005};
+        p.w = {0.1, -0.2};
+        World w(ContactParams{}, EngineParams{}, std::move(p), L);
+        Oscillation osc;  // strain gamma with rate gdot_target at t = 0
+        osc.omega = 0.01;
+        osc.gamma0 = gdot_target / osc.omega;
+        osc.theta = M_PI / 2;
+        osc.base = gamma;
+        w.setShear(osc);
+        return w;
+    };
+    World bulk = world(false), edge = world(true);
+    const auto fb = bulk.contactForces(), fe = edge.contactForces();
+    ASSERT_EQ(fb.size(), 1u);
+    ASSERT_EQ(fe.size(), 1u);
+    const double sign = fb[0].id_i == fe[0].id_i ? 1.0 : -1.0;
+    EXPECT_NEAR(fe[0].fn, fb[0].fn, 1e-12);
+    EXPECT_NEAR(fe[0].ft, fb[0].ft, 1e-12);
+    EXPECT_NEAR(sign * fe[0].nx, fb[0].nx, 1e-12);
+    EXPECT_NEAR(sign * fe[0].ny, fb[0].ny, 1e-12);
+    // And after some steps the peculiar velocities still agree.
+    bulk.step(40);
+    edge.step(40);
+    auto byId = [](const World& w, uint32_t id) {
+        const Particles& q = w.particles();
+        for (std::size_t k = 0; k < q.size(); ++k)
+            if (q.id[k] == id) return std::array<double, 3>{q.cx[k], q.cy[k], q.w[k]};
+        return std::array<double, 3>{};
+    };
+    for (uint32_t id : {0u, 1u})
+        for (int c = 0; c < 3; ++c) EXPECT_NEAR(byId(edge, id)[c], byId(bulk, id)[c], 1e-11);
+}
+
+uint64_t fnv1a(const void* data, std::size_t n, uint64_t h = 1469598103934665603ull) {
+    const auto* b = static_cast<const unsigned char*>(data);
+    for (std::size_t k = 0; k < n; ++k) h = (h ^ b[k]) * 1099511628211ull;
+    return h;
+}
+
+uint64_t stateHash(const WorldState& s) {
+    uint64_t h = 1469598103934665603ull;
+    const Particles& p = s.particles;
+    for (const auto* v : {&p.x, &p.y, &p.cx, &p.cy, &p.w}) h = fnv1a(v->data(), v->size() * sizeof(double), h);
+    h = fnv1a(p.id.data(), p.id.size() * sizeof(uint32_t), h);
+    for (const auto& q : s.pairs) h = fnv1a(&q.ut, sizeof(double), h);
+    return h;
+}
+
+World shearedRun(int threads) {
+    double L;
+    Particles p = randomPacking(400, 0.84, 3, &L);
+    World w(ContactParams{}, randomStartEngine(threads), std::move(p), L);
+    w.step(300);  // relax the random overlaps a little
+    Oscillation osc;
+    osc.gamma0 = 0.05;
+    osc.omega = 0.01;
+    osc.t_origin = w.time();
+    w.setShear(osc);
+    return w;
+}
+
+TEST(Determinism, SameBitsOnOneAndTwoThreads) {
+    World a = shearedRun(1), b = shearedRun(2);
+    a.step(700);
+    b.step(700);
+    EXPECT_EQ(stateHash(a.state()), stateHash(b.state()));
+    EXPECT_GT(a.stats().rebuilds, 2u);
+}
+
+TEST(Determinism, RestoredStateContinuesBitForBit) {
+    World straight = shearedRun(1);
+    straight.step(900);
+    World first = shearedRun(1);
+    first.step(400);
+    World resumed(first.state(), 2);
+    resumed.step(500);
+    EXPECT_EQ(stateHash(resumed.state()), stateHash(straight.state()));
+    EXPECT_EQ(resumed.stepCount(), straight.stepCount());
+    EXPECT_EQ(resumed.time(), straight.time());
+}
+
+TEST(Determinism, HistorySurvivesRebuildsAndResorting) {
+    World w = shearedRun(1);
+    w.step(200);
+    // Map id pair -> u_t before and after a forced rebuild (scaleBox(1) re-sorts, re-wraps).
+    auto histories = [](const WorldState& s) {
+        std::map<uint64_t, double> m;
+        for (const auto& q : s.pairs)
+            if (q.ut != 0.0) m[key(s.particles.id[q.i], s.particles.id[q.j])] = q.ut;
+        return m;
+    };
+    const auto before = histories(w.state());
+    ASSERT_GT(before.size(), 50u);
+    w.scaleBox(1.0);
+    w.setTimeStep(1e-300);  // a step that moves nothing but triggers the rebuild
+    w.step();
+    // After a zero-length step the sticking histories are unchanged (ut += vt * 1e-300 rounds
+    // away for any |ut| >> 1e-300), sliding ones are frozen by definition.
+    EXPECT_EQ(histories(w.state()), before);
+}
+
+// Golden hash: any change to the arithmetic of the step (order of sums, time levels, contact
+// law) changes it. Update deliberately, with the reason in the commit message.
+TEST(Determinism, GoldenHash) {
+    World w = shearedRun(1);
+    w.step(500);
+    EXPECT_EQ(stateHash(w.state()), 6644282244051320808ull) << "golden hash changed";
+}
+
+TEST(Failure, RunawayOverlapStopsWithStepAndParticle) {
+    double L;
+    Particles p = randomPacking(100, 0.8, 4, &L);
+    p.x[1] = p.x[0] + 0.01;  // almost on top of each other
+    p.y[1] = p.y[0];
+    World w(ContactParams{}, EngineParams{}, std::move(p), L);
+    try {
+        w.step();
+        FAIL() << "expected a SimulationError";
+    } catch (const SimulationError& e) {
+        EXPECT_EQ(e.kind, SimulationError::Kind::RunawayOverlap);
+        EXPECT_EQ(e.step, 0u);
+        EXPECT_NE(std::string(e.what()).find("ids"), std::string::npos) << e.what();
+    }
+}
+
+// Three disks far apart, so that nothing but the bad one can be named.
+Particles isolatedTrio(double* L) {
+    Particles p = makeBidisperse(3);
+    *L = 30.0;
+    p.x = {5.0, 15.0, 25.0};
+    p.y = {5.0, 15.0, 25.0};
+    return p;
+}
+
+TEST(Failure, NonFiniteVelocityStopsNamingTheParticle) {
+    double L;
+    Particles p = isolatedTrio(&L);
+    p.cx[1] = std::nan("");
+    const uint32_t id = p.id[1];
+    World w(ContactParams{}, EngineParams{}, std::move(p), L);
+    try {
+        w.step(3);
+        FAIL() << "expected a SimulationError";
+    } catch (const SimulationError& e) {
+        EXPECT_EQ(e.kind, SimulationError::Kind::NotFinite);
+        EXPECT_EQ(e.particle_id, id);
+        EXPECT_NE(std::string(e.what()).find("id " + std::to_string(id)), std::string::npos) << e.what();
+    }
+}
+
+TEST(Failure, ParticleOutrunningTheSkinIsReported) {
+    double L;
+    Particles p = isolatedTrio(&L);
+    p.cx[2] = 5.0;  // 0.25 per step at dt = 0.05, more than skin/2
+    World w(ContactParams{}, EngineParams{}, std::move(p), L);
+    try {
+        w.step();
+        FAIL() << "expected a SimulationError";
+    } catch (const SimulationError& e) {
+        EXPECT_EQ(e.kind, SimulationError::Kind::OutranSkin);
+        EXPECT_NEAR(e.value, 0.25, 1e-12);
+    }
+}
+
+TEST(Measurements, StressIsSymmetricForTorqueFreeFrictionlessContacts) {
+    double L;
+    Particles p = randomPacking(300, 0.86, 8, &L);
+    ContactParams cp;
+    cp.mu = 0;
+    World w(cp, randomStartEngine(), std::move(p), L);
+    w.step(200);
+    const Measurements m = w.measure();
+    EXPECT_GT(m.pressure, 0);
+    EXPECT_NEAR(m.sigma.xy, m.sigma.yx, 1e-12 * m.pressure);
+    EXPECT_NEAR(m.fabric_xx + m.fabric_yy, m.z / 2.0, 1e-12);  // trace R = contacts/N = Z/2
+    EXPECT_GE(m.sigma1, m.sigma2);
+    EXPECT_LE(m.z_nonrattler + 1e-12, 2.0 * m.contacts / double(300 - m.rattlers) + 1e-9);
+    // stepMeasuringStress reports the same stress as measure() for the same configuration
+    const StressTensor s = w.stepMeasuringStress();
+    EXPECT_NEAR(s.xx, m.sigma.xx, 1e-12 * m.pressure);
+    EXPECT_NEAR(s.xy, m.sigma.xy, 1e-12 * m.pressure);
+}
+
+}  // namespace
+}  // namespace dem
