@@ -22,3 +22,9 @@ endif()
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/codec/CMakeLists.txt)
   add_subdirectory(codec)
 endif()
+
+# shearjam-demo: a small preparation + oscillation printed per cycle (README). Examples may print.
+if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/examples/oscillate_demo.cc AND TARGET dem_protocols)
+  add_executable(shearjam-demo examples/oscillate_demo.cc)
+  target_link_libraries(shearjam-demo PRIVATE dem_protocols)
+endif()
