@@ -1,0 +1,127 @@
+#!/usr/bin/env bash
+# Smoke test of the local one-node Slurm cluster (deploy/slurm/start-local-cluster.sh):
+#   1. the cluster starts and the node becomes idle;
+#   2. a throttled job array (%1) runs every task, one at a time, with the expected output;
+#   3. scancel stops a running job: its batch shell gets SIGTERM, and it leaves the queue;
+#   4. a signal sent to the batch shell (what --signal=B:USR1@T does before a time limit)
+#      reaches the job's trap;
+#   5. the cluster stops and no daemon it started is left.
+# Exit 77 (ctest SKIP_RETURN_CODE) when the Slurm/munge binaries are missing or we are not root.
+#
+# Usage: test_local_cluster.sh [SOURCE_DIR]   (default: two levels above this script)
+set -euo pipefail
+
+src="${1:-$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)}"
+export PATH="$PATH:/usr/sbin"
+
+missing=()
+for bin in munged mungekey munge slurmctld slurmd sbatch squeue scancel sinfo scontrol; do
+  command -v "$bin" >/dev/null 2>&1 || missing+=("$bin")
+done
+if (( ${#missing[@]} )); then
+  echo "SKIP: Slurm/munge binaries not found (${missing[*]}); apt-get install -y slurm-wlm munge"
+  exit 77
+fi
+if [[ "$(id -u)" -ne 0 ]]; then
+  echo "SKIP: the local Slurm cluster needs root (slurmd starts jobs; SlurmUser=root)"
+  exit 77
+fi
+
+fail() { echo "FAIL: $*" >&2; exit 1; }
+
+# wait_until TIMEOUT_S CMD...: poll CMD every 0.2 s until it succeeds or the time is up.
+wait_until() {
+  local deadline=$(( $(date +%s) + $1 )); shift
+  until "$@"; do
+    (( $(date +%s) < deadline )) || return 1
+    sleep 0.2
+  done
+}
+job_state() { scontrol show job -o "$1" 2>/dev/null | sed -n 's/.*JobState=\([A-Z_]*\).*/\1/p' | head -n 1; }
+is_running() { [[ "$(job_state "$1")" == RUNNING ]]; }
+not_in_queue() { [[ -z "$(squeue -h -j "$1" 2>/dev/null)" ]]; }
+file_has() { [[ -f "$1" ]] && grep -q -- "$2" "$1"; }
+
+work=$(mktemp -d "${TMPDIR:-/tmp}/shearjam-slurm-test.XXXXXX")
+cluster_dir=""
+finish() {
+  local rc=$?
+  if [[ -n "$cluster_dir" && -d "$cluster_dir" ]]; then
+    if [[ $rc -ne 0 ]]; then
+      echo "--- slurmctld.log (tail) ---" >&2; tail -n 20 "$cluster_dir/log/slurmctld.log" >&2 || true
+      echo "--- slurmd.log (tail) ---" >&2; tail -n 20 "$cluster_dir/log/slurmd.log" >&2 || true
+    fi
+    "$src/deploy/slurm/stop-local-cluster.sh" "$cluster_dir" || true
+  fi
+  rm -rf -- "$work"
+  exit $rc
+}
+trap finish EXIT
+# A plain SIGTERM/SIGINT (ctest timeout, Ctrl-C) would skip the EXIT trap and leak daemons.
+trap 'exit 143' TERM
+trap 'exit 130' INT
+
+# 1. start
+t0=$(date +%s.%N)
+env_lines=$("$src/deploy/slurm/start-local-cluster.sh")
+eval "$env_lines"
+cluster_dir="$SHEARJAM_SLURM_DIR"
+echo "cluster started in $(awk -v a="$t0" -v b="$(date +%s.%N)" 'BEGIN{printf "%.1f", b-a}') s; SLURM_CONF=$SLURM_CONF"
+[[ "$(sinfo -h -o '%T')" == idle ]] || fail "node not idle after start"
+pids=()
+for d in munged slurmctld slurmd; do pids+=("$(cat "$cluster_dir/run/$d.pid.ours")"); done
+
+# 2. throttled array: 3 tasks, at most 1 at a time, each prints its id and id^2 and its times.
+cd "$work"
+timeout 120 sbatch --wait --array=0-2%1 --time=5 --signal=B:USR1@30 \
+  -o "$work/arr_%a.out" \
+  --wrap 'echo "begin $(date +%s.%N)"; echo "task $SLURM_ARRAY_TASK_ID square $((SLURM_ARRAY_TASK_ID*SLURM_ARRAY_TASK_ID))"; sleep 1; echo "end $(date +%s.%N)"' \
+  >"$work/array.submit" || fail "array job did not finish within 120 s or failed: $(cat "$work/array.submit")"
+for i in 0 1 2; do
+  f="$work/arr_$i.out"
+  [[ -f "$f" ]] || fail "array task $i wrote no output"
+  grep -qx "task $i square $((i*i))" "$f" || fail "array task $i output wrong: $(cat "$f")"
+done
+# Throttle %1: sorted by start time, each task must begin after the previous one ended.
+for i in 0 1 2; do
+  echo "$i $(awk '/^begin/{print $2}' "$work/arr_$i.out") $(awk '/^end/{print $2}' "$work/arr_$i.out")"
+done | sort -g -k2,2 \
+  | awk 'NR>1 && $2 < prev_end {bad=1; print "tasks overlap: " $0 " starts before " prev_end} {prev_end=$3} END{exit bad}' \
+  || fail "array throttle %1 not honoured"
+echo "array 0-2%1: 3 tasks ran one at a time with correct output"
+
+# 3. scancel a sleeping job; its batch shell must see SIGTERM and the job must leave the queue.
+cat >"$work/sleeper.sh" <<'SH'
+#!/bin/bash
+trap 'echo "got TERM"; exit 0' TERM
+trap 'echo "got USR1"' USR1
+echo "started"
+# sleep in the background and wait: bash runs a trap only between commands, so a foreground
+# sleep would delay it until the sleep ends.
+while true; do sleep 1 & wait $!; done
+SH
+jid=$(sbatch --parsable -o "$work/sleeper_%j.out" "$work/sleeper.sh")
+wait_until 30 is_running "$jid" || fail "job $jid not RUNNING within 30 s (state $(job_state "$jid"))"
+wait_until 10 file_has "$work/sleeper_$jid.out" started || fail "job $jid did not start its script"
+
+# 4. USR1 to the batch shell only (-b), the same delivery as --signal=B:USR1@T.
+scancel --signal=USR1 --batch "$jid"
+wait_until 10 file_has "$work/sleeper_$jid.out" "got USR1" || fail "USR1 did not reach job $jid's batch shell"
+is_running "$jid" || fail "job $jid should survive USR1 (it traps it), state $(job_state "$jid")"
+echo "USR1 reached the batch shell's trap; job still running"
+
+scancel "$jid"
+wait_until 30 not_in_queue "$jid" || fail "job $jid still in the queue 30 s after scancel: $(squeue -h -j "$jid")"
+[[ "$(job_state "$jid")" == CANCELLED ]] || fail "job $jid state $(job_state "$jid"), expected CANCELLED"
+wait_until 10 file_has "$work/sleeper_$jid.out" "got TERM" || fail "job $jid's batch shell did not see SIGTERM"
+echo "scancel: job $jid got SIGTERM, is CANCELLED and gone from the queue"
+
+# 5. stop; every daemon the start script launched must be gone.
+trap - EXIT
+"$src/deploy/slurm/stop-local-cluster.sh" "$cluster_dir"
+for p in "${pids[@]}"; do
+  if kill -0 "$p" 2>/dev/null; then fail "process $p still alive after stop-local-cluster.sh"; fi
+done
+[[ ! -e "$cluster_dir" ]] || fail "cluster directory $cluster_dir not removed"
+rm -rf -- "$work"
+echo "PASS"
