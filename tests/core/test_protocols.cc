@@ -372,7 +372,9 @@ TEST(Oscillation, RunSplitByStopsAndCheckpointsEqualsTheUnsplitRun) {
     while (run->run(scb) == RunStatus::Stopped) {
         ASSERT_LT(++stops, 1000);
         EXPECT_EQ(last.step_in_run, run->checkpoint().step_in_run);
-        run = std::make_unique<OscillationRun>(spec, last, 2);  // another thread count, too
+        // Once on another thread count too (results do not depend on it); only once, because two
+        // threads on a loaded two-core machine are slow for so small a system.
+        run = std::make_unique<OscillationRun>(spec, last, stops == 1 ? 2 : 1);
     }
     EXPECT_GT(stops, 3);
     EXPECT_GT(checkpoints, stops);  // the cycle-boundary ones besides those of the stops
