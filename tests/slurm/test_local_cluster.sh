@@ -5,7 +5,9 @@
 #   3. scancel stops a running job: its batch shell gets SIGTERM, and it leaves the queue;
 #   4. a signal sent to the batch shell (what --signal=B:USR1@T does before a time limit)
 #      reaches the job's trap;
-#   5. the cluster stops and no daemon it started is left.
+#   5. the worker batch template runs a stand-in worker with the right arguments, its array
+#      throttle holds, and the time-limit warning (USR1 to the batch shell) reaches the worker;
+#   6. the cluster stops and no daemon it started is left.
 # Exit 77 (ctest SKIP_RETURN_CODE) when the Slurm/munge binaries are missing or we are not root.
 #
 # Usage: test_local_cluster.sh [SOURCE_DIR]   (default: two levels above this script)
@@ -116,7 +118,35 @@ wait_until 30 not_in_queue "$jid" || fail "job $jid still in the queue 30 s afte
 wait_until 10 file_has "$work/sleeper_$jid.out" "got TERM" || fail "job $jid's batch shell did not see SIGTERM"
 echo "scancel: job $jid got SIGTERM, is CANCELLED and gone from the queue"
 
-# 5. stop; every daemon the start script launched must be gone.
+# 5. the worker template (deploy/slurm/shearjam-worker.sbatch) with a stand-in worker: it is
+#    exec'd with the server/token arguments, its array throttle holds task 1 back, and the
+#    batch-shell USR1 (the time-limit warning) reaches the worker itself, which exits 0.
+printf 'not-a-real-token\n' >"$work/token"; chmod 0600 "$work/token"
+cat >"$work/fake-worker.sh" <<'SH'
+#!/bin/bash
+trap 'echo "USR1: checkpoint and exit"; exit 0' USR1
+echo "args: $*"
+while true; do sleep 1 & wait $!; done
+SH
+chmod +x "$work/fake-worker.sh"
+wjid=$(sbatch --parsable --array=0-1%1 --time=5 -o "$work/worker_%a.out" \
+  --export=ALL,SHEARJAM_SERVER=127.0.0.1:1,SHEARJAM_TOKEN_FILE="$work/token",SHEARJAM_WORKER="$work/fake-worker.sh" \
+  "$src/deploy/slurm/shearjam-worker.sbatch")
+wait_until 30 is_running "${wjid}_0" || fail "worker task 0 not RUNNING within 30 s (state $(job_state "${wjid}_0"))"
+wait_until 10 file_has "$work/worker_0.out" "args: " || fail "stand-in worker did not start: $(cat "$work/worker_0.out" 2>/dev/null)"
+grep -qx -- "args: --server 127.0.0.1:1 --token-file $work/token --threads 1" "$work/worker_0.out" \
+  || fail "worker got unexpected arguments: $(cat "$work/worker_0.out")"
+[[ "$(squeue -h -j "$wjid" -t PD -o '%r')" == *JobArrayTaskLimit* ]] \
+  || fail "worker task 1 should wait for the %1 throttle: $(squeue -h -j "$wjid" -o '%i %T %r')"
+scancel --signal=USR1 --batch "${wjid}_0"
+wait_until 10 file_has "$work/worker_0.out" "USR1: checkpoint and exit" || fail "USR1 did not reach the exec'd worker"
+wait_until 30 is_running "${wjid}_1" || fail "worker task 1 did not start after task 0 exited (state $(job_state "${wjid}_1"))"
+[[ "$(job_state "${wjid}_0")" == COMPLETED ]] || fail "worker task 0 state $(job_state "${wjid}_0"), expected COMPLETED"
+scancel "$wjid"
+wait_until 30 not_in_queue "$wjid" || fail "worker array $wjid still queued 30 s after scancel"
+echo "worker template: arguments passed, %1 throttle held, USR1 reached the worker, exit 0"
+
+# 6. stop; every daemon the start script launched must be gone.
 trap - EXIT
 "$src/deploy/slurm/stop-local-cluster.sh" "$cluster_dir"
 for p in "${pids[@]}"; do
