@@ -29,13 +29,24 @@ PreparationCheckpoint decodePreparationCheckpoint(std::string_view bytes);
 std::string encodeCheckpoint(const OscillationCheckpoint& checkpoint);
 OscillationCheckpoint decodeOscillationCheckpoint(std::string_view bytes);
 
-// LAMMPS data file text. Velocities are written as laboratory velocities (peculiar + gdot y e_x).
-std::string toLammpsData(const WorldState& state);
+// How the `density` column of a LAMMPS data file relates to mass. Disc: mass = density pi d^2/4,
+// the areal density that `set ... density/disc` uses (our masses give 4/pi for every disk). Sphere:
+// mass = density pi d^3/6, what LAMMPS's read_data and write_data use for atom_style sphere even in 2D.
+enum class LammpsDensity { Disc, Sphere };
+
+// LAMMPS data file text. Velocities are written as laboratory velocities (peculiar + gdot y e_x,
+// with gdot at the half step t - dt/2 where the stored velocities live). Positions are wrapped into
+// the triclinic cell with xy = gamma L reduced into [-L/2, L/2); ids are ours + 1; type 1 = large,
+// type 2 = small disks.
+std::string toLammpsData(const WorldState& state, LammpsDensity density = LammpsDensity::Disc);
 // Imports a LAMMPS data file (atom_style sphere, 2D: z ignored). Diameters and masses are
 // taken from the file; the tangential history starts empty; velocities are read as
 // laboratory velocities and converted to peculiar ones using `shear_rate`.
+// The box must be square; its xy tilt becomes a static strain gamma = xy / L (shear.base). File ids
+// are mapped to 0..N-1 in increasing order. The returned state comes from a World built on the
+// particles, so its Verlet list is valid.
 WorldState fromLammpsData(std::string_view text, const ContactParams& contact, const EngineParams& engine,
-                          double shear_rate = 0.0);
+                          double shear_rate = 0.0, LammpsDensity density = LammpsDensity::Disc);
 
 // One frame of a LAMMPS text dump (ITEM: TIMESTEP / NUMBER OF ATOMS / BOX BOUNDS xy xz yz / ATOMS
 // id type x y z vx vy vz radius omegaz).
