@@ -29,6 +29,7 @@ constexpr double kTargetTolerance = 1e-12;
 constexpr uint64_t kStopCheckSteps = 1000;
 // Progress is reported at most this often (wall clock), plus once at the end.
 constexpr double kProgressInterval = 1.0;  // seconds
+constexpr uint64_t kNoStep = std::numeric_limits<uint64_t>::max();
 
 // Shortest decimal text that reads back to the same double (for error messages).
 std::string num(double v) {
@@ -321,6 +322,9 @@ struct OscillationRun::Impl {
     double acc_cos = 0, acc_sin = 0, sigma_prev = 0;
     uint64_t next_seq = 0;
     OscillationResult result;
+    // cos/sin of the phase of in-cycle step trig_of (a cache, not part of the checkpoint).
+    double cos_prev = 0, sin_prev = 0;
+    uint64_t trig_of = kNoStep;
 
     int cyclesTotal() const { return spec.cycles_initial + spec.cycles_probe; }
     bool done() const { return step_in_run >= total_steps; }
@@ -416,6 +420,7 @@ void OscillationRun::Impl::closeCycle(const OscillationCallbacks& cb, uint64_t c
     const uint64_t S = steps_per_cycle;
     acc_cos += 0.5 * (sigma_prev * std::cos(phaseAt(S - 1)) + sigma_end * std::cos(phaseAt(S)));
     acc_sin += 0.5 * (sigma_prev * std::sin(phaseAt(S - 1)) + sigma_end * std::sin(phaseAt(S)));
+    trig_of = kNoStep;  // the next cycle starts again at k = 0
 
     const int c = static_cast<int>(cycle);
     const bool probe = c >= spec.cycles_initial;
@@ -482,11 +487,22 @@ RunStatus OscillationRun::run(const OscillationCallbacks& cb) {
         const StressTensor st = s.world->stepMeasuringStress();
         const double sigma = st.shear();
         // Trapezoid over [t_{k-1}, t_k] with the phase of each end taken from the in-cycle index.
+        // The previous end's cos/sin are kept from the last step (recomputed after a restore:
+        // the same function of the same k, so the same bits).
+        const double ph = s.phaseAt(k);
+        const double cos_k = std::cos(ph), sin_k = std::sin(ph);
         if (k > 0) {
-            s.acc_cos += 0.5 * (s.sigma_prev * std::cos(s.phaseAt(k - 1)) + sigma * std::cos(s.phaseAt(k)));
-            s.acc_sin += 0.5 * (s.sigma_prev * std::sin(s.phaseAt(k - 1)) + sigma * std::sin(s.phaseAt(k)));
+            if (s.trig_of != k - 1) {
+                s.cos_prev = std::cos(s.phaseAt(k - 1));
+                s.sin_prev = std::sin(s.phaseAt(k - 1));
+            }
+            s.acc_cos += 0.5 * (s.sigma_prev * s.cos_prev + sigma * cos_k);
+            s.acc_sin += 0.5 * (s.sigma_prev * s.sin_prev + sigma * sin_k);
         }
         s.sigma_prev = sigma;
+        s.cos_prev = cos_k;
+        s.sin_prev = sin_k;
+        s.trig_of = k;
         if (cb.on_sample && s.sampled(k)) {
             cb.on_sample(LoopSample{s.next_seq, static_cast<int>(cycle), t, gamma, sigma, st.pressure()});
         }

@@ -272,8 +272,12 @@ TEST(Oscillation, FitsAWholeNumberOfStepsPerCycleAndReportsEveryCycle) {
     const OscillationSpec spec = quickSpec();
     OscillationRun run(spec, jammed());
     std::vector<CycleModuli> cycles;
+    std::vector<Progress> progress;
+    uint64_t polls = 0;
     OscillationCallbacks cb;
     cb.on_cycle = [&](const CycleModuli& c) { cycles.push_back(c); };
+    cb.on_progress = [&](const Progress& p) { progress.push_back(p); };
+    cb.stop = [&] { return ++polls, false; };
     const double t0 = run.world().time();
     ASSERT_EQ(run.run(cb), RunStatus::Finished);
     const OscillationResult& r = run.result();
@@ -282,6 +286,12 @@ TEST(Oscillation, FitsAWholeNumberOfStepsPerCycleAndReportsEveryCycle) {
     EXPECT_NEAR(r.dt * static_cast<double>(S), period, 1e-9);
     EXPECT_LE(r.dt, 0.05);
     EXPECT_EQ(r.steps, 4 * S);
+    // The stop token is polled every 1000 steps and at the three inner cycle boundaries.
+    EXPECT_EQ(polls, (4 * S - 1) / 1000 + 3);
+    ASSERT_FALSE(progress.empty());
+    EXPECT_EQ(progress.back().fraction, 1.0);
+    EXPECT_EQ(progress.back().step, 4 * S);
+    EXPECT_EQ(progress.back().cycles_total, 4);
     EXPECT_NEAR(run.world().time() - t0, 4 * period, 1e-8);
     EXPECT_NEAR(run.world().strain(), 0.0, 1e-12);  // back at the base strain after whole cycles
     ASSERT_EQ(cycles.size(), 4u);

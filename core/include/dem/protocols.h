@@ -59,7 +59,9 @@ struct PreparationCheckpoint {
 
 struct PreparationCallbacks {
     std::function<void(const CompressionIncrement&)> on_increment;
-    std::function<void(double phi, const WorldState& state)> on_prepared;  // once per target
+    // Once per target, with the target as requested; the state is the relaxed one at the first
+    // increment phi_initial + k dphi that reaches it (within 1e-12).
+    std::function<void(double phi, const WorldState& state)> on_prepared;
     std::function<void(const PreparationCheckpoint&)> on_checkpoint;      // after each emitted target
     std::function<void(const Progress&)> on_progress;
     StopToken stop;
