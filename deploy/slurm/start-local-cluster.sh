@@ -159,6 +159,10 @@ while (( $(date +%s) < deadline )); do
   done
   state=$(sinfo -h -n "$host" -o '%T' 2>/dev/null || true)
   [[ "$state" == "idle" ]] && break
+  # A node that registers with less than slurm.conf declares goes INVAL/DRAIN and never idle.
+  if [[ "$state" == inval* || "$state" == drain* ]]; then
+    die "node '$host' is $state: $(sinfo -h -n "$host" -o '%E' 2>/dev/null)"
+  fi
   sleep 0.2
 done
 [[ "$state" == "idle" ]] || die "node '$host' not idle after ${wait_s}s (state '${state:-none}')"

@@ -8,7 +8,7 @@ add_test(NAME slurm.local_cluster
 set_tests_properties(slurm.local_cluster PROPERTIES
   LABELS slurm
   SKIP_RETURN_CODE 77
-  # ~20 s when it passes; the script's own waits are bounded well below this.
+  # ~21-26 s when it passes; the script's own waits are bounded well below this.
   TIMEOUT 240
   # The cluster declares this machine's cores: keep other tests from running beside it.
   RUN_SERIAL TRUE)
