@@ -1,0 +1,756 @@
+#include "commands.h"
+
+#include <google/protobuf/util/json_util.h>
+
+#include <atomic>
+#include <csignal>
+#include <fstream>
+#include <iostream>
+#include <map>
+#include <sstream>
+#include <thread>
+
+#include "exit_codes.h"
+#include "output.h"
+#include "values.h"
+
+namespace shearjam::cli {
+
+Connection& Session::connection() {
+    if (!m_connection) m_connection = Connection::open(options);
+    return *m_connection;
+}
+
+namespace {
+
+// ---------------------------------------------------------------- Ctrl-C on streams
+
+// While a stream is open, Ctrl-C cancels it (so an embedded daemon shuts down cleanly and
+// its running job stops at a checkpoint) instead of killing the process mid-write.
+std::atomic<bool> g_interrupted{false};
+
+extern "C" void onSigint(int) { g_interrupted.store(true); }
+
+class InterruptScope {
+public:
+    explicit InterruptScope(grpc::ClientContext* ctx) {
+        struct sigaction sa {};
+        sa.sa_handler = onSigint;
+        sigemptyset(&sa.sa_mask);
+        sigaction(SIGINT, &sa, &m_previous_int);
+        sigaction(SIGTERM, &sa, &m_previous_term);
+        m_thread = std::thread([this, ctx] {
+            while (!m_done.load()) {
+                if (g_interrupted.load()) {
+                    ctx->TryCancel();
+                    return;
+                }
+                std::this_thread::sleep_for(std::chrono::milliseconds(50));
+            }
+        });
+    }
+    ~InterruptScope() {
+        m_done.store(true);
+        m_thread.join();
+        sigaction(SIGINT, &m_previous_int, nullptr);
+        sigaction(SIGTERM, &m_previous_term, nullptr);
+    }
+    static bool interrupted() { return g_interrupted.load(); }
+
+private:
+    struct sigaction m_previous_int {}, m_previous_term {};
+    std::atomic<bool> m_done{false};
+    std::thread m_thread;
+};
+
+void throwIfInterrupted() {
+    if (InterruptScope::interrupted())
+        throw CliError(kInterrupted, "interrupted",
+                       "the job keeps its state; `shearjam watch ID` picks it up again");
+}
+
+// ---------------------------------------------------------------- helpers
+
+bool terminal(pb::JobState s) {
+    return s == pb::JOB_STATE_SUCCEEDED || s == pb::JOB_STATE_FAILED || s == pb::JOB_STATE_CANCELLED;
+}
+
+pb::Job getJob(Connection& c, uint64_t id) {
+    pb::GetJobRequest req;
+    req.set_job_id(id);
+    pb::Job job;
+    auto ctx = c.context();
+    c.check(c.stub().GetJob(ctx.get(), req, &job), "job " + std::to_string(id));
+    return job;
+}
+
+std::vector<pb::Job> listJobs(Connection& c, pb::ListJobsRequest req) {
+    std::vector<pb::Job> out;
+    for (;;) {
+        pb::ListJobsResponse resp;
+        auto ctx = c.context();
+        c.check(c.stub().ListJobs(ctx.get(), req, &resp), "list");
+        for (auto& j : *resp.mutable_jobs()) out.push_back(std::move(j));
+        if (resp.next_page_token().empty()) return out;
+        req.set_page_token(resp.next_page_token());
+    }
+}
+
+std::vector<pb::ResultRow> queryResults(Connection& c, pb::QueryResultsRequest req) {
+    std::vector<pb::ResultRow> out;
+    for (;;) {
+        pb::QueryResultsResponse resp;
+        auto ctx = c.context();
+        c.check(c.stub().QueryResults(ctx.get(), req, &resp), "results");
+        for (auto& r : *resp.mutable_rows()) out.push_back(std::move(r));
+        if (resp.next_page_token().empty()) return out;
+        req.set_page_token(resp.next_page_token());
+    }
+}
+
+pb::GetPhaseDiagramResponse phaseDiagram(Connection& c, const pb::GetPhaseDiagramRequest& req) {
+    pb::GetPhaseDiagramResponse resp;
+    auto ctx = c.context();
+    c.check(c.stub().GetPhaseDiagram(ctx.get(), req, &resp), "phase diagram of sweep " + std::to_string(req.sweep_id()));
+    return resp;
+}
+
+// "points 3/8 done, 1 running" for a sweep, from its children (rate-limited by the caller).
+std::string sweepSummary(Connection& c, uint64_t sweep_id) {
+    pb::ListJobsRequest req;
+    req.set_parent_id(sweep_id);
+    req.add_kinds(pb::JOB_KIND_OSCILLATION);
+    req.set_page_size(1000);
+    int done = 0, running = 0, failed = 0, total = 0;
+    for (const auto& j : listJobs(c, req)) {
+        ++total;
+        done += j.state() == pb::JOB_STATE_SUCCEEDED;
+        running += j.state() == pb::JOB_STATE_RUNNING;
+        failed += j.state() == pb::JOB_STATE_FAILED || j.state() == pb::JOB_STATE_CANCELLED;
+    }
+    std::string s = "points " + std::to_string(done) + "/" + std::to_string(total) + " done";
+    if (running) s += ", " + std::to_string(running) + " running";
+    if (failed) s += ", " + std::to_string(failed) + " failed";
+    return s;
+}
+
+// Follows a job until it is terminal, drawing the progress bar. Returns the last job seen.
+pb::Job watchJob(Connection& c, uint64_t id, bool progress) {
+    auto ctx = c.context(true);
+    InterruptScope interrupt(ctx.get());
+    pb::WatchJobRequest req;
+    req.set_job_id(id);
+    auto reader = c.stub().WatchJob(ctx.get(), req);
+    ProgressBar bar(progress);
+    pb::JobEvent ev;
+    pb::Job last;
+    std::string extra;
+    auto last_summary = std::chrono::steady_clock::time_point{};
+    pb::JobState last_state = pb::JOB_STATE_UNSPECIFIED;
+    while (reader->Read(&ev)) {
+        last = ev.job();
+        if (last.kind() == pb::JOB_KIND_SWEEP && progress) {
+            const auto now = std::chrono::steady_clock::now();
+            if (now - last_summary > std::chrono::seconds(1) || terminal(last.state())) {
+                extra = sweepSummary(c, id);
+                last_summary = now;
+            }
+        }
+        if (last.state() != last_state && last_state != pb::JOB_STATE_UNSPECIFIED && progress &&
+            !terminal(last.state()))
+            bar.note("job " + std::to_string(id) + ": " + jobStateName(last_state) + " -> " + jobStateName(last.state()));
+        last_state = last.state();
+        bar.update(last, extra);
+    }
+    const grpc::Status st = reader->Finish();
+    bar.finish();
+    throwIfInterrupted();
+    c.check(st, "watch job " + std::to_string(id));
+    if (!terminal(last.state())) last = getJob(c, id);  // the stream ended early: ask once more
+    return last;
+}
+
+int reportOutcome(const pb::Job& job) {
+    if (job.state() == pb::JOB_STATE_SUCCEEDED) return kOk;
+    std::cerr << "shearjam: job " << job.id() << " " << jobStateName(job.state())
+              << (job.error().empty() ? "" : ": " + job.error()) << "\n";
+    if (job.state() == pb::JOB_STATE_FAILED)
+        std::cerr << "  `shearjam show " << job.id() << "` has the details; fix the spec and submit again\n";
+    return kJobFailed;
+}
+
+pb::ContactParams* contactOf(pb::JobSpec& s) {
+    if (s.has_sweep()) return s.mutable_sweep()->mutable_preparation()->mutable_contact();
+    return s.mutable_preparation()->mutable_contact();
+}
+pb::EngineParams* engineOf(pb::JobSpec& s) {
+    if (s.has_sweep()) return s.mutable_sweep()->mutable_preparation()->mutable_engine();
+    return s.mutable_preparation()->mutable_engine();
+}
+pb::PreparationSpec* prepOf(pb::JobSpec& s) {
+    if (s.has_sweep()) return s.mutable_sweep()->mutable_preparation();
+    return s.mutable_preparation();
+}
+
+void printResultsTable(const std::vector<pb::ResultRow>& rows, bool cycles, std::ostream& os) {
+    Table t({"job", "N", "mu", "phi", "g0_I", "theta", "omega", "G'", "G''", "eta", "tau/P", "R1-R2", "Z"});
+    for (const auto& r : rows)
+        t.add({std::to_string(r.job_id()), std::to_string(r.n()), fmt(r.mu()), fmt(r.phi()), fmt(r.gamma0_initial()),
+               fmt(r.theta()), fmt(r.omega()), fmt(r.storage_modulus()), fmt(r.loss_modulus()), fmt(r.viscosity()),
+               fmt(r.stress_anisotropy()), fmt(r.fabric_anisotropy()), fmt(r.z())});
+    t.print(os);
+    if (!cycles) return;
+    for (const auto& r : rows) {
+        os << "\njob " << r.job_id() << " cycles:\n";
+        Table c({"cycle", "probe", "gamma0", "G'", "G''", "eta"});
+        for (const auto& m : r.cycles())
+            c.add({std::to_string(m.cycle()), m.probe() ? "yes" : "no", fmt(m.gamma0()), fmt(m.storage_modulus()),
+                   fmt(m.loss_modulus()), fmt(m.viscosity())});
+        c.print(os);
+    }
+}
+
+void setRange(pb::Range* r, const std::string& text, const std::string& flag) {
+    if (text.empty()) return;
+    auto [lo, hi] = parseRange(text, flag);
+    if (lo) r->set_min(*lo);
+    if (hi) r->set_max(*hi);
+}
+
+std::string readText(const std::string& path, const std::string& what) {
+    std::ifstream in(path, std::ios::binary);
+    if (!in) throw CliError(kUsage, what + " " + path + ": cannot read the file", "check the path");
+    std::ostringstream ss;
+    ss << in.rdbuf();
+    return ss.str();
+}
+
+void writeOut(const std::string& path, const std::string& bytes) {
+    std::ofstream out(path, std::ios::binary | std::ios::trunc);
+    if (!out || !out.write(bytes.data(), static_cast<std::streamsize>(bytes.size())) || !out.flush())
+        throw CliError(kUsage, "-o " + path + ": cannot write the file", "check the directory and its permissions");
+}
+
+}  // namespace
+
+// ---------------------------------------------------------------- flags of submit / import
+
+void addPreparationFlags(CLI::App* app, SpecFlags& f, bool sweep) {
+    using S = pb::JobSpec;
+    f.add<uint64_t>(app, "--n", "number of disks (half of diameter 1, half 1/1.4)",
+                    [](S& s, const uint64_t& v) { prepOf(s)->set_n(v); });
+    if (!sweep)
+        f.add<std::string>(app, "--phi", "target area fractions: list, e.g. 0.80,0.82 or 0.80:0.84:0.01",
+                           [](S& s, const std::string& v) {
+                               auto* p = prepOf(s);
+                               p->clear_phi_targets();
+                               for (double x : parseList(v, "--phi")) p->add_phi_targets(x);
+                           });
+    f.add<uint64_t>(app, "--seed", "placement seed (default 1)", [](S& s, const uint64_t& v) { prepOf(s)->set_seed(v); });
+    f.add<std::string>(app, "--phi-initial", "area fraction of the random placement (default 0.75)",
+                       [](S& s, const std::string& v) { prepOf(s)->set_phi_initial(parseNumber(v, "--phi-initial")); });
+    f.add<std::string>(app, "--dphi", "compression increment (default 1e-4)",
+                       [](S& s, const std::string& v) { prepOf(s)->set_dphi(parseNumber(v, "--dphi")); });
+    f.add<std::string>(app, "--t-th", "relaxation threshold on the kinetic temperature T_th (default 1e-8)",
+                       [](S& s, const std::string& v) { prepOf(s)->set_temperature_threshold(parseNumber(v, "--t-th")); });
+    f.add<uint64_t>(app, "--max-relax-steps", "per compression increment; exceeded -> job fails (default 2e7)",
+                    [](S& s, const uint64_t& v) { prepOf(s)->set_max_relax_steps(v); });
+    f.add<int>(app, "--check-interval", "steps between temperature checks (default 10)",
+               [](S& s, const int& v) { prepOf(s)->set_check_interval(v); });
+    addContactEngineFlags(app, f);
+}
+
+void addContactEngineFlags(CLI::App* app, SpecFlags& f) {
+    using S = pb::JobSpec;
+    f.add<std::string>(app, "--mu", "Coulomb friction coefficient (default 1)",
+                       [](S& s, const std::string& v) { contactOf(s)->set_mu(parseNumber(v, "--mu")); });
+    f.add<std::string>(app, "--kn", "normal stiffness (default 1)",
+                       [](S& s, const std::string& v) { contactOf(s)->set_kn(parseNumber(v, "--kn")); });
+    f.add<std::string>(app, "--kt", "tangential stiffness (default 0.2)",
+                       [](S& s, const std::string& v) { contactOf(s)->set_kt(parseNumber(v, "--kt")); });
+    f.add<std::string>(app, "--zeta-n", "normal dashpot (default 1)",
+                       [](S& s, const std::string& v) { contactOf(s)->set_zeta_n(parseNumber(v, "--zeta-n")); });
+    f.add<std::string>(app, "--zeta-t", "tangential dashpot (default 1)",
+                       [](S& s, const std::string& v) { contactOf(s)->set_zeta_t(parseNumber(v, "--zeta-t")); });
+    f.add<std::string>(app, "--dt", "time step (default 0.05)",
+                       [](S& s, const std::string& v) { engineOf(s)->set_dt(parseNumber(v, "--dt")); });
+    f.add<std::string>(app, "--skin", "Verlet skin (default 0.1)",
+                       [](S& s, const std::string& v) { engineOf(s)->set_skin(parseNumber(v, "--skin")); });
+}
+
+namespace {
+// The oscillation parameters live in OscillationSpec for one job and in OscillationParams for a sweep.
+template <class SetOsc, class SetSweep>
+void addOscParam(CLI::App* app, SpecFlags& f, bool sweep, const std::string& name, const std::string& desc,
+                 SetOsc osc, SetSweep sw) {
+    f.add<std::string>(app, name, desc, [=](pb::JobSpec& s, const std::string& v) {
+        const double x = parseNumber(v, name);
+        if (sweep) sw(s.mutable_sweep()->mutable_oscillation(), x);
+        else osc(s.mutable_oscillation(), x);
+    });
+}
+void addCommonOscFlags(CLI::App* app, SpecFlags& f, bool sweep) {
+    using O = pb::OscillationSpec;
+    using P = pb::OscillationParams;
+    addOscParam(app, f, sweep, "--gamma0-probe", "probe amplitude gamma0_F (default 1e-4)",
+                [](O* o, double x) { o->set_gamma0_probe(x); }, [](P* p, double x) { p->set_gamma0_probe(x); });
+    addOscParam(app, f, sweep, "--omega", "angular frequency (default 1e-4; results are unchanged up to ~1e-2)",
+                [](O* o, double x) { o->set_omega(x); }, [](P* p, double x) { p->set_omega(x); });
+    addOscParam(app, f, sweep, "--cycles-initial", "initial cycles Nc_I (default 10)",
+                [](O* o, double x) { o->set_cycles_initial(static_cast<int>(x)); },
+                [](P* p, double x) { p->set_cycles_initial(static_cast<int>(x)); });
+    addOscParam(app, f, sweep, "--cycles-probe", "probe cycles Nc_F (default 10)",
+                [](O* o, double x) { o->set_cycles_probe(static_cast<int>(x)); },
+                [](P* p, double x) { p->set_cycles_probe(static_cast<int>(x)); });
+    addOscParam(app, f, sweep, "--samples-per-cycle", "loop samples stored per cycle (default 256)",
+                [](O* o, double x) { o->set_samples_per_cycle(static_cast<int>(x)); },
+                [](P* p, double x) { p->set_samples_per_cycle(static_cast<int>(x)); });
+}
+}  // namespace
+
+void addOscillationFlags(CLI::App* app, SpecFlags& f) {
+    using S = pb::JobSpec;
+    f.add<uint64_t>(app, "--state", "start from this stored state id (see `shearjam state --list`)",
+                    [](S& s, const uint64_t& v) { s.mutable_oscillation()->set_state_id(v); });
+    f.add<uint64_t>(app, "--from-prep", "start from the state this preparation job produces at --phi",
+                    [](S& s, const uint64_t& v) { s.mutable_oscillation()->mutable_preparation()->set_job_id(v); });
+    f.add<std::string>(app, "--phi", "with --from-prep: which of its target area fractions",
+                       [](S& s, const std::string& v) {
+                           s.mutable_oscillation()->mutable_preparation()->set_phi(parseNumber(v, "--phi"));
+                       });
+    f.add<std::string>(app, "--gamma0", "initial amplitude gamma0_I (default 0.1)",
+                       [](S& s, const std::string& v) { s.mutable_oscillation()->set_gamma0_initial(parseNumber(v, "--gamma0")); });
+    f.add<std::string>(app, "--theta", "phase theta in [0, 2pi), e.g. pi/2 (default 0)",
+                       [](S& s, const std::string& v) { s.mutable_oscillation()->set_theta(parseNumber(v, "--theta")); });
+    addCommonOscFlags(app, f, false);
+}
+
+void addSweepFlags(CLI::App* app, SpecFlags& f) {
+    using S = pb::JobSpec;
+    addPreparationFlags(app, f, true);
+    f.add<std::string>(app, "--phi", "area fractions: list, e.g. 0.80,0.82 or 0.80:0.84:0.01",
+                       [](S& s, const std::string& v) {
+                           auto* w = s.mutable_sweep();
+                           w->clear_phis();
+                           for (double x : parseList(v, "--phi")) w->add_phis(x);
+                       });
+    f.add<std::string>(app, "--gamma0", "initial amplitudes gamma0_I: list, e.g. 0.01,0.1,1 or 0.01:1:x10",
+                       [](S& s, const std::string& v) {
+                           auto* w = s.mutable_sweep();
+                           w->clear_gamma0_initials();
+                           for (double x : parseList(v, "--gamma0")) w->add_gamma0_initials(x);
+                       });
+    f.add<std::string>(app, "--theta", "phases theta: list, e.g. 0,pi/4,pi/2 (default 0)",
+                       [](S& s, const std::string& v) {
+                           auto* w = s.mutable_sweep();
+                           w->clear_thetas();
+                           for (double x : parseList(v, "--theta")) w->add_thetas(x);
+                       });
+    addCommonOscFlags(app, f, true);
+}
+
+// ---------------------------------------------------------------- commands
+
+int cmdInfo(Session& s) {
+    auto& c = s.connection();
+    pb::GetServerInfoResponse info;
+    auto ctx = c.context();
+    c.check(c.stub().GetServerInfo(ctx.get(), pb::GetServerInfoRequest(), &info), "info");
+    std::cout << "daemon:          " << c.description() << "\n"
+              << "version:         " << info.version() << "\n"
+              << "engine version:  " << info.engine_version() << "\n"
+              << "workers:         " << info.workers() << "\n"
+              << "max N:           " << info.max_n() << "\n"
+              << "max queue:       " << info.max_queue() << "\n"
+              << "max samples/cyc: " << info.max_samples_per_cycle() << "\n"
+              << "max message:     " << info.max_message_bytes() << " bytes\n";
+    return kOk;
+}
+
+int cmdSubmit(Session& s, const SubmitOptions& o) {
+    pb::JobSpec spec;
+    if (!o.spec_file.empty()) {
+        const std::string text = readText(o.spec_file, "--spec");
+        google::protobuf::util::JsonParseOptions jopts;
+        const auto st = google::protobuf::util::JsonStringToMessage(text, &spec, jopts);
+        if (!st.ok())
+            throw CliError(kUsage, "--spec " + o.spec_file + ": not a JobSpec in protobuf's JSON mapping: " + st.ToString(),
+                           "e.g. {\"sweep\": {\"preparation\": {\"n\": 128}, \"phis\": [0.82], \"gamma0_initials\": [0.1], "
+                           "\"thetas\": [0]}}");
+        const bool matches = o.kind.empty() || (o.kind == "prepare" && spec.has_preparation()) ||
+                             (o.kind == "oscillate" && spec.has_oscillation()) || (o.kind == "sweep" && spec.has_sweep()) ||
+                             spec.kind_case() == pb::JobSpec::KIND_NOT_SET;
+        if (!matches)
+            throw CliError(kUsage, "--spec " + o.spec_file + " holds a different kind of job than `submit " + o.kind + "`",
+                           "drop the subcommand (`shearjam submit --spec FILE`) or fix the file");
+    }
+    if (o.kind.empty() && o.spec_file.empty())
+        throw CliError(kUsage, "submit needs a subcommand (prepare, oscillate, sweep) or --spec FILE",
+                       "`shearjam submit --help` shows them");
+    if (o.kind == "prepare") spec.mutable_preparation();
+    if (o.kind == "oscillate") spec.mutable_oscillation();
+    if (o.kind == "sweep") spec.mutable_sweep();
+    if (o.flags) o.flags->apply(spec);
+    // The few checks that give a better message here than the daemon's field error: a flag forgotten.
+    if (spec.has_sweep()) {
+        auto* w = spec.mutable_sweep();
+        if (w->preparation().n() == 0) throw CliError(kUsage, "submit sweep needs --n (number of disks), e.g. --n 128");
+        if (w->phis_size() == 0) throw CliError(kUsage, "submit sweep needs --phi, e.g. --phi 0.80,0.82");
+        if (w->gamma0_initials_size() == 0) throw CliError(kUsage, "submit sweep needs --gamma0, e.g. --gamma0 0.01,0.1,1");
+        if (w->thetas_size() == 0) w->add_thetas(0.0);  // documented default
+    } else if (spec.has_preparation()) {
+        if (spec.preparation().n() == 0) throw CliError(kUsage, "submit prepare needs --n (number of disks), e.g. --n 128");
+        if (spec.preparation().phi_targets_size() == 0)
+            throw CliError(kUsage, "submit prepare needs --phi (target area fractions), e.g. --phi 0.80,0.82");
+    } else if (spec.has_oscillation()) {
+        const auto& osc = spec.oscillation();
+        if (osc.source_case() == pb::OscillationSpec::SOURCE_NOT_SET)
+            throw CliError(kUsage, "submit oscillate needs a starting state: --state ID, or --from-prep JOB --phi PHI");
+    }
+
+    auto& c = s.connection();
+    pb::SubmitJobRequest req;
+    *req.mutable_spec() = spec;
+    req.set_priority(o.priority);
+    for (auto d : o.depends_on) req.add_depends_on(d);
+    req.set_force_rerun(o.force);
+    pb::SubmitJobResponse resp;
+    {
+        auto ctx = c.context();
+        c.check(c.stub().SubmitJob(ctx.get(), req, &resp), "submit");
+    }
+    const pb::Job& job = resp.job();
+    if (o.quiet) {
+        std::cout << job.id() << "\n";
+    } else {
+        std::cout << (resp.deduplicated() ? "job " : "submitted job ") << job.id() << " (" << jobKindName(job.kind())
+                  << "): " << summarize(job.spec());
+        if (job.kind() == pb::JOB_KIND_SWEEP) std::cout << "; " << job.children_size() << " child jobs";
+        std::cout << "\n";
+        if (resp.deduplicated())
+            std::cout << "  an identical job existed already (" << jobStateName(job.state())
+                      << "); reusing it — --force runs it again\n";
+    }
+    std::cout.flush();
+    bool wait = o.wait || (c.embedded() && !o.no_wait);
+    if (c.embedded() && o.no_wait && !o.quiet)
+        std::cerr << "shearjam: stored in " << s.options.db << "; it runs when a daemon opens that file "
+                  << "(`shearjamd --db " << s.options.db << "`, or any command here without --no-wait)\n";
+    if (!wait) return kOk;
+    const pb::Job done = watchJob(c, job.id(), !o.quiet);
+    const int rc = reportOutcome(done);
+    if (rc == kOk && done.kind() == pb::JOB_KIND_SWEEP && !o.no_report && !o.quiet) {
+        pb::QueryResultsRequest q;
+        q.set_sweep_id(done.id());
+        std::cout << "\nresults of sweep " << done.id() << " (G' storage, G'' loss modulus, eta = G''/omega):\n";
+        printResultsTable(queryResults(c, q), false, std::cout);
+        pb::GetPhaseDiagramRequest p;
+        p.set_sweep_id(done.id());
+        std::cout << "\n";
+        printPhaseGrid(phaseDiagram(c, p), std::cout);
+    }
+    return rc;
+}
+
+int cmdList(Session& s, const ListOptions& o) {
+    pb::ListJobsRequest req;
+    for (const auto& name : o.states) {
+        pb::JobState st;
+        std::string up = name;
+        for (auto& ch : up) ch = static_cast<char>(std::toupper(static_cast<unsigned char>(ch)));
+        if (!pb::JobState_Parse("JOB_STATE_" + up, &st) || st == pb::JOB_STATE_UNSPECIFIED)
+            throw CliError(kUsage, "--state = " + name + " is not a job state",
+                           "use one of queued, running, succeeded, failed, cancelled");
+        req.add_states(st);
+    }
+    for (const auto& name : o.kinds) {
+        const std::map<std::string, pb::JobKind> kinds = {
+            {"prep", pb::JOB_KIND_PREPARATION}, {"preparation", pb::JOB_KIND_PREPARATION},
+            {"osc", pb::JOB_KIND_OSCILLATION}, {"oscillation", pb::JOB_KIND_OSCILLATION}, {"sweep", pb::JOB_KIND_SWEEP}};
+        auto it = kinds.find(name);
+        if (it == kinds.end()) throw CliError(kUsage, "--kind = " + name + " is not a job kind", "use prep, osc or sweep");
+        req.add_kinds(it->second);
+    }
+    req.set_parent_id(o.parent);
+    req.set_page_size(1000);
+    auto& c = s.connection();
+    const auto jobs = listJobs(c, req);
+    Table t({"id", "kind", "state", "done", "parent", "created", "spec"});
+    for (const auto& j : jobs) {
+        const double f = j.state() == pb::JOB_STATE_SUCCEEDED ? 1.0 : j.progress().fraction();
+        std::string spec = summarize(j.spec());
+        if (!j.error().empty()) spec += "  ! " + j.error().substr(0, 60);
+        t.add({std::to_string(j.id()), jobKindName(j.kind()), jobStateName(j.state()), fmt(100 * f, 3) + "%",
+               j.parent_id() ? std::to_string(j.parent_id()) : "-", fmtTime(j.created_unix_ms()), spec});
+    }
+    if (jobs.empty()) std::cout << "no jobs" << (o.states.empty() && o.kinds.empty() && !o.parent ? "" : " match") << "\n";
+    else t.print(std::cout);
+    return kOk;
+}
+
+int cmdShow(Session& s, uint64_t id, bool json) {
+    auto& c = s.connection();
+    const pb::Job j = getJob(c, id);
+    if (json) {
+        std::cout << toJson(j) << "\n";
+        return kOk;
+    }
+    const auto& p = j.progress();
+    std::cout << "job " << j.id() << " (" << jobKindName(j.kind()) << ")  " << jobStateName(j.state()) << "\n"
+              << "  spec:      " << summarize(j.spec()) << "\n"
+              << "  progress:  " << fmt(100 * (j.state() == pb::JOB_STATE_SUCCEEDED ? 1.0 : p.fraction()), 3) << "%";
+    if (p.cycles_total()) std::cout << ", cycle " << p.cycle() << "/" << p.cycles_total();
+    std::cout << ", step " << p.step() << "\n"
+              << "  created:   " << fmtTime(j.created_unix_ms()) << "   started: " << fmtTime(j.started_unix_ms())
+              << "   finished: " << fmtTime(j.finished_unix_ms()) << "\n"
+              << "  attempts:  " << j.attempts() << "   priority: " << j.priority() << "\n";
+    if (j.parent_id()) std::cout << "  sweep:     " << j.parent_id() << "\n";
+    if (j.depends_on_size()) {
+        std::cout << "  depends on:";
+        for (auto d : j.depends_on()) std::cout << " " << d;
+        std::cout << "\n";
+    }
+    if (j.children_size()) {
+        std::cout << "  children: ";
+        for (auto d : j.children()) std::cout << " " << d;
+        std::cout << "\n";
+    }
+    for (const auto& ps : j.prepared())
+        std::cout << "  prepared:  phi=" << fmt(ps.phi()) << " -> state " << ps.state_id() << " (P=" << fmt(ps.pressure())
+                  << ", Z=" << fmt(ps.z()) << ")\n";
+    if (j.final_state_id()) std::cout << "  final state: " << j.final_state_id() << "\n";
+    if (j.samples_stored()) std::cout << "  loop samples: " << j.samples_stored() << "\n";
+    if (!j.error().empty()) std::cout << "  error:     " << j.error() << "\n";
+    std::cout << "  spec (JSON, defaults filled in):\n" << toJson(j.spec()) << "\n";
+    return kOk;
+}
+
+int cmdWatch(Session& s, uint64_t id, bool quiet) {
+    const pb::Job j = watchJob(s.connection(), id, !quiet);
+    return reportOutcome(j);
+}
+
+int cmdLoop(Session& s, const LoopOptions& o) {
+    auto& c = s.connection();
+    auto ctx = c.context(true);
+    InterruptScope interrupt(ctx.get());
+    pb::StreamLoopRequest req;
+    req.set_job_id(o.job);
+    req.set_from_seq(o.from_seq);
+    req.set_replay_only(o.replay_only);
+    auto reader = c.stub().StreamLoop(ctx.get(), req);
+    pb::LoopSample smp;
+    LoopView view;
+    const bool tty = isTerminal(stdout);
+    auto last_draw = std::chrono::steady_clock::time_point{};
+    const std::string title = "job " + std::to_string(o.job);
+    auto draw = [&](bool final) {
+        std::ostringstream os;
+        view.render(os, title);
+        // Redraw in place on a terminal (home + clear); on a pipe only the final frame is written.
+        if (tty) std::cout << "\033[H\033[2J" << os.str() << std::flush;
+        else if (final) std::cout << os.str() << std::flush;
+    };
+    if (!o.view && !o.no_header) std::cout << "seq,cycle,t,gamma,shear_stress,pressure\n";
+    uint64_t count = 0;
+    while (reader->Read(&smp)) {
+        ++count;
+        if (o.view) {
+            view.add(smp);
+            const auto now = std::chrono::steady_clock::now();
+            if (now - last_draw > std::chrono::milliseconds(200)) {
+                draw(false);
+                last_draw = now;
+            }
+        } else {
+            std::cout << smp.seq() << ',' << smp.cycle() << ',' << fmtExact(smp.t()) << ',' << fmtExact(smp.gamma()) << ','
+                      << fmtExact(smp.shear_stress()) << ',' << fmtExact(smp.pressure()) << '\n';
+            if (tty || count % 64 == 0) std::cout.flush();  // live: a reader downstream sees samples as they come
+        }
+    }
+    const grpc::Status st = reader->Finish();
+    if (o.view) draw(true);
+    std::cout.flush();
+    throwIfInterrupted();
+    c.check(st, "loop of job " + std::to_string(o.job));
+    if (count == 0 && !s.options.quiet)
+        std::cerr << "shearjam: job " << o.job << " has no loop samples from seq " << o.from_seq
+                  << (o.replay_only ? " stored" : "") << "\n";
+    return kOk;
+}
+
+int cmdResults(Session& s, const ResultsOptions& o) {
+    if (o.csv && o.json) throw CliError(kUsage, "--csv and --json exclude each other", "pick one output format");
+    pb::QueryResultsRequest req;
+    req.set_sweep_id(o.sweep);
+    setRange(req.mutable_phi(), o.phi, "--phi");
+    setRange(req.mutable_gamma0_initial(), o.gamma0, "--gamma0");
+    setRange(req.mutable_theta(), o.theta, "--theta");
+    setRange(req.mutable_mu(), o.mu, "--mu");
+    setRange(req.mutable_n(), o.n, "--n");
+    setRange(req.mutable_omega(), o.omega, "--omega");
+    req.set_include_cycles(o.cycles);
+    auto& c = s.connection();
+    const auto rows = queryResults(c, req);
+    if (o.json) {
+        pb::QueryResultsResponse all;
+        for (const auto& r : rows) *all.add_rows() = r;
+        std::cout << toJson(all) << "\n";
+        return kOk;
+    }
+    if (o.csv) {
+        const auto* d = pb::ResultRow::descriptor();
+        const auto* refl = pb::ResultRow::GetReflection();
+        if (o.cycles) {
+            std::cout << "job_id,cycle,probe,gamma0,storage_modulus,loss_modulus,viscosity\n";
+            for (const auto& r : rows)
+                for (const auto& m : r.cycles())
+                    std::cout << r.job_id() << ',' << m.cycle() << ',' << (m.probe() ? 1 : 0) << ',' << fmtExact(m.gamma0())
+                              << ',' << fmtExact(m.storage_modulus()) << ',' << fmtExact(m.loss_modulus()) << ','
+                              << fmtExact(m.viscosity()) << '\n';
+            return kOk;
+        }
+        // Every scalar column of ResultRow, in the proto's order: new fields appear without code changes.
+        std::vector<const google::protobuf::FieldDescriptor*> cols;
+        for (int i = 0; i < d->field_count(); ++i)
+            if (!d->field(i)->is_repeated()) cols.push_back(d->field(i));
+        for (std::size_t i = 0; i < cols.size(); ++i) std::cout << (i ? "," : "") << cols[i]->name();
+        std::cout << '\n';
+        for (const auto& r : rows) {
+            for (std::size_t i = 0; i < cols.size(); ++i) {
+                const auto* f = cols[i];
+                std::cout << (i ? "," : "");
+                switch (f->cpp_type()) {
+                case google::protobuf::FieldDescriptor::CPPTYPE_DOUBLE: std::cout << fmtExact(refl->GetDouble(r, f)); break;
+                case google::protobuf::FieldDescriptor::CPPTYPE_UINT64: std::cout << refl->GetUInt64(r, f); break;
+                case google::protobuf::FieldDescriptor::CPPTYPE_INT64: std::cout << refl->GetInt64(r, f); break;
+                case google::protobuf::FieldDescriptor::CPPTYPE_INT32: std::cout << refl->GetInt32(r, f); break;
+                case google::protobuf::FieldDescriptor::CPPTYPE_UINT32: std::cout << refl->GetUInt32(r, f); break;
+                case google::protobuf::FieldDescriptor::CPPTYPE_BOOL: std::cout << refl->GetBool(r, f); break;
+                default: std::cout << '"' << refl->GetString(r, f) << '"';
+                }
+            }
+            std::cout << '\n';
+        }
+        return kOk;
+    }
+    if (rows.empty()) {
+        std::cout << "no results" << (o.sweep ? " for sweep " + std::to_string(o.sweep) + " yet" : " match") << "\n";
+        return kOk;
+    }
+    printResultsTable(rows, o.cycles, std::cout);
+    return kOk;
+}
+
+int cmdCancel(Session& s, uint64_t id) {
+    auto& c = s.connection();
+    const pb::Job before = getJob(c, id);
+    pb::CancelJobRequest req;
+    req.set_job_id(id);
+    pb::Job after;
+    auto ctx = c.context();
+    c.check(c.stub().CancelJob(ctx.get(), req, &after), "cancel job " + std::to_string(id));
+    if (terminal(before.state()) && before.state() != pb::JOB_STATE_CANCELLED)
+        std::cout << "job " << id << " had already " << (before.state() == pb::JOB_STATE_SUCCEEDED ? "succeeded" : "failed")
+                  << "; nothing to cancel\n";
+    else
+        std::cout << "job " << id << ": " << jobStateName(after.state())
+                  << (after.state() == pb::JOB_STATE_RUNNING ? " (stops within a second)" : "") << "\n";
+    return kOk;
+}
+
+int cmdState(Session& s, const StateOptions& o) {
+    auto& c = s.connection();
+    if (o.list) {
+        pb::ListStatesRequest req;
+        req.set_job_id(o.list_job);
+        Table t({"state", "origin", "job", "N", "phi", "L", "strain", "name"});
+        for (;;) {
+            pb::ListStatesResponse resp;
+            auto ctx = c.context();
+            c.check(c.stub().ListStates(ctx.get(), req, &resp), "list states");
+            for (const auto& i : resp.states()) {
+                std::string origin = pb::StateOrigin_Name(i.origin());
+                origin = origin.substr(std::string("STATE_ORIGIN_").size());
+                for (auto& ch : origin) ch = static_cast<char>(std::tolower(static_cast<unsigned char>(ch)));
+                t.add({std::to_string(i.state_id()), origin, i.job_id() ? std::to_string(i.job_id()) : "-",
+                       std::to_string(i.n()), fmt(i.phi()), fmt(i.box_side()), fmt(i.strain()), i.name()});
+            }
+            if (resp.next_page_token().empty()) break;
+            req.set_page_token(resp.next_page_token());
+        }
+        if (t.size() == 0) std::cout << "no states\n";
+        else t.print(std::cout);
+        return kOk;
+    }
+    pb::GetStateRequest req;
+    const int refs = (o.id != 0) + (o.prep != 0) + (o.final_of != 0);
+    if (refs != 1)
+        throw CliError(kUsage, "state needs exactly one of: STATE_ID, --prep JOB --phi PHI, --final JOB",
+                       "`shearjam state --list` shows the stored states");
+    if (o.id) req.mutable_state()->set_state_id(o.id);
+    if (o.final_of) req.mutable_state()->set_job_final(o.final_of);
+    if (o.prep) {
+        if (o.phi.empty()) throw CliError(kUsage, "--prep needs --phi (which of the preparation's targets)");
+        req.mutable_state()->mutable_prepared()->set_job_id(o.prep);
+        req.mutable_state()->mutable_prepared()->set_phi(parseNumber(o.phi, "--phi"));
+    }
+    req.set_format(o.lammps ? pb::STATE_FORMAT_LAMMPS_DATA : pb::STATE_FORMAT_NATIVE);
+    if (!o.lammps && o.output.empty() && isTerminal(stdout))
+        throw CliError(kUsage, "a native state is binary and stdout is a terminal",
+                       "give -o FILE (or --lammps for a text LAMMPS data file)");
+    pb::GetStateResponse resp;
+    auto ctx = c.context();
+    c.check(c.stub().GetState(ctx.get(), req, &resp), "state");
+    const std::string& bytes = o.lammps ? resp.lammps_data() : resp.native();
+    const auto& i = resp.info();
+    if (o.output.empty()) {
+        std::cout.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+        std::cout.flush();
+    } else {
+        writeOut(o.output, bytes);
+    }
+    if (!s.options.quiet)
+        std::cerr << "state " << i.state_id() << ": N=" << i.n() << " phi=" << fmt(i.phi()) << " L=" << fmt(i.box_side())
+                  << " strain=" << fmt(i.strain()) << " (" << (o.lammps ? "LAMMPS data" : "native") << ", " << bytes.size()
+                  << " bytes" << (o.output.empty() ? "" : " -> " + o.output) << ")\n";
+    return kOk;
+}
+
+int cmdPhase(Session& s, const PhaseOptions& o) {
+    pb::GetPhaseDiagramRequest req;
+    req.set_sweep_id(o.sweep);
+    if (o.g_th > 0) req.set_storage_modulus_threshold(o.g_th);
+    if (o.eta_th > 0) req.set_viscosity_threshold(o.eta_th);
+    const auto d = phaseDiagram(s.connection(), req);
+    if (o.json) std::cout << toJson(d) << "\n";
+    else printPhaseGrid(d, std::cout);
+    return kOk;
+}
+
+int cmdImport(Session& s, const ImportOptions& o) {
+    pb::ImportStateRequest req;
+    req.set_lammps_data(readText(o.file, "import"));
+    std::string name = o.name;
+    if (name.empty()) name = o.file.substr(o.file.find_last_of('/') == std::string::npos ? 0 : o.file.find_last_of('/') + 1);
+    req.set_name(name);
+    req.set_shear_rate(o.shear_rate);
+    pb::JobSpec scratch;
+    scratch.mutable_preparation();
+    o.params.apply(scratch);
+    *req.mutable_contact() = scratch.preparation().contact();
+    *req.mutable_engine() = scratch.preparation().engine();
+    auto& c = s.connection();
+    pb::ImportStateResponse resp;
+    auto ctx = c.context();
+    c.check(c.stub().ImportState(ctx.get(), req, &resp), "import " + o.file);
+    const auto& i = resp.info();
+    if (o.quiet) std::cout << i.state_id() << "\n";
+    else
+        std::cout << "imported state " << i.state_id() << " from " << o.file << ": N=" << i.n() << " phi=" << fmt(i.phi())
+                  << " L=" << fmt(i.box_side()) << "\n  oscillate it with `shearjam submit oscillate --state "
+                  << i.state_id() << " --gamma0 0.1`\n";
+    return kOk;
+}
+
+}  // namespace shearjam::cli

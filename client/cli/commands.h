@@ -1,0 +1,122 @@
+// The CLI's subcommands. Each returns an exit code (exit_codes.h) or throws CliError.
+// Thin by design: the daemon validates, deduplicates and classifies; these build requests and
+// print replies.
+#pragma once
+
+#include <CLI/CLI.hpp>
+
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "connection.h"
+#include "shearjam/v1/shearjam.grpc.pb.h"
+
+namespace shearjam::cli {
+
+namespace pb = ::shearjam::v1;
+
+// Global state shared by all subcommands; the connection is opened on first use, so that
+// `--help` and flag errors never touch a daemon.
+struct Session {
+    ConnectionOptions options;
+    Connection& connection();
+
+private:
+    std::unique_ptr<Connection> m_connection;
+};
+
+// Flags that set fields of a JobSpec; applied only when given, over a --spec file's content.
+class SpecFlags {
+public:
+    template <class T>
+    CLI::Option* add(CLI::App* app, const std::string& name, const std::string& description,
+                     std::function<void(pb::JobSpec&, const T&)> set) {
+        auto value = std::make_shared<T>();
+        CLI::Option* opt = app->add_option(name, *value, description);
+        m_apply.push_back([value, opt, set](pb::JobSpec& spec) {
+            if (opt->count() > 0) set(spec, *value);
+        });
+        return opt;
+    }
+    void apply(pb::JobSpec& spec) const {
+        for (const auto& f : m_apply) f(spec);
+    }
+
+private:
+    std::vector<std::function<void(pb::JobSpec&)>> m_apply;
+};
+
+struct SubmitOptions {
+    std::string spec_file;
+    int priority = 0;
+    std::vector<uint64_t> depends_on;
+    bool force = false;
+    bool wait = false;
+    bool no_wait = false;
+    bool no_report = false;
+    bool quiet = false;
+    // The chosen subcommand's flags (prepare / oscillate / sweep), or none with --spec alone.
+    std::string kind;
+    const SpecFlags* flags = nullptr;
+};
+
+struct ListOptions {
+    std::vector<std::string> states, kinds;
+    uint64_t parent = 0;
+};
+
+struct LoopOptions {
+    uint64_t job = 0;
+    uint64_t from_seq = 0;
+    bool replay_only = false, view = false, no_header = false;
+};
+
+struct ResultsOptions {
+    uint64_t sweep = 0;
+    std::string phi, gamma0, theta, mu, n, omega;
+    bool cycles = false, csv = false, json = false;
+};
+
+struct StateOptions {
+    uint64_t id = 0, prep = 0, final_of = 0;
+    std::string phi;
+    bool lammps = false, list = false;
+    uint64_t list_job = 0;
+    std::string output;
+};
+
+struct PhaseOptions {
+    uint64_t sweep = 0;
+    double g_th = 0, eta_th = 0;
+    bool json = false;
+};
+
+struct ImportOptions {
+    std::string file, name;
+    double shear_rate = 0;
+    SpecFlags params;  // contact/engine flags, written into a scratch JobSpec's preparation
+    bool quiet = false;
+};
+
+int cmdInfo(Session& s);
+int cmdSubmit(Session& s, const SubmitOptions& o);
+int cmdList(Session& s, const ListOptions& o);
+int cmdShow(Session& s, uint64_t id, bool json);
+int cmdWatch(Session& s, uint64_t id, bool quiet);
+int cmdLoop(Session& s, const LoopOptions& o);
+int cmdResults(Session& s, const ResultsOptions& o);
+int cmdCancel(Session& s, uint64_t id);
+int cmdState(Session& s, const StateOptions& o);
+int cmdPhase(Session& s, const PhaseOptions& o);
+int cmdImport(Session& s, const ImportOptions& o);
+
+// The flags of `submit prepare|oscillate|sweep` and of `import` (contact/engine parameters).
+void addPreparationFlags(CLI::App* app, SpecFlags& flags, bool sweep);
+void addContactEngineFlags(CLI::App* app, SpecFlags& flags);
+void addOscillationFlags(CLI::App* app, SpecFlags& flags);
+void addSweepFlags(CLI::App* app, SpecFlags& flags);
+
+}  // namespace shearjam::cli

@@ -1,0 +1,112 @@
+#include "values.h"
+
+#include <cmath>
+#include <cstdlib>
+#include <numbers>
+
+#include "exit_codes.h"
+
+namespace shearjam::cli {
+namespace {
+
+std::string trim(const std::string& s) {
+    const auto b = s.find_first_not_of(" \t");
+    if (b == std::string::npos) return "";
+    const auto e = s.find_last_not_of(" \t");
+    return s.substr(b, e - b + 1);
+}
+
+CliError bad(const std::string& flag, const std::string& text, const std::string& expected) {
+    return CliError(kUsage, flag + " = '" + text + "' is not " + expected);
+}
+
+bool plainNumber(const std::string& s, double* out) {
+    if (s.empty()) return false;
+    char* end = nullptr;
+    *out = std::strtod(s.c_str(), &end);
+    return end == s.c_str() + s.size() && std::isfinite(*out);
+}
+
+}  // namespace
+
+double parseNumber(const std::string& raw, const std::string& flag) {
+    const std::string text = trim(raw);
+    double v = 0;
+    if (plainNumber(text, &v)) return v;
+    // [coef][*]pi[/den]
+    const auto p = text.find("pi");
+    if (p != std::string::npos) {
+        std::string coef = trim(text.substr(0, p));
+        std::string rest = trim(text.substr(p + 2));
+        if (!coef.empty() && coef.back() == '*') coef = trim(coef.substr(0, coef.size() - 1));
+        double c = 1, d = 1;
+        bool ok = true;
+        if (coef == "-") c = -1;
+        else if (!coef.empty()) ok = plainNumber(coef, &c);
+        if (ok && !rest.empty()) ok = rest[0] == '/' && plainNumber(trim(rest.substr(1)), &d) && d != 0;
+        if (ok) return c * std::numbers::pi / d;
+    }
+    throw bad(flag, raw, "a number (e.g. 0.82, 1e-3, pi/2)");
+}
+
+std::vector<double> parseList(const std::string& text, const std::string& flag) {
+    std::vector<double> out;
+    std::size_t start = 0;
+    while (start <= text.size()) {
+        const auto comma = text.find(',', start);
+        const std::string item = trim(text.substr(start, comma == std::string::npos ? std::string::npos : comma - start));
+        if (item.empty()) throw bad(flag, text, "a list like 0.8,0.82 or 0.80:0.84:0.01 (an item is empty)");
+        const auto c1 = item.find(':');
+        if (c1 == std::string::npos) {
+            out.push_back(parseNumber(item, flag));
+        } else {
+            const auto c2 = item.find(':', c1 + 1);
+            if (c2 == std::string::npos) throw bad(flag, item, "a range A:B:STEP or A:B:xFACTOR");
+            const double a = parseNumber(item.substr(0, c1), flag);
+            const double b = parseNumber(item.substr(c1 + 1, c2 - c1 - 1), flag);
+            std::string step = trim(item.substr(c2 + 1));
+            const bool geometric = !step.empty() && (step[0] == 'x' || step[0] == '*');
+            const double s = parseNumber(geometric ? step.substr(1) : step, flag);
+            // A tolerance of 1e-9 of the span keeps b itself when the steps do not add up exactly.
+            const double tol = 1e-9 * std::max(std::abs(a), std::abs(b));
+            if (geometric) {
+                if (!(a > 0 && b >= a && s > 1)) throw bad(flag, item, "a geometric range A:B:xF with 0 < A <= B and F > 1");
+                for (int k = 0;; ++k) {
+                    const double v = a * std::pow(s, k);
+                    if (v > b * (1 + 1e-9)) break;
+                    out.push_back(v);
+                    if (out.size() > 100000) throw bad(flag, item, "a range of at most 100000 values");
+                }
+            } else {
+                if (!(s > 0 && b >= a)) throw bad(flag, item, "a range A:B:STEP with A <= B and STEP > 0");
+                for (long k = 0;; ++k) {
+                    const double v = a + static_cast<double>(k) * s;  // no accumulated rounding
+                    if (v > b + tol) break;
+                    out.push_back(v);
+                    if (out.size() > 100000) throw bad(flag, item, "a range of at most 100000 values");
+                }
+            }
+        }
+        if (comma == std::string::npos) break;
+        start = comma + 1;
+    }
+    return out;
+}
+
+std::pair<std::optional<double>, std::optional<double>> parseRange(const std::string& raw, const std::string& flag) {
+    const std::string text = trim(raw);
+    const auto c = text.find(':');
+    if (c == std::string::npos) {
+        const double v = parseNumber(text, flag);
+        return {v, v};
+    }
+    const std::string a = trim(text.substr(0, c)), b = trim(text.substr(c + 1));
+    if (a.empty() && b.empty()) throw bad(flag, raw, "a range V, A:B, A: or :B");
+    std::optional<double> lo, hi;
+    if (!a.empty()) lo = parseNumber(a, flag);
+    if (!b.empty()) hi = parseNumber(b, flag);
+    if (lo && hi && *lo > *hi) throw bad(flag, raw, "a range with MIN <= MAX");
+    return {lo, hi};
+}
+
+}  // namespace shearjam::cli

@@ -1,0 +1,21 @@
+// Parsing of the CLI's value syntax: lists of numbers with ranges and multiples of pi.
+#pragma once
+
+#include <optional>
+#include <string>
+#include <utility>
+#include <vector>
+
+namespace shearjam::cli {
+
+// One number; also "pi", "pi/2", "3pi/4", "0.5*pi". Throws CliError(kUsage) naming `flag`.
+double parseNumber(const std::string& text, const std::string& flag);
+
+// A list: comma-separated items, each a number, "a:b:step" (linear, b included) or "a:b:xF"
+// (geometric with factor F, b included), e.g. "0.80:0.84:0.01" or "0.01:1:x10" or "0,pi/4,pi/2".
+std::vector<double> parseList(const std::string& text, const std::string& flag);
+
+// A closed range for result filters: "V" (exactly V), "A:B", "A:" (>= A), ":B" (<= B).
+std::pair<std::optional<double>, std::optional<double>> parseRange(const std::string& text, const std::string& flag);
+
+}  // namespace shearjam::cli
