@@ -1,0 +1,481 @@
+#include "convert.h"
+
+#include <google/protobuf/io/coded_stream.h>
+#include <google/protobuf/io/zero_copy_stream_impl_lite.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <set>
+
+namespace shearjam {
+
+namespace {
+
+constexpr double kTwoPi = 2.0 * M_PI;
+
+std::string num(double v) {
+    char buf[64];
+    std::snprintf(buf, sizeof buf, "%.17g", v);
+    return buf;
+}
+std::string num(int64_t v) { return std::to_string(v); }
+
+// A checker for one message: collects FieldErrors with the full path.
+class Check {
+public:
+    Check(std::vector<dem::FieldError>& errors, std::string path) : m_errors(errors), m_path(std::move(path)) {}
+
+    std::string path(const std::string& field) const { return m_path.empty() ? field : m_path + "." + field; }
+
+    void error(const std::string& field, const std::string& value, const std::string& allowed) {
+        m_errors.push_back({path(field), value, allowed});
+    }
+    // lo < v <= hi (open_lo) or lo <= v <= hi; finite always.
+    void real(const std::string& field, double v, double lo, double hi, bool open_lo, bool open_hi = false) {
+        bool ok = std::isfinite(v) && (open_lo ? v > lo : v >= lo) && (open_hi ? v < hi : v <= hi);
+        if (!ok) error(field, num(v), std::string(open_lo ? "(" : "[") + num(lo) + ", " + num(hi) + (open_hi ? ")" : "]"));
+    }
+    template <class T>
+    void integer(const std::string& field, T v, T lo, T hi) {
+        if (v < lo || v > hi) error(field, num(static_cast<int64_t>(v)), "[" + num(static_cast<int64_t>(lo)) + ", " + num(static_cast<int64_t>(hi)) + "]");
+    }
+
+private:
+    std::vector<dem::FieldError>& m_errors;
+    std::string m_path;
+};
+
+void checkTheta(Check& c, const std::string& field, double v) { c.real(field, v, 0.0, kTwoPi, false, true); }
+
+// Runs the core's own validation as a second line of defence, naming fields under `path`.
+void addCore(std::vector<dem::FieldError>& errors, const std::vector<dem::FieldError>& core, const std::string& path) {
+    for (const auto& e : core) {
+        // The core names fields relative to its struct; skip those already reported here.
+        std::string full = path + "." + e.field;
+        bool dup = std::any_of(errors.begin(), errors.end(), [&](const dem::FieldError& x) { return x.field == full; });
+        if (!dup) errors.push_back({full, e.value, e.allowed});
+    }
+}
+
+void canonicalizeOscillationParams(v1::OscillationParams& p, const Limits& limits, std::vector<dem::FieldError>& errors,
+                                   const std::string& path) {
+    const dem::OscillationSpec d;
+    if (!p.has_gamma0_probe()) p.set_gamma0_probe(d.gamma0_probe);
+    if (!p.has_omega()) p.set_omega(d.omega);
+    if (!p.has_cycles_initial()) p.set_cycles_initial(d.cycles_initial);
+    if (!p.has_cycles_probe()) p.set_cycles_probe(d.cycles_probe);
+    if (!p.has_samples_per_cycle()) p.set_samples_per_cycle(std::min(d.samples_per_cycle, limits.max_samples_per_cycle));
+    Check c(errors, path);
+    c.real("gamma0_probe", p.gamma0_probe(), 0.0, 10.0, true);
+    c.real("omega", p.omega(), 0.0, 1.0, true);
+    c.integer("cycles_initial", p.cycles_initial(), 0, 10000);
+    c.integer("cycles_probe", p.cycles_probe(), 1, 10000);
+    c.integer("samples_per_cycle", p.samples_per_cycle(), 0, limits.max_samples_per_cycle);
+}
+
+void canonicalizeOscillation(v1::OscillationSpec& p, const Limits& limits, std::vector<dem::FieldError>& errors,
+                             const std::string& path) {
+    const dem::OscillationSpec d;
+    if (!p.has_gamma0_initial()) p.set_gamma0_initial(d.gamma0_initial);
+    if (!p.has_theta()) p.set_theta(d.theta);
+    Check c(errors, path);
+    switch (p.source_case()) {
+        case v1::OscillationSpec::kStateId:
+            if (p.state_id() == 0) c.error("state_id", "0", "a stored state id (>= 1)");
+            break;
+        case v1::OscillationSpec::kPreparation:
+            if (p.preparation().job_id() == 0) c.error("preparation.job_id", "0", "a preparation job id (>= 1)");
+            c.real("preparation.phi", p.preparation().phi(), 0.0, 1.0, true, true);
+            break;
+        default:
+            c.error("source", "unset", "state_id or preparation");
+    }
+    c.real("gamma0_initial", p.gamma0_initial(), 0.0, 10.0, true);
+    checkTheta(c, "theta", p.theta());
+    // The shared parameters go through the same checks as a sweep's.
+    v1::OscillationParams shared;
+    if (p.has_gamma0_probe()) shared.set_gamma0_probe(p.gamma0_probe());
+    if (p.has_omega()) shared.set_omega(p.omega());
+    if (p.has_cycles_initial()) shared.set_cycles_initial(p.cycles_initial());
+    if (p.has_cycles_probe()) shared.set_cycles_probe(p.cycles_probe());
+    if (p.has_samples_per_cycle()) shared.set_samples_per_cycle(p.samples_per_cycle());
+    canonicalizeOscillationParams(shared, limits, errors, path);
+    p.set_gamma0_probe(shared.gamma0_probe());
+    p.set_omega(shared.omega());
+    p.set_cycles_initial(shared.cycles_initial());
+    p.set_cycles_probe(shared.cycles_probe());
+    p.set_samples_per_cycle(shared.samples_per_cycle());
+    if (errors.empty()) addCore(errors, dem::validate(toCore(p)), path);
+}
+
+// `targets_from_sweep`: the sweep sets the targets itself, so they must be empty here.
+void canonicalizePreparation(v1::PreparationSpec& p, const Limits& limits, std::vector<dem::FieldError>& errors,
+                             const std::string& path, bool targets_from_sweep) {
+    const dem::PreparationSpec d;
+    if (!p.has_seed()) p.set_seed(d.seed);
+    if (!p.has_phi_initial()) p.set_phi_initial(d.phi_initial);
+    if (!p.has_dphi()) p.set_dphi(d.dphi);
+    if (!p.has_temperature_threshold()) p.set_temperature_threshold(d.temperature_threshold);
+    if (!p.has_max_relax_steps()) p.set_max_relax_steps(d.max_relax_steps);
+    if (!p.has_check_interval()) p.set_check_interval(d.check_interval);
+    std::size_t before = errors.size();
+    Check c(errors, path);
+    c.integer<uint64_t>("n", p.n(), 2, limits.max_n);
+    c.real("phi_initial", p.phi_initial(), 0.0, 0.9, true);
+    c.real("dphi", p.dphi(), 0.0, 0.1, true);
+    c.real("temperature_threshold", p.temperature_threshold(), 0.0, 1.0, true);
+    c.integer<uint64_t>("max_relax_steps", p.max_relax_steps(), 1, 10'000'000'000ULL);
+    c.integer("check_interval", p.check_interval(), 1, 1'000'000);
+    if (targets_from_sweep) {
+        if (p.phi_targets_size() != 0)
+            c.error("phi_targets", std::to_string(p.phi_targets_size()) + " values", "empty (a sweep sets them from phis)");
+    } else {
+        if (p.phi_targets_size() == 0 || static_cast<std::size_t>(p.phi_targets_size()) > limits.max_list_size)
+            c.error("phi_targets", std::to_string(p.phi_targets_size()) + " values",
+                    "1 to " + std::to_string(limits.max_list_size) + " values");
+        std::set<double> seen;
+        for (int k = 0; k < p.phi_targets_size(); ++k) {
+            double phi = p.phi_targets(k);
+            std::string f = "phi_targets[" + std::to_string(k) + "]";
+            if (!(std::isfinite(phi) && phi >= p.phi_initial() && phi < 0.95))
+                c.error(f, num(phi), "[phi_initial = " + num(p.phi_initial()) + ", 0.95)");
+            else if (!seen.insert(phi).second)
+                c.error(f, num(phi), "distinct values (a duplicate)");
+        }
+        // Canonical order: the compression passes the targets in increasing phi anyway.
+        std::sort(p.mutable_phi_targets()->begin(), p.mutable_phi_targets()->end());
+    }
+    auto ce = canonicalize(*p.mutable_contact(), path + ".contact");
+    errors.insert(errors.end(), ce.begin(), ce.end());
+    auto ee = canonicalize(*p.mutable_engine(), path + ".engine");
+    errors.insert(errors.end(), ee.begin(), ee.end());
+    if (errors.size() == before && !targets_from_sweep) addCore(errors, dem::validate(toCore(p, 1)), path);
+}
+
+void canonicalizeSweep(v1::SweepSpec& s, const Limits& limits, std::vector<dem::FieldError>& errors,
+                       const std::string& path) {
+    Check c(errors, path);
+    if (!s.has_preparation()) c.error("preparation", "unset", "a PreparationSpec");
+    canonicalizePreparation(*s.mutable_preparation(), limits, errors, path + ".preparation", true);
+    canonicalizeOscillationParams(*s.mutable_oscillation(), limits, errors, path + ".oscillation");
+    auto list = [&](const char* name, const google::protobuf::RepeatedField<double>& v, auto check) {
+        if (v.empty() || static_cast<std::size_t>(v.size()) > limits.max_list_size)
+            c.error(name, std::to_string(v.size()) + " values", "1 to " + std::to_string(limits.max_list_size) + " values");
+        std::set<double> seen;
+        for (int k = 0; k < v.size(); ++k) {
+            std::string f = std::string(name) + "[" + std::to_string(k) + "]";
+            std::size_t before = errors.size();
+            check(f, v[k]);
+            if (errors.size() == before && !seen.insert(v[k]).second) c.error(f, num(v[k]), "distinct values (a duplicate)");
+        }
+    };
+    double phi0 = s.preparation().phi_initial();
+    list("phis", s.phis(), [&](const std::string& f, double v) {
+        if (!(std::isfinite(v) && v >= phi0 && v < 0.95)) c.error(f, num(v), "[preparation.phi_initial = " + num(phi0) + ", 0.95)");
+    });
+    list("gamma0_initials", s.gamma0_initials(), [&](const std::string& f, double v) { c.real(f, v, 0.0, 10.0, true); });
+    list("thetas", s.thetas(), [&](const std::string& f, double v) { checkTheta(c, f, v); });
+    uint64_t points = static_cast<uint64_t>(s.phis_size()) * s.gamma0_initials_size() * s.thetas_size();
+    if (points > limits.max_queue)
+        c.error("phis × gamma0_initials × thetas", std::to_string(points) + " points",
+                "at most --max-queue = " + std::to_string(limits.max_queue));
+    if (errors.empty()) {
+        addCore(errors, dem::validate(toCore(sweepPreparation(s), 1)), path + ".preparation");
+    }
+}
+
+}  // namespace
+
+std::vector<dem::FieldError> canonicalize(v1::ContactParams& p, const std::string& path) {
+    const dem::ContactParams d;
+    if (!p.has_kn()) p.set_kn(d.kn);
+    if (!p.has_kt()) p.set_kt(d.kt);
+    if (!p.has_zeta_n()) p.set_zeta_n(d.zeta_n);
+    if (!p.has_zeta_t()) p.set_zeta_t(d.zeta_t);
+    if (!p.has_mu()) p.set_mu(d.mu);
+    std::vector<dem::FieldError> errors;
+    Check c(errors, path);
+    c.real("kn", p.kn(), 0.0, 1e6, true);
+    c.real("kt", p.kt(), 0.0, 1e6, false);
+    c.real("zeta_n", p.zeta_n(), 0.0, 1e6, false);
+    c.real("zeta_t", p.zeta_t(), 0.0, 1e6, false);
+    c.real("mu", p.mu(), 0.0, 100.0, false);
+    if (errors.empty()) addCore(errors, dem::validate(toCore(p)), path);
+    return errors;
+}
+
+std::vector<dem::FieldError> canonicalize(v1::EngineParams& p, const std::string& path) {
+    const dem::EngineParams d;
+    if (!p.has_dt()) p.set_dt(d.dt);
+    if (!p.has_skin()) p.set_skin(d.skin);
+    if (!p.has_max_overlap_fraction()) p.set_max_overlap_fraction(d.max_overlap_fraction);
+    std::vector<dem::FieldError> errors;
+    Check c(errors, path);
+    c.real("dt", p.dt(), 0.0, 0.2, true);
+    c.real("skin", p.skin(), 0.0, 1.0, true);
+    c.real("max_overlap_fraction", p.max_overlap_fraction(), 0.0, 0.5, true);
+    if (errors.empty()) addCore(errors, dem::validate(toCore(p, 1)), path);
+    return errors;
+}
+
+std::vector<dem::FieldError> canonicalize(v1::JobSpec& spec, const Limits& limits) {
+    std::vector<dem::FieldError> errors;
+    switch (spec.kind_case()) {
+        case v1::JobSpec::kPreparation:
+            canonicalizePreparation(*spec.mutable_preparation(), limits, errors, "spec.preparation", false);
+            break;
+        case v1::JobSpec::kOscillation:
+            canonicalizeOscillation(*spec.mutable_oscillation(), limits, errors, "spec.oscillation");
+            break;
+        case v1::JobSpec::kSweep:
+            canonicalizeSweep(*spec.mutable_sweep(), limits, errors, "spec.sweep");
+            break;
+        default:
+            errors.push_back({"spec", "unset", "one of preparation, oscillation, sweep"});
+    }
+    return errors;
+}
+
+std::vector<dem::FieldError> validatePriority(int32_t priority) {
+    std::vector<dem::FieldError> errors;
+    Check(errors, "").integer("priority", priority, -1000, 1000);
+    return errors;
+}
+
+std::vector<dem::FieldError> validatePageSize(int32_t page_size, int32_t max, const std::string& path) {
+    std::vector<dem::FieldError> errors;
+    Check(errors, "").integer(path, page_size, 0, max);
+    return errors;
+}
+
+std::vector<dem::FieldError> validateRange(const v1::Range& r, const std::string& path) {
+    std::vector<dem::FieldError> errors;
+    Check c(errors, path);
+    if (r.has_min() && std::isnan(r.min())) c.error("min", "nan", "a number");
+    if (r.has_max() && std::isnan(r.max())) c.error("max", "nan", "a number");
+    if (r.has_min() && r.has_max() && r.min() > r.max()) c.error("min", num(r.min()), "<= max = " + num(r.max()));
+    return errors;
+}
+
+std::vector<dem::FieldError> validateImport(v1::ImportStateRequest& req) {
+    std::vector<dem::FieldError> errors;
+    Check c(errors, "");
+    if (req.lammps_data().empty()) c.error("lammps_data", "empty", "the text of a LAMMPS data file");
+    if (req.name().size() > 200) c.error("name", std::to_string(req.name().size()) + " characters", "at most 200");
+    c.real("shear_rate", req.shear_rate(), -1.0, 1.0, false);
+    auto ce = canonicalize(*req.mutable_contact(), "contact");
+    errors.insert(errors.end(), ce.begin(), ce.end());
+    auto ee = canonicalize(*req.mutable_engine(), "engine");
+    errors.insert(errors.end(), ee.begin(), ee.end());
+    return errors;
+}
+
+std::vector<dem::FieldError> validateThresholds(v1::GetPhaseDiagramRequest& req) {
+    const dem::Thresholds d;
+    if (!req.has_storage_modulus_threshold()) req.set_storage_modulus_threshold(d.storage_modulus);
+    if (!req.has_viscosity_threshold()) req.set_viscosity_threshold(d.viscosity);
+    std::vector<dem::FieldError> errors;
+    Check c(errors, "");
+    if (req.sweep_id() == 0) c.error("sweep_id", "0", "a sweep job id (>= 1)");
+    c.real("storage_modulus_threshold", req.storage_modulus_threshold(), 0.0, 1e6, true);
+    c.real("viscosity_threshold", req.viscosity_threshold(), 0.0, 1e12, true);
+    return errors;
+}
+
+std::string canonicalBytes(const google::protobuf::Message& m) {
+    std::string out;
+    {
+        google::protobuf::io::StringOutputStream sos(&out);
+        google::protobuf::io::CodedOutputStream cos(&sos);
+        cos.SetSerializationDeterministic(true);
+        m.SerializeToCodedStream(&cos);
+    }
+    return out;
+}
+
+std::string specHash(const std::string& bytes) {
+    uint64_t h = 1469598103934665603ULL;  // FNV-1a 64 offset basis
+    for (unsigned char ch : bytes) {
+        h ^= ch;
+        h *= 1099511628211ULL;
+    }
+    char buf[17];
+    std::snprintf(buf, sizeof buf, "%016llx", static_cast<unsigned long long>(h));
+    return buf;
+}
+
+v1::PreparationSpec sweepPreparation(const v1::SweepSpec& sweep) {
+    v1::PreparationSpec p = sweep.preparation();
+    p.clear_phi_targets();
+    std::vector<double> phis(sweep.phis().begin(), sweep.phis().end());
+    std::sort(phis.begin(), phis.end());
+    for (double phi : phis) p.add_phi_targets(phi);
+    return p;
+}
+
+std::vector<v1::OscillationSpec> sweepPoints(const v1::SweepSpec& sweep, uint64_t preparation_job_id) {
+    std::vector<v1::OscillationSpec> out;
+    const auto& o = sweep.oscillation();
+    for (double phi : sweep.phis())
+        for (double g : sweep.gamma0_initials())
+            for (double theta : sweep.thetas()) {
+                v1::OscillationSpec s;
+                s.mutable_preparation()->set_job_id(preparation_job_id);
+                s.mutable_preparation()->set_phi(phi);
+                s.set_gamma0_initial(g);
+                s.set_theta(theta);
+                s.set_gamma0_probe(o.gamma0_probe());
+                s.set_omega(o.omega());
+                s.set_cycles_initial(o.cycles_initial());
+                s.set_cycles_probe(o.cycles_probe());
+                s.set_samples_per_cycle(o.samples_per_cycle());
+                out.push_back(std::move(s));
+            }
+    return out;
+}
+
+// ---------------------------------------------------------------- proto -> core
+
+dem::ContactParams toCore(const v1::ContactParams& p) {
+    dem::ContactParams c;
+    if (p.has_kn()) c.kn = p.kn();
+    if (p.has_kt()) c.kt = p.kt();
+    if (p.has_zeta_n()) c.zeta_n = p.zeta_n();
+    if (p.has_zeta_t()) c.zeta_t = p.zeta_t();
+    if (p.has_mu()) c.mu = p.mu();
+    return c;
+}
+
+dem::EngineParams toCore(const v1::EngineParams& p, int threads) {
+    dem::EngineParams e;
+    if (p.has_dt()) e.dt = p.dt();
+    if (p.has_skin()) e.skin = p.skin();
+    if (p.has_max_overlap_fraction()) e.max_overlap_fraction = p.max_overlap_fraction();
+    e.threads = threads;
+    return e;
+}
+
+dem::PreparationSpec toCore(const v1::PreparationSpec& p, int threads) {
+    dem::PreparationSpec s;
+    s.n = static_cast<std::size_t>(p.n());
+    if (p.has_seed()) s.seed = p.seed();
+    if (p.has_phi_initial()) s.phi_initial = p.phi_initial();
+    if (p.has_dphi()) s.dphi = p.dphi();
+    if (p.has_temperature_threshold()) s.temperature_threshold = p.temperature_threshold();
+    s.phi_targets.assign(p.phi_targets().begin(), p.phi_targets().end());
+    if (p.has_max_relax_steps()) s.max_relax_steps = p.max_relax_steps();
+    if (p.has_check_interval()) s.check_interval = p.check_interval();
+    s.contact = toCore(p.contact());
+    s.engine = toCore(p.engine(), threads);
+    return s;
+}
+
+dem::OscillationSpec toCore(const v1::OscillationSpec& p) {
+    dem::OscillationSpec s;
+    if (p.has_gamma0_initial()) s.gamma0_initial = p.gamma0_initial();
+    if (p.has_gamma0_probe()) s.gamma0_probe = p.gamma0_probe();
+    if (p.has_omega()) s.omega = p.omega();
+    if (p.has_theta()) s.theta = p.theta();
+    if (p.has_cycles_initial()) s.cycles_initial = p.cycles_initial();
+    if (p.has_cycles_probe()) s.cycles_probe = p.cycles_probe();
+    if (p.has_samples_per_cycle()) s.samples_per_cycle = p.samples_per_cycle();
+    return s;
+}
+
+dem::Thresholds toCore(const v1::GetPhaseDiagramRequest& req) {
+    dem::Thresholds t;
+    if (req.has_storage_modulus_threshold()) t.storage_modulus = req.storage_modulus_threshold();
+    if (req.has_viscosity_threshold()) t.viscosity = req.viscosity_threshold();
+    return t;
+}
+
+// ---------------------------------------------------------------- core -> proto
+
+void toProto(const dem::ContactParams& c, v1::ContactParams* out) {
+    out->set_kn(c.kn);
+    out->set_kt(c.kt);
+    out->set_zeta_n(c.zeta_n);
+    out->set_zeta_t(c.zeta_t);
+    out->set_mu(c.mu);
+}
+
+void toProto(const dem::EngineParams& e, v1::EngineParams* out) {
+    out->set_dt(e.dt);
+    out->set_skin(e.skin);
+    out->set_max_overlap_fraction(e.max_overlap_fraction);
+}
+
+void toProto(const dem::Progress& p, v1::Progress* out) {
+    out->set_fraction(p.fraction);
+    out->set_cycle(p.cycle);
+    out->set_cycles_total(p.cycles_total);
+    out->set_steps_per_second(p.steps_per_second);
+    out->set_eta_seconds(p.eta_seconds);
+    out->set_step(p.step);
+}
+
+void toProto(const dem::LoopSample& s, v1::LoopSample* out) {
+    out->set_seq(s.seq);
+    out->set_cycle(s.cycle);
+    out->set_t(s.t);
+    out->set_gamma(s.gamma);
+    out->set_shear_stress(s.shear_stress);
+    out->set_pressure(s.pressure);
+}
+
+void toProto(const dem::CycleModuli& c, v1::CycleModuli* out) {
+    out->set_cycle(c.cycle);
+    out->set_probe(c.probe);
+    out->set_gamma0(c.gamma0);
+    out->set_storage_modulus(c.storage_modulus);
+    out->set_loss_modulus(c.loss_modulus);
+    out->set_viscosity(c.viscosity);
+}
+
+void toProto(const dem::ContactForce& f, v1::ContactForce* out) {
+    out->set_id_i(f.id_i);
+    out->set_id_j(f.id_j);
+    out->set_nx(f.nx);
+    out->set_ny(f.ny);
+    out->set_r(f.r);
+    out->set_fn(f.fn);
+    out->set_ft(f.ft);
+}
+
+v1::Phase toProto(dem::Phase p) {
+    switch (p) {
+        case dem::Phase::Jammed: return v1::PHASE_JAMMED;
+        case dem::Phase::ShearJammed: return v1::PHASE_SHEAR_JAMMED;
+        case dem::Phase::Fragile: return v1::PHASE_FRAGILE;
+        case dem::Phase::Unjammed: return v1::PHASE_UNJAMMED;
+    }
+    return v1::PHASE_UNSPECIFIED;
+}
+
+void toProto(const dem::PhaseLabel& l, v1::PhaseLabel* out) {
+    out->set_phi(l.phi);
+    out->set_gamma0_initial(l.gamma0_initial);
+    out->set_phase(toProto(l.phase));
+    out->set_name(dem::phaseName(l.phase));
+    out->set_storage_modulus_zero(l.storage_modulus_zero);
+}
+
+void toProto(const dem::DstPoint& d, v1::DstPoint* out) {
+    out->set_phi(d.phi);
+    out->set_theta(d.theta);
+    if (d.gamma_dst) out->set_gamma_dst(*d.gamma_dst);
+}
+
+void toProto(const dem::ThresholdPoint& t, v1::ThresholdPoint* out) {
+    out->set_gamma0_initial(t.gamma0_initial);
+    out->set_theta(t.theta);
+    if (t.phi_th) out->set_phi_th(*t.phi_th);
+}
+
+double areaFraction(const dem::WorldState& s) {
+    if (s.L <= 0) return 0;
+    return dem::totalDiskArea(s.particles) / (s.L * s.L);
+}
+
+}  // namespace shearjam

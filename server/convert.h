@@ -1,0 +1,73 @@
+// Every protobuf <-> core conversion of the daemon, and the validation of every request field.
+// Nothing else in server/ builds a dem:: spec from a message or a message from a dem:: result.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "dem/config.h"
+#include "dem/protocols.h"
+#include "dem/world.h"
+#include "shearjam/v1/shearjam.pb.h"
+
+namespace shearjam {
+
+namespace v1 = ::shearjam::v1;
+
+// Configurable limits (shearjamd flags), with safe defaults.
+struct Limits {
+    uint64_t max_n = 20000;            // disks per job
+    uint32_t max_queue = 10000;        // jobs QUEUED or RUNNING at once (a sweep counts its points)
+    int max_samples_per_cycle = 4096;  // loop samples per cycle
+    int max_message_bytes = 64 << 20;  // gRPC receive/send limit
+    std::size_t max_list_size = 1000;  // entries of phi_targets / sweep lists
+};
+
+// Fills every unset optional field of `spec` with the engine's default (the canonical form, whose
+// deterministic serialization is the deduplication key) and validates every field. Field paths
+// are named from the request root, e.g. "spec.preparation.dphi". Returns the errors (none: valid).
+std::vector<dem::FieldError> canonicalize(v1::JobSpec& spec, const Limits& limits);
+std::vector<dem::FieldError> canonicalize(v1::ContactParams& p, const std::string& path);
+std::vector<dem::FieldError> canonicalize(v1::EngineParams& p, const std::string& path);
+
+// Other request fields.
+std::vector<dem::FieldError> validatePriority(int32_t priority);
+std::vector<dem::FieldError> validatePageSize(int32_t page_size, int32_t max, const std::string& path);
+std::vector<dem::FieldError> validateRange(const v1::Range& r, const std::string& path);
+std::vector<dem::FieldError> validateImport(v1::ImportStateRequest& req);
+std::vector<dem::FieldError> validateThresholds(v1::GetPhaseDiagramRequest& req);
+
+// Deterministic bytes of a message, and their hash (hex FNV-1a 64): the deduplication key.
+std::string canonicalBytes(const google::protobuf::Message& m);
+std::string specHash(const std::string& canonical_bytes);
+
+// Sweep expansion: the preparation (phi_targets = the sweep's phis, sorted) and one oscillation
+// spec per (phi, gamma0_I, theta), in that nesting order. Their source is
+// FromPreparation{preparation_job_id, phi}. Requires a canonical sweep.
+v1::PreparationSpec sweepPreparation(const v1::SweepSpec& sweep);
+std::vector<v1::OscillationSpec> sweepPoints(const v1::SweepSpec& sweep, uint64_t preparation_job_id);
+
+// proto -> core (canonical specs only; threads is the daemon's --threads-per-job).
+dem::ContactParams toCore(const v1::ContactParams& p);
+dem::EngineParams toCore(const v1::EngineParams& p, int threads);
+dem::PreparationSpec toCore(const v1::PreparationSpec& p, int threads);
+dem::OscillationSpec toCore(const v1::OscillationSpec& p);
+dem::Thresholds toCore(const v1::GetPhaseDiagramRequest& req);
+
+// core -> proto
+void toProto(const dem::ContactParams& c, v1::ContactParams* out);
+void toProto(const dem::EngineParams& e, v1::EngineParams* out);
+void toProto(const dem::Progress& p, v1::Progress* out);
+void toProto(const dem::LoopSample& s, v1::LoopSample* out);
+void toProto(const dem::CycleModuli& c, v1::CycleModuli* out);
+void toProto(const dem::ContactForce& f, v1::ContactForce* out);
+void toProto(const dem::PhaseLabel& l, v1::PhaseLabel* out);
+void toProto(const dem::DstPoint& d, v1::DstPoint* out);
+void toProto(const dem::ThresholdPoint& t, v1::ThresholdPoint* out);
+v1::Phase toProto(dem::Phase p);
+
+// Area fraction of a state: sum pi d^2/4 / L^2 (docs/MODEL.md §1).
+double areaFraction(const dem::WorldState& s);
+
+}  // namespace shearjam

@@ -1,0 +1,435 @@
+#include "executor.h"
+
+#include <spdlog/spdlog.h>
+#include <unistd.h>
+
+#include <cmath>
+
+#include "convert.h"
+#include "dem/codec.h"
+
+namespace shearjam {
+
+namespace v1 = ::shearjam::v1;
+
+// ---------------------------------------------------------------- ProgressBoard
+
+void ProgressBoard::set(uint64_t id, const v1::Progress& p) {
+    std::lock_guard lock(m_mutex);
+    m_progress[id] = p;
+}
+std::optional<v1::Progress> ProgressBoard::get(uint64_t id) const {
+    std::lock_guard lock(m_mutex);
+    auto it = m_progress.find(id);
+    if (it == m_progress.end()) return std::nullopt;
+    return it->second;
+}
+void ProgressBoard::erase(uint64_t id) {
+    std::lock_guard lock(m_mutex);
+    m_progress.erase(id);
+}
+
+// ---------------------------------------------------------------- JobRunner
+
+namespace {
+
+struct SourceState {
+    dem::WorldState world;
+    uint64_t n = 0, seed = 0;
+    double mu = 0, phi = 0;
+};
+
+// The prepared (or imported) state an oscillation starts from, with the metadata of its results row.
+SourceState loadSource(Store& store, const v1::OscillationSpec& spec) {
+    auto r = store.read();
+    SourceState s;
+    std::string data;
+    uint64_t origin_job = 0;
+    if (spec.has_preparation()) {
+        auto q = r->prepare("SELECT data, phi, job_id FROM states WHERE job_id = ? AND origin = 1 AND abs(phi - ?) <= 1e-12");
+        q->bind(1, spec.preparation().job_id()).bind(2, spec.preparation().phi());
+        if (!q->step())
+            throw std::runtime_error("preparation job " + std::to_string(spec.preparation().job_id()) +
+                                     " has no prepared state at phi = " + std::to_string(spec.preparation().phi()));
+        data = q->getBlob(0);
+        s.phi = q->getDouble(1);
+        origin_job = static_cast<uint64_t>(q->getInt(2));
+    } else {
+        auto q = r->prepare("SELECT data, phi, job_id FROM states WHERE id = ?");
+        q->bind(1, spec.state_id());
+        if (!q->step()) throw std::runtime_error("state " + std::to_string(spec.state_id()) + " does not exist");
+        data = q->getBlob(0);
+        s.phi = q->getDouble(1);
+        origin_job = static_cast<uint64_t>(q->getInt(2));
+    }
+    s.world = dem::decodeState(data);
+    s.n = s.world.particles.size();
+    s.mu = s.world.contact.mu;
+    if (origin_job != 0) {
+        auto q = r->prepare("SELECT spec FROM jobs WHERE id = ?");
+        q->bind(1, origin_job);
+        if (q->step()) {
+            v1::JobSpec js;
+            if (js.ParseFromString(q->getBlob(0)) && js.has_preparation()) s.seed = js.preparation().seed();
+        }
+    }
+    return s;
+}
+
+std::optional<std::string> loadCheckpoint(Store& store, uint64_t job_id) {
+    auto r = store.read();
+    auto q = r->prepare("SELECT data FROM checkpoints WHERE job_id = ?");
+    q->bind(1, job_id);
+    if (!q->step()) return std::nullopt;
+    return q->getBlob(0);
+}
+
+void upsertCheckpoint(Connection& c, uint64_t job_id, const std::string& data, uint64_t next_seq) {
+    auto q = c.prepare(
+        "INSERT INTO checkpoints(job_id, data, next_seq, updated_ms) VALUES (?, ?, ?, ?) "
+        "ON CONFLICT(job_id) DO UPDATE SET data = excluded.data, next_seq = excluded.next_seq, updated_ms = excluded.updated_ms");
+    q->bind(1, job_id).bindBlob(2, data).bind(3, next_seq).bind(4, nowUnixMs()).exec();
+}
+
+void insertState(Connection& c, int origin, uint64_t job_id, double phi, const dem::WorldState& st, double pressure,
+                 double z, const std::string& data) {
+    // ON CONFLICT keeps the id: a resumed preparation re-emits the same state (same bytes).
+    auto q = c.prepare(
+        "INSERT INTO states(origin, job_id, phi, phi_actual, n, pressure, z, data, created_ms) "
+        "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?) "
+        "ON CONFLICT(job_id, origin, phi) WHERE job_id != 0 DO UPDATE SET data = excluded.data, "
+        "phi_actual = excluded.phi_actual, pressure = excluded.pressure, z = excluded.z");
+    q->bind(1, origin).bind(2, job_id).bind(3, phi).bind(4, areaFraction(st)).bind(5, static_cast<uint64_t>(st.particles.size()));
+    q->bind(6, pressure).bind(7, z).bindBlob(8, data).bind(9, nowUnixMs()).exec();
+}
+
+}  // namespace
+
+JobRunner::JobRunner(JobQueue& queue, SampleHub& hub, ProgressBoard& progress, RunnerOptions options)
+    : m_queue(queue), m_store(queue.store()), m_hub(hub), m_progress(progress), m_options(options) {}
+
+void JobRunner::progress(const JobRow& job, const std::string& owner, const v1::Progress& p,
+                         std::chrono::steady_clock::time_point& last_heartbeat) {
+    m_progress.set(job.id, p);
+    m_queue.notifyChanged();
+    auto now = std::chrono::steady_clock::now();
+    if (now - last_heartbeat >= m_options.heartbeat_interval) {
+        last_heartbeat = now;
+        m_queue.heartbeat(job.id, owner, m_options.lease_ttl, p.SerializeAsString());
+    }
+}
+
+void JobRunner::run(const JobRow& job, JobControl& control, const std::string& owner) {
+    v1::JobSpec spec;
+    try {
+        if (!spec.ParseFromString(job.spec)) throw std::runtime_error("stored spec does not parse");
+        spdlog::info("job {}: start (attempt {}, {})", job.id, job.attempts, owner);
+        if (spec.has_preparation())
+            runPreparation(job, spec.preparation(), control, owner);
+        else if (spec.has_oscillation())
+            runOscillation(job, spec.oscillation(), control, owner);
+        else
+            throw std::runtime_error("job kind cannot run");
+    } catch (const dem::SimulationError& e) {
+        std::string msg = std::string("numerical failure at step ") + std::to_string(e.step) + ", t = " +
+                          std::to_string(e.time) + ", particle " + std::to_string(e.particle_id) + ": " + e.what();
+        spdlog::error("job {}: {}", job.id, msg);
+        m_store.write([&](Connection& c) { JobQueue::setTerminal(c, job.id, JobState::Failed, msg); }).get();
+    } catch (const std::exception& e) {
+        spdlog::error("job {}: failed: {}", job.id, e.what());
+        std::string msg = e.what();
+        try {
+            m_store.write([&](Connection& c) { JobQueue::setTerminal(c, job.id, JobState::Failed, msg); }).get();
+        } catch (const std::exception& e2) {
+            // The database itself failed (e.g. full): the job stays RUNNING in the record and is
+            // requeued at the next start; the daemon stays up.
+            spdlog::error("job {}: cannot record the failure: {}", job.id, e2.what());
+        }
+    }
+    m_progress.erase(job.id);
+    m_queue.notifyChanged();
+}
+
+void JobRunner::runPreparation(const JobRow& job, const v1::PreparationSpec& pspec, JobControl& control,
+                               const std::string& owner) {
+    dem::PreparationSpec spec = toCore(pspec, m_options.threads_per_job);
+    dem::PreparationCheckpoint ck;
+    if (auto data = loadCheckpoint(m_store, job.id)) {
+        ck = dem::decodePreparationCheckpoint(*data);
+        spdlog::info("job {}: resuming preparation at increment {} ({} targets emitted)", job.id, ck.increments_done,
+                     ck.targets_emitted);
+    }
+    auto last_heartbeat = std::chrono::steady_clock::now();
+    double last_pressure = 0, last_z = 0;
+    dem::PreparationCallbacks cb;
+    cb.on_increment = [&](const dem::CompressionIncrement& inc) {
+        last_pressure = inc.pressure;
+        last_z = inc.z;
+    };
+    cb.on_prepared = [&](double phi, const dem::WorldState& st) {
+        auto data = std::make_shared<std::string>(dem::encodeState(st));
+        double p = last_pressure, z = last_z;
+        auto copy = std::make_shared<dem::WorldState>(st);
+        m_store.post([=, id = job.id](Connection& c) { insertState(c, 1, id, phi, *copy, p, z, *data); });
+    };
+    cb.on_checkpoint = [&](const dem::PreparationCheckpoint& pos) {
+        auto data = std::make_shared<std::string>(dem::encodeCheckpoint(pos));
+        m_store.post([=, id = job.id](Connection& c) { upsertCheckpoint(c, id, *data, 0); });
+    };
+    cb.on_progress = [&](const dem::Progress& p) {
+        v1::Progress pp;
+        toProto(p, &pp);
+        progress(job, owner, pp, last_heartbeat);
+    };
+    cb.stop = [&] { return control.stopRequested(); };
+
+    dem::RunStatus status = dem::prepare(spec, cb, &ck);
+    if (status == dem::RunStatus::Finished) {
+        m_store
+            .write([&](Connection& c) {
+                c.prepare("DELETE FROM checkpoints WHERE job_id = ?")->bind(1, job.id).exec();
+                JobQueue::setTerminal(c, job.id, JobState::Succeeded, "");
+            })
+            .get();
+        spdlog::info("job {}: preparation finished", job.id);
+    } else if (control.cancel) {
+        m_store
+            .write([&](Connection& c) {
+                c.prepare("DELETE FROM checkpoints WHERE job_id = ?")->bind(1, job.id).exec();
+                JobQueue::setTerminal(c, job.id, JobState::Cancelled, "cancelled by request");
+            })
+            .get();
+        spdlog::info("job {}: cancelled", job.id);
+    } else {
+        // on_checkpoint already queued the stop position; the requeue commits after it.
+        m_store.write([&](Connection& c) { JobQueue::requeue(c, job.id); }).get();
+        spdlog::info("job {}: checkpointed and requeued", job.id);
+    }
+}
+
+void JobRunner::runOscillation(const JobRow& job, const v1::OscillationSpec& ospec, JobControl& control,
+                               const std::string& owner) {
+    dem::OscillationSpec spec = toCore(ospec);
+    SourceState source = loadSource(m_store, ospec);
+    const int threads = m_options.threads_per_job;
+
+    std::unique_ptr<dem::OscillationRun> run;
+    uint64_t first_seq = 0;
+    if (auto data = loadCheckpoint(m_store, job.id)) {
+        dem::OscillationCheckpoint ck = dem::decodeOscillationCheckpoint(*data);
+        first_seq = ck.next_seq;
+        spdlog::info("job {}: resuming oscillation at step {} (seq {})", job.id, ck.step_in_run, first_seq);
+        run = std::make_unique<dem::OscillationRun>(spec, ck, threads);
+    } else {
+        run = std::make_unique<dem::OscillationRun>(spec, source.world, threads);
+    }
+    // Samples written after the checkpoint by the interrupted attempt are regenerated (the run is
+    // deterministic); dropping them keeps the stored sequence exactly what this attempt produces.
+    m_store
+        .write([&](Connection& c) {
+            c.prepare("DELETE FROM loop_samples WHERE job_id = ? AND seq >= ?")->bind(1, job.id).bind(2, first_seq).exec();
+        })
+        .get();
+
+    auto log = m_hub.open(job.id, first_seq);
+    auto batch = std::make_shared<std::vector<dem::LoopSample>>();
+    auto flushSamples = [&]() {
+        if (batch->empty()) return;
+        auto out = std::move(batch);
+        batch = std::make_shared<std::vector<dem::LoopSample>>();
+        batch->reserve(m_options.sample_batch);
+        uint64_t through = out->back().seq + 1;
+        m_store.post(
+            [out, id = job.id](Connection& c) {
+                auto q = c.prepare(
+                    "INSERT OR REPLACE INTO loop_samples(job_id, seq, cycle, t, gamma, shear_stress, pressure) "
+                    "VALUES (?, ?, ?, ?, ?, ?, ?)");
+                for (const auto& s : *out) {
+                    q->bind(1, id).bind(2, s.seq).bind(3, s.cycle).bind(4, s.t).bind(5, s.gamma);
+                    q->bind(6, s.shear_stress).bind(7, s.pressure).exec();
+                    q->reset();
+                }
+            },
+            [log, through](std::exception_ptr e) {
+                if (!e) log->markCommitted(through);
+            });
+    };
+
+    auto last_heartbeat = std::chrono::steady_clock::now();
+    dem::OscillationCallbacks cb;
+    cb.on_sample = [&](const dem::LoopSample& s) {
+        log->append(s);
+        batch->push_back(s);
+        if (batch->size() >= m_options.sample_batch) flushSamples();
+    };
+    cb.on_cycle = [&](const dem::CycleModuli& m) {
+        flushSamples();
+        m_store.post([m, id = job.id](Connection& c) {
+            auto q = c.prepare(
+                "INSERT OR REPLACE INTO cycle_moduli(job_id, cycle, probe, gamma0, storage_modulus, loss_modulus, viscosity) "
+                "VALUES (?, ?, ?, ?, ?, ?, ?)");
+            q->bind(1, id).bind(2, m.cycle).bind(3, m.probe ? 1 : 0).bind(4, m.gamma0).bind(5, m.storage_modulus);
+            q->bind(6, m.loss_modulus).bind(7, m.viscosity).exec();
+        });
+    };
+    cb.on_checkpoint = [&](const dem::OscillationCheckpoint& ck) {
+        // Samples before the checkpoint are queued before it: they commit no later than it does.
+        flushSamples();
+        auto data = std::make_shared<std::string>(dem::encodeCheckpoint(ck));
+        m_store.post([=, id = job.id, next = ck.next_seq](Connection& c) { upsertCheckpoint(c, id, *data, next); });
+    };
+    cb.on_progress = [&](const dem::Progress& p) {
+        v1::Progress pp;
+        toProto(p, &pp);
+        progress(job, owner, pp, last_heartbeat);
+    };
+    cb.stop = [&] { return control.stopRequested(); };
+    cb.checkpoint_every_cycles = m_options.checkpoint_every_cycles;
+
+    dem::RunStatus status;
+    try {
+        status = run->run(cb);
+        flushSamples();
+    } catch (...) {
+        flushSamples();
+        log->finish();
+        m_hub.close(job.id, log);
+        throw;
+    }
+
+    if (status == dem::RunStatus::Finished) {
+        const dem::OscillationResult& r = run->result();
+        dem::WorldState final_state = run->world().state();
+        std::string final_data = dem::encodeState(final_state);
+        const dem::Measurements& a = r.after_switch;
+        m_store
+            .write([&](Connection& c) {
+                auto q = c.prepare(
+                    "INSERT OR REPLACE INTO results(job_id, n, seed, mu, phi, gamma0_initial, gamma0_probe, theta, omega, "
+                    "storage_modulus, loss_modulus, viscosity, stress_anisotropy, fabric_anisotropy, z, z_nonrattler, "
+                    "pressure, shear_stress, steps, dt) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)");
+                q->bind(1, job.id).bind(2, source.n).bind(3, source.seed).bind(4, source.mu).bind(5, source.phi);
+                q->bind(6, spec.gamma0_initial).bind(7, spec.gamma0_probe).bind(8, spec.theta).bind(9, spec.omega);
+                q->bind(10, r.storage_modulus).bind(11, r.loss_modulus).bind(12, r.viscosity);
+                q->bind(13, a.stress_anisotropy).bind(14, a.fabric_anisotropy).bind(15, a.z).bind(16, a.z_nonrattler);
+                q->bind(17, a.pressure).bind(18, a.shear_stress).bind(19, r.steps).bind(20, r.dt).exec();
+                // The per-cycle rows are rewritten from the result: identical to what on_cycle wrote,
+                // and complete even for cycles reported by an earlier attempt.
+                c.prepare("DELETE FROM cycle_moduli WHERE job_id = ?")->bind(1, job.id).exec();
+                for (const auto& m : r.cycles) {
+                    auto qc = c.prepare(
+                        "INSERT INTO cycle_moduli(job_id, cycle, probe, gamma0, storage_modulus, loss_modulus, viscosity) "
+                        "VALUES (?, ?, ?, ?, ?, ?, ?)");
+                    qc->bind(1, job.id).bind(2, m.cycle).bind(3, m.probe ? 1 : 0).bind(4, m.gamma0);
+                    qc->bind(5, m.storage_modulus).bind(6, m.loss_modulus).bind(7, m.viscosity).exec();
+                }
+                const dem::Measurements fm = run->world().measure();
+                insertState(c, 3, job.id, areaFraction(final_state), final_state, fm.pressure, fm.z, final_data);
+                c.prepare("DELETE FROM checkpoints WHERE job_id = ?")->bind(1, job.id).exec();
+                JobQueue::setTerminal(c, job.id, JobState::Succeeded, "");
+            })
+            .get();
+        spdlog::info("job {}: oscillation finished, G' = {:.6g}, G'' = {:.6g}", job.id, r.storage_modulus, r.loss_modulus);
+    } else if (control.cancel) {
+        m_store
+            .write([&](Connection& c) {
+                c.prepare("DELETE FROM checkpoints WHERE job_id = ?")->bind(1, job.id).exec();
+                JobQueue::setTerminal(c, job.id, JobState::Cancelled, "cancelled by request");
+            })
+            .get();
+        spdlog::info("job {}: cancelled", job.id);
+    } else {
+        m_store.write([&](Connection& c) { JobQueue::requeue(c, job.id); }).get();
+        spdlog::info("job {}: checkpointed and requeued", job.id);
+    }
+    log->markCommitted(log->next());
+    log->finish();
+    m_hub.close(job.id, log);
+}
+
+// ---------------------------------------------------------------- LocalExecutor
+
+LocalExecutor::LocalExecutor(JobQueue& queue, JobRunner& runner, int workers)
+    : m_queue(queue), m_runner(runner), m_workers(workers < 1 ? 1 : workers) {
+    char host[256] = {0};
+    ::gethostname(host, sizeof host - 1);
+    m_prefix = std::string("local/") + host + "/" + std::to_string(::getpid()) + "/";
+}
+
+LocalExecutor::~LocalExecutor() { shutdown(); }
+
+void LocalExecutor::start() {
+    for (int k = 0; k < m_workers; ++k) m_threads.emplace_back([this, k] { workerLoop(k); });
+}
+
+void LocalExecutor::wake() {
+    {
+        std::lock_guard lock(m_mutex);
+        ++m_wakes;
+    }
+    m_cv.notify_all();
+}
+
+void LocalExecutor::cancel(uint64_t job_id) {
+    std::lock_guard lock(m_mutex);
+    auto it = m_running.find(job_id);
+    if (it != m_running.end()) it->second->cancel = true;
+}
+
+void LocalExecutor::shutdown() {
+    {
+        std::lock_guard lock(m_mutex);
+        if (m_stop && m_threads.empty()) return;
+        m_stop = true;
+        for (auto& [id, control] : m_running) control->shutdown = true;
+    }
+    m_cv.notify_all();
+    for (auto& t : m_threads)
+        if (t.joinable()) t.join();
+    m_threads.clear();
+}
+
+int LocalExecutor::runningCount() const {
+    std::lock_guard lock(m_mutex);
+    return static_cast<int>(m_running.size());
+}
+
+void LocalExecutor::workerLoop(int index) {
+    const std::string owner = m_prefix + std::to_string(index);
+    while (true) {
+        uint64_t wakes;
+        {
+            std::lock_guard lock(m_mutex);
+            if (m_stop) return;
+            wakes = m_wakes;
+        }
+        std::optional<JobRow> job;
+        try {
+            job = m_queue.lease(owner, std::chrono::milliseconds(60'000));
+        } catch (const std::exception& e) {
+            spdlog::error("worker {}: cannot lease a job: {}", index, e.what());
+        }
+        if (!job) {
+            std::unique_lock lock(m_mutex);
+            // Poll anyway once a second: a dependency may have finished in another process (Slurm).
+            m_cv.wait_for(lock, std::chrono::seconds(1), [&] { return m_stop || m_wakes != wakes; });
+            continue;
+        }
+        JobControl control;
+        {
+            std::lock_guard lock(m_mutex);
+            if (job->cancel_requested) control.cancel = true;
+            if (m_stop) control.shutdown = true;
+            m_running[job->id] = &control;
+        }
+        m_runner.run(*job, control, owner);
+        {
+            std::lock_guard lock(m_mutex);
+            m_running.erase(job->id);
+        }
+        // A finished job may unblock its dependents for the other workers.
+        wake();
+    }
+}
+
+}  // namespace shearjam

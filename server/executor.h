@@ -1,0 +1,117 @@
+// Running jobs. An Executor leases runnable jobs from the JobQueue and runs them with a JobRunner:
+// the LocalExecutor with worker threads in this process. A Slurm executor (issue 8) will lease on
+// behalf of remote workers through the same queue calls (lease, heartbeat, setTerminal, requeue)
+// and the same checkpoint rows; the lease owner names who holds a job.
+#pragma once
+
+#include <atomic>
+#include <chrono>
+#include <condition_variable>
+#include <cstdint>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "queue.h"
+#include "sample_log.h"
+#include "shearjam/v1/shearjam.pb.h"
+#include "store.h"
+
+namespace shearjam {
+
+// Latest in-memory progress of running jobs (WatchJob, GetJob); the database gets it throttled
+// with the heartbeats.
+class ProgressBoard {
+public:
+    void set(uint64_t job_id, const shearjam::v1::Progress& p);
+    std::optional<shearjam::v1::Progress> get(uint64_t job_id) const;
+    void erase(uint64_t job_id);
+
+private:
+    mutable std::mutex m_mutex;
+    std::map<uint64_t, shearjam::v1::Progress> m_progress;
+};
+
+struct RunnerOptions {
+    int threads_per_job = 1;
+    int checkpoint_every_cycles = 1;
+    std::chrono::milliseconds lease_ttl{60'000};
+    std::chrono::milliseconds heartbeat_interval{5'000};
+    std::size_t sample_batch = 256;  // loop samples per database write
+};
+
+// Why a run should stop; the protocols poll it through their StopToken (every ~1000 steps).
+struct JobControl {
+    std::atomic<bool> cancel{false};    // the user cancelled: the job ends CANCELLED
+    std::atomic<bool> shutdown{false};  // the daemon stops: checkpoint and requeue
+    bool stopRequested() const { return cancel.load(std::memory_order_relaxed) || shutdown.load(std::memory_order_relaxed); }
+};
+
+class JobRunner {
+public:
+    JobRunner(JobQueue& queue, SampleHub& hub, ProgressBoard& progress, RunnerOptions options);
+    // Runs a leased job to its end (terminal state, or requeued with a checkpoint on shutdown).
+    // Never throws: failures become FAILED with the error message.
+    void run(const JobRow& job, JobControl& control, const std::string& owner);
+
+private:
+    void runPreparation(const JobRow& job, const shearjam::v1::PreparationSpec& spec, JobControl& control,
+                        const std::string& owner);
+    void runOscillation(const JobRow& job, const shearjam::v1::OscillationSpec& spec, JobControl& control,
+                        const std::string& owner);
+    void progress(const JobRow& job, const std::string& owner, const shearjam::v1::Progress& p,
+                  std::chrono::steady_clock::time_point& last_heartbeat);
+
+    JobQueue& m_queue;
+    Store& m_store;
+    SampleHub& m_hub;
+    ProgressBoard& m_progress;
+    RunnerOptions m_options;
+};
+
+class Executor {
+public:
+    virtual ~Executor() = default;
+    virtual void start() = 0;
+    // New work may be runnable (a submission, a finished dependency).
+    virtual void wake() = 0;
+    // Stops a running job within a second; it ends CANCELLED.
+    virtual void cancel(uint64_t job_id) = 0;
+    // Checkpoints and requeues the running jobs, then returns (the daemon is stopping).
+    virtual void shutdown() = 0;
+    virtual int runningCount() const = 0;
+    // The lease owner prefix of this executor's jobs.
+    virtual std::string ownerPrefix() const = 0;
+};
+
+class LocalExecutor : public Executor {
+public:
+    LocalExecutor(JobQueue& queue, JobRunner& runner, int workers);
+    ~LocalExecutor() override;
+    void start() override;
+    void wake() override;
+    void cancel(uint64_t job_id) override;
+    void shutdown() override;
+    int runningCount() const override;
+    std::string ownerPrefix() const override { return m_prefix; }
+
+private:
+    void workerLoop(int index);
+
+    JobQueue& m_queue;
+    JobRunner& m_runner;
+    int m_workers;
+    std::string m_prefix;
+    mutable std::mutex m_mutex;
+    std::condition_variable m_cv;
+    bool m_stop = false;
+    uint64_t m_wakes = 0;
+    std::map<uint64_t, JobControl*> m_running;
+    std::vector<std::thread> m_threads;
+};
+
+}  // namespace shearjam

@@ -1,0 +1,141 @@
+// The job queue. The database is the record: states, priorities, dependencies and leases live in
+// the jobs table, and every transition is one writer transaction. An Executor leases runnable jobs
+// from here (local worker threads now; remote Slurm workers later through the same lease calls).
+//
+// States QUEUED -> RUNNING -> SUCCEEDED | FAILED | CANCELLED. Runnable = QUEUED, not a sweep, and
+// every dependency SUCCEEDED; order = priority DESC, then id (FIFO within a priority). A failed
+// or cancelled job fails its queued dependents (recursively), naming itself. A sweep's state
+// follows its members.
+#pragma once
+
+#include <chrono>
+#include <condition_variable>
+#include <cstdint>
+#include <functional>
+#include <mutex>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "store.h"
+
+namespace shearjam {
+
+// Numeric values equal to shearjam.v1.JobState / JobKind.
+enum class JobState : int { Queued = 1, Running = 2, Succeeded = 3, Failed = 4, Cancelled = 5 };
+enum class JobKind : int { Preparation = 1, Oscillation = 2, Sweep = 3 };
+
+inline bool isTerminal(JobState s) { return s == JobState::Succeeded || s == JobState::Failed || s == JobState::Cancelled; }
+
+struct JobRow {
+    uint64_t id = 0;
+    JobKind kind = JobKind::Preparation;
+    JobState state = JobState::Queued;
+    std::string spec;  // canonical serialized shearjam.v1.JobSpec
+    std::string spec_hash, engine_version;
+    int priority = 0;
+    uint64_t parent_id = 0;
+    int attempts = 0;
+    std::string error;
+    int64_t created_ms = 0, started_ms = 0, finished_ms = 0;
+    std::string progress;  // serialized shearjam.v1.Progress (may be empty)
+    std::string lease_owner;
+    int64_t lease_heartbeat_ms = 0, lease_expires_ms = 0;
+    bool cancel_requested = false;
+    std::vector<uint64_t> depends_on;
+};
+
+// One job of a submission. Indices refer to earlier entries of the same plan.
+struct NewJob {
+    JobKind kind = JobKind::Preparation;
+    int parent = -1;                  // plan index of the sweep creating it
+    std::vector<int> depends_on_plan; // plan indices
+    std::vector<uint64_t> depends_on; // existing job ids
+    // Builds the canonical spec bytes once the ids of earlier plan entries are known (a sweep's
+    // points reference their preparation's id).
+    std::function<std::string(const std::vector<uint64_t>& ids)> spec;
+};
+
+struct SubmitPlan {
+    std::vector<NewJob> jobs;  // jobs[0] is what the client submitted
+    int priority = 0;
+    bool force_rerun = false;
+};
+
+struct SubmitOutcome {
+    std::vector<uint64_t> ids;      // per plan entry
+    std::vector<bool> deduplicated; // per plan entry
+};
+
+class QueueFull : public std::runtime_error {
+public:
+    using std::runtime_error::runtime_error;
+};
+class UnknownDependency : public std::runtime_error {
+public:
+    using std::runtime_error::runtime_error;
+};
+
+struct JobFilter {
+    std::vector<JobState> states;
+    std::vector<JobKind> kinds;
+    uint64_t parent_id = 0;
+    uint64_t after_id = 0;
+    int limit = 100;
+};
+
+class JobQueue {
+public:
+    JobQueue(Store& store, std::string engine_version, uint32_t max_queue);
+
+    // Commits the plan (dedup by spec hash + engine version unless force_rerun) and returns after
+    // COMMIT. Throws QueueFull / UnknownDependency.
+    SubmitOutcome submit(const SubmitPlan& plan);
+
+    // Leases the next runnable job to `owner` (RUNNING, attempts + 1, lease until now + ttl).
+    std::optional<JobRow> lease(const std::string& owner, std::chrono::milliseconds ttl);
+    // Renews a lease; false if the job is no longer leased to `owner`.
+    void heartbeat(uint64_t id, const std::string& owner, std::chrono::milliseconds ttl, const std::string& progress);
+
+    // Transitions, for composing with other writes in one writer transaction.
+    static void setTerminal(Connection& c, uint64_t id, JobState state, const std::string& error);
+    static void requeue(Connection& c, uint64_t id);
+
+    // Cancels: QUEUED jobs at once; RUNNING ones get cancel_requested and are returned so that the
+    // executor can stop them. A sweep cancels its own unfinished members.
+    std::vector<uint64_t> cancel(uint64_t id);
+
+    // Startup recovery: RUNNING jobs whose owner starts with `dead_owner_prefix` (a previous local
+    // daemon) or whose lease expired go back to QUEUED; those with a cancel request are CANCELLED.
+    int recover(const std::string& dead_owner_prefix);
+    // Lease reaper (remote workers): RUNNING jobs whose lease expired and whose owner does not
+    // start with `live_prefix` are requeued.
+    int requeueExpired(const std::string& live_prefix);
+
+    // Reads.
+    std::optional<JobRow> get(uint64_t id);
+    std::vector<JobRow> list(const JobFilter& f);
+    std::vector<uint64_t> members(uint64_t sweep_id);
+    std::size_t activeCount();
+
+    // Change notification (any job): version increments on every committed transition.
+    void notifyChanged();
+    uint64_t version() const;
+    void waitForChange(uint64_t seen, std::chrono::milliseconds timeout) const;
+
+    const std::string& engineVersion() const { return m_engine_version; }
+    Store& store() { return m_store; }
+
+private:
+    Store& m_store;
+    std::string m_engine_version;
+    uint32_t m_max_queue;
+    mutable std::mutex m_mutex;
+    mutable std::condition_variable m_cv;
+    uint64_t m_version = 0;
+};
+
+JobRow readJobRow(Statement& s);  // from a "SELECT <kJobColumns> FROM jobs" row
+extern const char* const kJobColumns;
+
+}  // namespace shearjam

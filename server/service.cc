@@ -1,0 +1,744 @@
+#include "service.h"
+
+#include <spdlog/spdlog.h>
+
+#include <chrono>
+#include <cmath>
+
+#include "dem/codec.h"
+
+namespace shearjam {
+
+using grpc::Status;
+using grpc::StatusCode;
+using namespace std::chrono_literals;
+
+namespace {
+
+Status invalid(const std::vector<dem::FieldError>& errors) {
+    return Status(StatusCode::INVALID_ARGUMENT, dem::describe(errors));
+}
+Status invalid(const std::string& field, const std::string& value, const std::string& allowed) {
+    return invalid({dem::FieldError{field, value, allowed}});
+}
+
+// Runs a handler body, mapping unexpected exceptions to INTERNAL with the message (logged).
+template <class F>
+Status guarded(const char* rpc, F body) {
+    try {
+        return body();
+    } catch (const SqliteError& e) {
+        spdlog::error("{}: database error: {}", rpc, e.what());
+        return Status(StatusCode::UNAVAILABLE, std::string("database error: ") + e.what());
+    } catch (const std::exception& e) {
+        spdlog::error("{}: {}", rpc, e.what());
+        return Status(StatusCode::INTERNAL, e.what());
+    }
+}
+
+bool parseToken(const std::string& token, uint64_t& after, const char* field, Status& status) {
+    after = 0;
+    if (token.empty()) return true;
+    try {
+        std::size_t used = 0;
+        after = std::stoull(token, &used);
+        if (used == token.size()) return true;
+    } catch (...) {
+    }
+    status = invalid(field, "'" + token + "'", "a next_page_token from a previous response");
+    return false;
+}
+
+int pageSize(int32_t requested, int32_t fallback) { return requested == 0 ? fallback : requested; }
+
+struct StateRow {
+    uint64_t id = 0;
+    int origin = 0;
+    uint64_t job_id = 0;
+    uint64_t n = 0;
+    double phi = 0;
+    std::string name;
+    std::string data;
+};
+
+const char* const kStateColumns = "id, origin, job_id, n, phi, name";
+
+StateRow readStateRow(Statement& q, bool with_data) {
+    StateRow s;
+    s.id = static_cast<uint64_t>(q.getInt(0));
+    s.origin = static_cast<int>(q.getInt(1));
+    s.job_id = static_cast<uint64_t>(q.getInt(2));
+    s.n = static_cast<uint64_t>(q.getInt(3));
+    s.phi = q.getDouble(4);
+    s.name = q.getText(5);
+    if (with_data) s.data = q.getBlob(6);
+    return s;
+}
+
+void stateInfo(const StateRow& s, const dem::WorldState* w, v1::StateInfo* out) {
+    out->set_state_id(s.id);
+    out->set_origin(static_cast<v1::StateOrigin>(s.origin));
+    out->set_job_id(s.job_id);
+    out->set_n(s.n);
+    out->set_phi(s.phi);
+    out->set_name(s.name);
+    if (w) {
+        out->set_box_side(w->L);
+        out->set_strain(w->shear.strain(w->time));
+        out->set_time(w->time);
+        toProto(w->contact, out->mutable_contact());
+        toProto(w->engine, out->mutable_engine());
+    }
+}
+
+// Finds the state a StateRef names, with its bytes.
+Status resolveState(Connection& c, const v1::StateRef& ref, StateRow& out) {
+    std::string sql = std::string("SELECT ") + kStateColumns + ", data FROM states WHERE ";
+    switch (ref.ref_case()) {
+        case v1::StateRef::kStateId: {
+            auto q = c.prepare(sql + "id = ?");
+            q->bind(1, ref.state_id());
+            if (!q->step()) return Status(StatusCode::NOT_FOUND, "state.state_id = " + std::to_string(ref.state_id()) + " does not exist");
+            out = readStateRow(*q, true);
+            return Status::OK;
+        }
+        case v1::StateRef::kPrepared: {
+            auto q = c.prepare(sql + "job_id = ? AND origin = 1 AND abs(phi - ?) <= 1e-12");
+            q->bind(1, ref.prepared().job_id()).bind(2, ref.prepared().phi());
+            if (!q->step())
+                return Status(StatusCode::NOT_FOUND, "state.prepared: job " + std::to_string(ref.prepared().job_id()) +
+                                                         " has no prepared state at phi = " + std::to_string(ref.prepared().phi()));
+            out = readStateRow(*q, true);
+            return Status::OK;
+        }
+        case v1::StateRef::kJobFinal: {
+            auto q = c.prepare(sql + "job_id = ? AND origin = 3");
+            q->bind(1, ref.job_final());
+            if (!q->step())
+                return Status(StatusCode::NOT_FOUND, "state.job_final: job " + std::to_string(ref.job_final()) + " has no final state");
+            out = readStateRow(*q, true);
+            return Status::OK;
+        }
+        default:
+            return invalid("state", "unset", "state_id, prepared or job_final");
+    }
+}
+
+}  // namespace
+
+// ---------------------------------------------------------------- jobs
+
+void ShearJamService::jobToProto(const JobRow& row, v1::Job* out) {
+    out->set_id(row.id);
+    out->set_kind(static_cast<v1::JobKind>(row.kind));
+    out->set_state(static_cast<v1::JobState>(row.state));
+    out->mutable_spec()->ParseFromString(row.spec);
+    out->set_priority(row.priority);
+    for (auto d : row.depends_on) out->add_depends_on(d);
+    out->set_parent_id(row.parent_id);
+    out->set_attempts(row.attempts);
+    out->set_error(row.error);
+    out->set_created_unix_ms(row.created_ms);
+    out->set_started_unix_ms(row.started_ms);
+    out->set_finished_unix_ms(row.finished_ms);
+    if (auto p = m_ctx.progress.get(row.id))
+        *out->mutable_progress() = *p;
+    else if (!row.progress.empty())
+        out->mutable_progress()->ParseFromString(row.progress);
+    if (row.state == JobState::Succeeded) {
+        out->mutable_progress()->set_fraction(1.0);
+        out->mutable_progress()->set_eta_seconds(0);
+    }
+    out->mutable_lease()->set_owner(row.lease_owner);
+    out->mutable_lease()->set_heartbeat_unix_ms(row.lease_heartbeat_ms);
+    out->mutable_lease()->set_expires_unix_ms(row.lease_expires_ms);
+    out->set_spec_hash(row.spec_hash);
+    out->set_engine_version(row.engine_version);
+
+    auto r = m_ctx.store.read();
+    if (row.kind == JobKind::Sweep) {
+        auto q = r->prepare("SELECT job_id FROM sweep_members WHERE sweep_id = ? ORDER BY job_id");
+        q->bind(1, row.id);
+        while (q->step()) out->add_children(static_cast<uint64_t>(q->getInt(0)));
+    }
+    if (row.kind == JobKind::Preparation) {
+        auto q = r->prepare("SELECT id, phi, n, pressure, z FROM states WHERE job_id = ? AND origin = 1 ORDER BY phi");
+        q->bind(1, row.id);
+        while (q->step()) {
+            auto* s = out->add_prepared();
+            s->set_state_id(static_cast<uint64_t>(q->getInt(0)));
+            s->set_phi(q->getDouble(1));
+            s->set_n(static_cast<uint64_t>(q->getInt(2)));
+            s->set_pressure(q->getDouble(3));
+            s->set_z(q->getDouble(4));
+        }
+    }
+    if (row.kind == JobKind::Oscillation) {
+        {
+            auto q = r->prepare("SELECT id FROM states WHERE job_id = ? AND origin = 3");
+            q->bind(1, row.id);
+            if (q->step()) out->set_final_state_id(static_cast<uint64_t>(q->getInt(0)));
+        }
+        auto q = r->prepare("SELECT max(seq) FROM loop_samples WHERE job_id = ?");
+        q->bind(1, row.id);
+        if (q->step() && !q->isNull(0)) out->set_samples_stored(static_cast<uint64_t>(q->getInt(0)) + 1);
+    }
+}
+
+bool ShearJamService::jobToProto(uint64_t id, v1::Job* out) {
+    auto row = m_ctx.queue.get(id);
+    if (!row) return false;
+    jobToProto(*row, out);
+    return true;
+}
+
+Status ShearJamService::GetServerInfo(grpc::ServerContext*, const v1::GetServerInfoRequest*, v1::GetServerInfoResponse* out) {
+    out->set_version(SHEARJAM_VERSION);
+    out->set_engine_version(m_ctx.queue.engineVersion());
+    out->set_workers(m_ctx.workers);
+    out->set_max_n(m_ctx.limits.max_n);
+    out->set_max_queue(m_ctx.limits.max_queue);
+    out->set_max_samples_per_cycle(m_ctx.limits.max_samples_per_cycle);
+    out->set_max_message_bytes(m_ctx.limits.max_message_bytes);
+    return Status::OK;
+}
+
+Status ShearJamService::SubmitJob(grpc::ServerContext*, const v1::SubmitJobRequest* req, v1::SubmitJobResponse* out) {
+    return guarded("SubmitJob", [&]() -> Status {
+        if (m_shutdown) return Status(StatusCode::UNAVAILABLE, "shearjamd is shutting down");
+        v1::JobSpec spec = req->spec();
+        auto errors = validatePriority(req->priority());
+        auto se = canonicalize(spec, m_ctx.limits);
+        errors.insert(errors.end(), se.begin(), se.end());
+        for (int k = 0; k < req->depends_on_size(); ++k)
+            if (req->depends_on(k) == 0) errors.push_back({"depends_on[" + std::to_string(k) + "]", "0", "a job id (>= 1)"});
+        if (!errors.empty()) return invalid(errors);
+
+        // References to stored things are checked here (they exist, they have the right kind), so
+        // that a job never fails later for a reason its submission could have named.
+        std::vector<uint64_t> implicit_deps;
+        if (spec.has_oscillation()) {
+            const auto& o = spec.oscillation();
+            auto r = m_ctx.store.read();
+            if (o.has_preparation()) {
+                auto row = m_ctx.queue.get(o.preparation().job_id());
+                if (!row || row->kind != JobKind::Preparation)
+                    return invalid("spec.oscillation.preparation.job_id", std::to_string(o.preparation().job_id()),
+                                   "the id of a preparation job");
+                v1::JobSpec ps;
+                ps.ParseFromString(row->spec);
+                bool found = false;
+                std::string targets;
+                for (double t : ps.preparation().phi_targets()) {
+                    found = found || std::abs(t - o.preparation().phi()) <= 1e-12;
+                    targets += (targets.empty() ? "" : ", ") + std::to_string(t);
+                }
+                if (!found)
+                    return invalid("spec.oscillation.preparation.phi", std::to_string(o.preparation().phi()),
+                                   "one of the job's phi_targets {" + targets + "}");
+                if (row->state == JobState::Failed || row->state == JobState::Cancelled)
+                    return Status(StatusCode::FAILED_PRECONDITION,
+                                  "spec.oscillation.preparation.job_id = " + std::to_string(row->id) + " has failed or was cancelled");
+                implicit_deps.push_back(row->id);
+            } else {
+                auto q = r->prepare("SELECT n FROM states WHERE id = ?");
+                q->bind(1, o.state_id());
+                if (!q->step())
+                    return invalid("spec.oscillation.state_id", std::to_string(o.state_id()), "the id of a stored state");
+                // The state's preparation (if running) must finish first: it is stored when emitted.
+            }
+        }
+
+        SubmitPlan plan;
+        plan.priority = req->priority();
+        plan.force_rerun = req->force_rerun();
+        std::vector<uint64_t> deps(req->depends_on().begin(), req->depends_on().end());
+        if (spec.has_sweep()) {
+            auto sweep = std::make_shared<v1::JobSpec>(spec);
+            NewJob root;
+            root.kind = JobKind::Sweep;
+            root.spec = [sweep](const std::vector<uint64_t>&) { return canonicalBytes(*sweep); };
+            plan.jobs.push_back(root);
+            NewJob prep;
+            prep.kind = JobKind::Preparation;
+            prep.parent = 0;
+            prep.depends_on = deps;
+            prep.spec = [sweep](const std::vector<uint64_t>&) {
+                v1::JobSpec p;
+                *p.mutable_preparation() = sweepPreparation(sweep->sweep());
+                return canonicalBytes(p);
+            };
+            plan.jobs.push_back(prep);
+            auto points = std::make_shared<std::vector<v1::OscillationSpec>>(sweepPoints(sweep->sweep(), 0));
+            for (std::size_t k = 0; k < points->size(); ++k) {
+                NewJob child;
+                child.kind = JobKind::Oscillation;
+                child.parent = 0;
+                child.depends_on_plan = {1};
+                child.spec = [points, k](const std::vector<uint64_t>& ids) {
+                    v1::JobSpec s;
+                    *s.mutable_oscillation() = (*points)[k];
+                    s.mutable_oscillation()->mutable_preparation()->set_job_id(ids[1]);
+                    return canonicalBytes(s);
+                };
+                plan.jobs.push_back(child);
+            }
+        } else {
+            NewJob job;
+            job.kind = spec.has_preparation() ? JobKind::Preparation : JobKind::Oscillation;
+            job.depends_on = deps;
+            job.depends_on.insert(job.depends_on.end(), implicit_deps.begin(), implicit_deps.end());
+            auto bytes = canonicalBytes(spec);
+            job.spec = [bytes](const std::vector<uint64_t>&) { return bytes; };
+            plan.jobs.push_back(job);
+        }
+
+        SubmitOutcome o;
+        try {
+            o = m_ctx.queue.submit(plan);
+        } catch (const QueueFull& e) {
+            return Status(StatusCode::RESOURCE_EXHAUSTED, e.what());
+        } catch (const UnknownDependency& e) {
+            return Status(StatusCode::INVALID_ARGUMENT, e.what());
+        }
+        m_ctx.executor.wake();
+        out->set_deduplicated(o.deduplicated[0]);
+        if (!jobToProto(o.ids[0], out->mutable_job())) return Status(StatusCode::INTERNAL, "submitted job vanished");
+        spdlog::info("SubmitJob: job {} ({}{})", o.ids[0], v1::JobKind_Name(out->job().kind()),
+                     o.deduplicated[0] ? ", deduplicated" : "");
+        return Status::OK;
+    });
+}
+
+Status ShearJamService::GetJob(grpc::ServerContext*, const v1::GetJobRequest* req, v1::Job* out) {
+    return guarded("GetJob", [&]() -> Status {
+        if (!jobToProto(req->job_id(), out))
+            return Status(StatusCode::NOT_FOUND, "job_id = " + std::to_string(req->job_id()) + " does not exist");
+        return Status::OK;
+    });
+}
+
+Status ShearJamService::ListJobs(grpc::ServerContext*, const v1::ListJobsRequest* req, v1::ListJobsResponse* out) {
+    return guarded("ListJobs", [&]() -> Status {
+        auto errors = validatePageSize(req->page_size(), 1000, "page_size");
+        if (!errors.empty()) return invalid(errors);
+        JobFilter f;
+        Status st;
+        if (!parseToken(req->page_token(), f.after_id, "page_token", st)) return st;
+        for (int k = 0; k < req->states_size(); ++k) {
+            int s = req->states(k);
+            if (s < 1 || s > 5) return invalid("states[" + std::to_string(k) + "]", std::to_string(s), "JobState 1..5");
+            f.states.push_back(static_cast<JobState>(s));
+        }
+        for (int k = 0; k < req->kinds_size(); ++k) {
+            int s = req->kinds(k);
+            if (s < 1 || s > 3) return invalid("kinds[" + std::to_string(k) + "]", std::to_string(s), "JobKind 1..3");
+            f.kinds.push_back(static_cast<JobKind>(s));
+        }
+        f.parent_id = req->parent_id();
+        int limit = pageSize(req->page_size(), 100);
+        f.limit = limit + 1;
+        auto rows = m_ctx.queue.list(f);
+        for (int k = 0; k < static_cast<int>(rows.size()) && k < limit; ++k) jobToProto(rows[static_cast<std::size_t>(k)], out->add_jobs());
+        if (static_cast<int>(rows.size()) > limit) out->set_next_page_token(std::to_string(rows[static_cast<std::size_t>(limit - 1)].id));
+        return Status::OK;
+    });
+}
+
+Status ShearJamService::CancelJob(grpc::ServerContext* ctx, const v1::CancelJobRequest* req, v1::Job* out) {
+    return guarded("CancelJob", [&]() -> Status {
+        if (!m_ctx.queue.get(req->job_id()))
+            return Status(StatusCode::NOT_FOUND, "job_id = " + std::to_string(req->job_id()) + " does not exist");
+        auto running = m_ctx.queue.cancel(req->job_id());
+        // Wait (bounded) for the running ones to stop, re-signalling: a job leased a moment ago may
+        // have registered with the executor only after the first signal.
+        auto deadline = std::chrono::steady_clock::now() + 3s;
+        while (!running.empty() && std::chrono::steady_clock::now() < deadline && !ctx->IsCancelled()) {
+            uint64_t seen = m_ctx.queue.version();
+            std::vector<uint64_t> still;
+            for (auto id : running) {
+                auto row = m_ctx.queue.get(id);
+                if (row && !isTerminal(row->state)) {
+                    m_ctx.executor.cancel(id);
+                    still.push_back(id);
+                }
+            }
+            running.swap(still);
+            if (!running.empty()) m_ctx.queue.waitForChange(seen, 100ms);
+        }
+        jobToProto(req->job_id(), out);
+        spdlog::info("CancelJob: job {} is {}", req->job_id(), v1::JobState_Name(out->state()));
+        return Status::OK;
+    });
+}
+
+Status ShearJamService::WatchJob(grpc::ServerContext* ctx, const v1::WatchJobRequest* req, grpc::ServerWriter<v1::JobEvent>* writer) {
+    return guarded("WatchJob", [&]() -> Status {
+        v1::JobEvent ev;
+        ev.set_type(v1::JobEvent::TYPE_SNAPSHOT);
+        if (!jobToProto(req->job_id(), ev.mutable_job()))
+            return Status(StatusCode::NOT_FOUND, "job_id = " + std::to_string(req->job_id()) + " does not exist");
+        if (!writer->Write(ev)) return Status::OK;
+        v1::JobState last_state = ev.job().state();
+        std::string last_progress = ev.job().progress().SerializeAsString();
+        auto last_progress_sent = std::chrono::steady_clock::now();
+        while (ev.job().state() != v1::JOB_STATE_SUCCEEDED && ev.job().state() != v1::JOB_STATE_FAILED &&
+               ev.job().state() != v1::JOB_STATE_CANCELLED) {
+            if (ctx->IsCancelled()) return Status(StatusCode::CANCELLED, "client cancelled");
+            if (m_shutdown) return Status(StatusCode::UNAVAILABLE, "shearjamd is shutting down");
+            uint64_t seen = m_ctx.queue.version();
+            m_ctx.queue.waitForChange(seen, 250ms);
+            ev.Clear();
+            if (!jobToProto(req->job_id(), ev.mutable_job())) return Status(StatusCode::NOT_FOUND, "job vanished");
+            std::string progress = ev.job().progress().SerializeAsString();
+            auto now = std::chrono::steady_clock::now();
+            if (ev.job().state() != last_state) {
+                ev.set_type(v1::JobEvent::TYPE_STATE_CHANGED);
+            } else if (progress != last_progress && now - last_progress_sent >= 250ms) {
+                ev.set_type(v1::JobEvent::TYPE_PROGRESS);  // at most 4 per second
+            } else {
+                continue;
+            }
+            last_state = ev.job().state();
+            last_progress = progress;
+            last_progress_sent = now;
+            if (!writer->Write(ev)) return Status::OK;
+        }
+        return Status::OK;
+    });
+}
+
+Status ShearJamService::StreamLoop(grpc::ServerContext* ctx, const v1::StreamLoopRequest* req,
+                                   grpc::ServerWriter<v1::LoopSample>* writer) {
+    return guarded("StreamLoop", [&]() -> Status {
+        const uint64_t job_id = req->job_id();
+        auto row = m_ctx.queue.get(job_id);
+        if (!row) return Status(StatusCode::NOT_FOUND, "job_id = " + std::to_string(job_id) + " does not exist");
+        if (row->kind != JobKind::Oscillation)
+            return invalid("job_id", std::to_string(job_id), "an oscillation job (this is a " +
+                                                                 v1::JobKind_Name(static_cast<v1::JobKind>(row->kind)) + ")");
+        uint64_t cursor = req->from_seq();
+        v1::LoopSample msg;
+        std::vector<dem::LoopSample> buf;
+        constexpr std::size_t kPage = 256;
+
+        // Pages the database from cursor; returns how many samples were sent (or -1: writer closed).
+        auto fromDatabase = [&]() -> long {
+            auto r = m_ctx.store.read();
+            auto q = r->prepare(
+                "SELECT seq, cycle, t, gamma, shear_stress, pressure FROM loop_samples "
+                "WHERE job_id = ? AND seq >= ? ORDER BY seq LIMIT ?");
+            q->bind(1, job_id).bind(2, cursor).bind(3, static_cast<int64_t>(kPage));
+            long sent = 0;
+            while (q->step()) {
+                uint64_t seq = static_cast<uint64_t>(q->getInt(0));
+                if (seq != cursor) break;  // a hole (being rewritten by a resumed run): wait for it
+                msg.set_seq(seq);
+                msg.set_cycle(static_cast<int32_t>(q->getInt(1)));
+                msg.set_t(q->getDouble(2));
+                msg.set_gamma(q->getDouble(3));
+                msg.set_shear_stress(q->getDouble(4));
+                msg.set_pressure(q->getDouble(5));
+                if (!writer->Write(msg)) return -1;
+                ++cursor;
+                ++sent;
+            }
+            return sent;
+        };
+
+        while (true) {
+            if (ctx->IsCancelled()) return Status(StatusCode::CANCELLED, "client cancelled");
+            if (m_shutdown) return Status(StatusCode::UNAVAILABLE, "shearjamd is shutting down");
+            uint64_t hub_version = m_ctx.hub.version();
+            auto log = m_ctx.hub.get(job_id);
+            if (log && !req->replay_only()) {
+                buf.clear();
+                if (log->read(cursor, kPage, buf) == SampleLog::ReadStatus::InDatabase) {
+                    long sent = fromDatabase();
+                    if (sent < 0) return Status::OK;
+                    if (sent == 0) log->waitFor(cursor, 50ms);  // the rows are being committed
+                    continue;
+                }
+                if (!buf.empty()) {
+                    for (const auto& s : buf) {
+                        toProto(s, &msg);
+                        if (!writer->Write(msg)) return Status::OK;
+                        ++cursor;
+                    }
+                    continue;
+                }
+                if (!log->finished()) {
+                    log->waitFor(cursor, 200ms);
+                    continue;
+                }
+                // Finished log, nothing beyond cursor in it: fall through to the record.
+            }
+            long sent = fromDatabase();
+            if (sent < 0) return Status::OK;
+            if (sent > 0) continue;
+            // Nothing more stored. The job's end is committed after its last samples, so a
+            // terminal job with nothing beyond cursor is complete.
+            auto now = m_ctx.queue.get(job_id);
+            if (!now || isTerminal(now->state) || req->replay_only()) {
+                if (fromDatabase() > 0) continue;
+                return Status::OK;
+            }
+            if (!log || log->finished()) m_ctx.hub.waitForChange(hub_version, 200ms);
+        }
+    });
+}
+
+// ---------------------------------------------------------------- results
+
+Status ShearJamService::QueryResults(grpc::ServerContext*, const v1::QueryResultsRequest* req, v1::QueryResultsResponse* out) {
+    return guarded("QueryResults", [&]() -> Status {
+        std::vector<dem::FieldError> errors = validatePageSize(req->page_size(), 10000, "page_size");
+        struct Col {
+            const char* name;
+            const v1::Range& range;
+        };
+        const Col cols[] = {{"phi", req->phi()},     {"gamma0_initial", req->gamma0_initial()}, {"theta", req->theta()},
+                            {"mu", req->mu()},       {"n", req->n()},                           {"omega", req->omega()}};
+        for (const auto& c : cols) {
+            auto e = validateRange(c.range, c.name);
+            errors.insert(errors.end(), e.begin(), e.end());
+        }
+        if (!errors.empty()) return invalid(errors);
+        uint64_t after = 0;
+        Status st;
+        if (!parseToken(req->page_token(), after, "page_token", st)) return st;
+
+        std::string sql =
+            "SELECT r.job_id, j.parent_id, r.n, r.seed, r.mu, r.phi, r.gamma0_initial, r.gamma0_probe, r.theta, r.omega, "
+            "r.storage_modulus, r.loss_modulus, r.viscosity, r.stress_anisotropy, r.fabric_anisotropy, r.z, r.z_nonrattler, "
+            "r.pressure, r.shear_stress, r.steps, r.dt FROM results r JOIN jobs j ON j.id = r.job_id WHERE r.job_id > ?";
+        std::vector<double> binds;
+        for (const auto& c : cols) {
+            if (c.range.has_min()) {
+                sql += std::string(" AND r.") + c.name + " >= ?";
+                binds.push_back(c.range.min());
+            }
+            if (c.range.has_max()) {
+                sql += std::string(" AND r.") + c.name + " <= ?";
+                binds.push_back(c.range.max());
+            }
+        }
+        if (req->sweep_id()) sql += " AND r.job_id IN (SELECT job_id FROM sweep_members WHERE sweep_id = ?)";
+        sql += " ORDER BY r.job_id LIMIT ?";
+        int limit = pageSize(req->page_size(), 1000);
+        auto r = m_ctx.store.read();
+        {
+            auto q = r->prepare(sql);
+            int k = 1;
+            q->bind(k++, after);
+            for (double b : binds) q->bind(k++, b);
+            if (req->sweep_id()) q->bind(k++, req->sweep_id());
+            q->bind(k++, limit + 1);
+            int rows = 0;
+            while (q->step()) {
+                if (++rows > limit) {
+                    out->set_next_page_token(std::to_string(out->rows(out->rows_size() - 1).job_id()));
+                    break;
+                }
+                auto* row = out->add_rows();
+                row->set_job_id(static_cast<uint64_t>(q->getInt(0)));
+                row->set_sweep_id(static_cast<uint64_t>(q->getInt(1)));
+                row->set_n(static_cast<uint64_t>(q->getInt(2)));
+                row->set_seed(static_cast<uint64_t>(q->getInt(3)));
+                row->set_mu(q->getDouble(4));
+                row->set_phi(q->getDouble(5));
+                row->set_gamma0_initial(q->getDouble(6));
+                row->set_gamma0_probe(q->getDouble(7));
+                row->set_theta(q->getDouble(8));
+                row->set_omega(q->getDouble(9));
+                row->set_storage_modulus(q->getDouble(10));
+                row->set_loss_modulus(q->getDouble(11));
+                row->set_viscosity(q->getDouble(12));
+                row->set_stress_anisotropy(q->getDouble(13));
+                row->set_fabric_anisotropy(q->getDouble(14));
+                row->set_z(q->getDouble(15));
+                row->set_z_nonrattler(q->getDouble(16));
+                row->set_pressure(q->getDouble(17));
+                row->set_shear_stress(q->getDouble(18));
+                row->set_steps(static_cast<uint64_t>(q->getInt(19)));
+                row->set_dt(q->getDouble(20));
+            }
+        }
+        if (req->include_cycles()) {
+            for (auto& row : *out->mutable_rows()) {
+                auto q = r->prepare(
+                    "SELECT cycle, probe, gamma0, storage_modulus, loss_modulus, viscosity FROM cycle_moduli "
+                    "WHERE job_id = ? ORDER BY cycle");
+                q->bind(1, row.job_id());
+                while (q->step()) {
+                    auto* c = row.add_cycles();
+                    c->set_cycle(static_cast<int32_t>(q->getInt(0)));
+                    c->set_probe(q->getInt(1) != 0);
+                    c->set_gamma0(q->getDouble(2));
+                    c->set_storage_modulus(q->getDouble(3));
+                    c->set_loss_modulus(q->getDouble(4));
+                    c->set_viscosity(q->getDouble(5));
+                }
+            }
+        }
+        return Status::OK;
+    });
+}
+
+// ---------------------------------------------------------------- states
+
+Status ShearJamService::GetState(grpc::ServerContext*, const v1::GetStateRequest* req, v1::GetStateResponse* out) {
+    return guarded("GetState", [&]() -> Status {
+        if (req->format() < 0 || req->format() > v1::STATE_FORMAT_LAMMPS_DATA)
+            return invalid("format", std::to_string(req->format()), "STATE_FORMAT_NATIVE or STATE_FORMAT_LAMMPS_DATA");
+        StateRow s;
+        {
+            auto r = m_ctx.store.read();
+            Status st = resolveState(*r, req->state(), s);
+            if (!st.ok()) return st;
+        }
+        dem::WorldState w = dem::decodeState(s.data);
+        stateInfo(s, &w, out->mutable_info());
+        if (req->format() == v1::STATE_FORMAT_LAMMPS_DATA)
+            out->set_lammps_data(dem::toLammpsData(w));
+        else
+            out->set_native(std::move(s.data));
+        return Status::OK;
+    });
+}
+
+Status ShearJamService::ListStates(grpc::ServerContext*, const v1::ListStatesRequest* req, v1::ListStatesResponse* out) {
+    return guarded("ListStates", [&]() -> Status {
+        auto errors = validatePageSize(req->page_size(), 1000, "page_size");
+        if (!errors.empty()) return invalid(errors);
+        uint64_t after = 0;
+        Status st;
+        if (!parseToken(req->page_token(), after, "page_token", st)) return st;
+        int limit = pageSize(req->page_size(), 100);
+        auto r = m_ctx.store.read();
+        std::string sql = std::string("SELECT ") + kStateColumns + " FROM states WHERE id > ?" +
+                          (req->job_id() ? " AND job_id = ?" : "") + " ORDER BY id LIMIT ?";
+        auto q = r->prepare(sql);
+        int k = 1;
+        q->bind(k++, after);
+        if (req->job_id()) q->bind(k++, req->job_id());
+        q->bind(k++, limit + 1);
+        int rows = 0;
+        while (q->step()) {
+            if (++rows > limit) {
+                out->set_next_page_token(std::to_string(out->states(out->states_size() - 1).state_id()));
+                break;
+            }
+            // The list gives the indexed fields only; GetState decodes the state for the rest.
+            stateInfo(readStateRow(*q, false), nullptr, out->add_states());
+        }
+        return Status::OK;
+    });
+}
+
+Status ShearJamService::GetForceChains(grpc::ServerContext*, const v1::GetForceChainsRequest* req, v1::GetForceChainsResponse* out) {
+    return guarded("GetForceChains", [&]() -> Status {
+        StateRow s;
+        {
+            auto r = m_ctx.store.read();
+            Status st = resolveState(*r, req->state(), s);
+            if (!st.ok()) return st;
+        }
+        dem::WorldState w = dem::decodeState(s.data);
+        stateInfo(s, &w, out->mutable_info());
+        dem::World world(w, 1);
+        const auto& p = world.particles();
+        for (std::size_t k = 0; k < p.size(); ++k) {
+            out->add_id(p.id[k]);
+            out->add_x(p.x[k]);
+            out->add_y(p.y[k]);
+            out->add_diameter(p.d[k]);
+        }
+        for (const auto& f : world.contactForces()) toProto(f, out->add_contacts());
+        return Status::OK;
+    });
+}
+
+Status ShearJamService::ImportState(grpc::ServerContext*, const v1::ImportStateRequest* req_in, v1::ImportStateResponse* out) {
+    return guarded("ImportState", [&]() -> Status {
+        v1::ImportStateRequest req = *req_in;
+        auto errors = validateImport(req);
+        if (!errors.empty()) return invalid(errors);
+        dem::WorldState w;
+        try {
+            w = dem::fromLammpsData(req.lammps_data(), toCore(req.contact()), toCore(req.engine(), 1), req.shear_rate());
+        } catch (const std::exception& e) {
+            return invalid("lammps_data", "(" + std::to_string(req.lammps_data().size()) + " bytes)",
+                           std::string("a LAMMPS data file, atom_style sphere, 2D: ") + e.what());
+        }
+        if (w.particles.size() < 2 || w.particles.size() > m_ctx.limits.max_n)
+            return invalid("lammps_data", std::to_string(w.particles.size()) + " atoms",
+                           "2 to --max-n = " + std::to_string(m_ctx.limits.max_n) + " atoms");
+        std::string data = dem::encodeState(w);
+        double phi = areaFraction(w);
+        dem::World world(w, 1);  // also proves the state is usable
+        const dem::Measurements m = world.measure();
+        uint64_t id = m_ctx.store
+                          .write([&](Connection& c) {
+                              auto q = c.prepare(
+                                  "INSERT INTO states(origin, job_id, phi, phi_actual, n, name, pressure, z, data, created_ms) "
+                                  "VALUES (2, 0, ?, ?, ?, ?, ?, ?, ?, ?)");
+                              q->bind(1, phi).bind(2, phi).bind(3, static_cast<uint64_t>(w.particles.size())).bind(4, req.name());
+                              q->bind(5, m.pressure).bind(6, m.z).bindBlob(7, data).bind(8, nowUnixMs()).exec();
+                              return static_cast<uint64_t>(c.lastInsertRowid());
+                          })
+                          .get();
+        StateRow s{id, 2, 0, w.particles.size(), phi, req.name(), {}};
+        stateInfo(s, &w, out->mutable_info());
+        spdlog::info("ImportState: state {} ({} disks, phi = {:.6f})", id, w.particles.size(), phi);
+        return Status::OK;
+    });
+}
+
+// ---------------------------------------------------------------- phase diagram
+
+Status ShearJamService::GetPhaseDiagram(grpc::ServerContext*, const v1::GetPhaseDiagramRequest* req_in, v1::GetPhaseDiagramResponse* out) {
+    return guarded("GetPhaseDiagram", [&]() -> Status {
+        v1::GetPhaseDiagramRequest req = *req_in;
+        auto errors = validateThresholds(req);
+        if (!errors.empty()) return invalid(errors);
+        auto sweep = m_ctx.queue.get(req.sweep_id());
+        if (!sweep || sweep->kind != JobKind::Sweep)
+            return invalid("sweep_id", std::to_string(req.sweep_id()), "the id of a sweep job");
+        std::vector<dem::ModulusPoint> points;
+        uint32_t total = 0;
+        {
+            auto r = m_ctx.store.read();
+            {
+                auto q = r->prepare(
+                    "SELECT count(*) FROM sweep_members m JOIN jobs j ON j.id = m.job_id WHERE m.sweep_id = ? AND j.kind = 2");
+                q->bind(1, req.sweep_id());
+                q->step();
+                total = static_cast<uint32_t>(q->getInt(0));
+            }
+            auto q = r->prepare(
+                "SELECT r.phi, r.gamma0_initial, r.theta, r.storage_modulus, r.viscosity FROM results r "
+                "JOIN sweep_members m ON m.job_id = r.job_id WHERE m.sweep_id = ? ORDER BY r.phi, r.gamma0_initial, r.theta");
+            q->bind(1, req.sweep_id());
+            while (q->step()) {
+                dem::ModulusPoint p;
+                p.phi = q->getDouble(0);
+                p.gamma0_initial = q->getDouble(1);
+                p.theta = q->getDouble(2);
+                p.storage_modulus = q->getDouble(3);
+                p.viscosity = q->getDouble(4);
+                points.push_back(p);
+            }
+        }
+        out->set_points_total(total);
+        out->set_points_finished(static_cast<uint32_t>(points.size()));
+        if (points.empty()) return Status::OK;
+        const dem::Thresholds th = toCore(req);
+        for (const auto& l : dem::classify(points, th)) toProto(l, out->add_labels());
+        for (const auto& d : dem::dstStrain(points, th)) toProto(d, out->add_dst());
+        for (const auto& t : dem::thresholdDensity(points, th)) toProto(t, out->add_thresholds());
+        return Status::OK;
+    });
+}
+
+}  // namespace shearjam

@@ -1,0 +1,75 @@
+// An in-process shearjamd on a temporary database, and small, fast job specs for the tests.
+#pragma once
+
+#include <gtest/gtest.h>
+#include <grpcpp/grpcpp.h>
+
+#include <chrono>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "server.h"
+#include "shearjam/v1/shearjam.grpc.pb.h"
+#include "temp_dir.h"
+
+namespace shearjam::test {
+
+namespace v1 = ::shearjam::v1;
+
+class Daemon {
+public:
+    explicit Daemon(ServerOptions options);
+    ~Daemon();
+    void start();
+    void stop();
+    Server& server() { return *m_server; }
+    v1::ShearJam::Stub& stub() { return *m_stub; }
+    ServerOptions& options() { return m_options; }
+
+private:
+    ServerOptions m_options;
+    std::unique_ptr<Server> m_server;
+    std::unique_ptr<v1::ShearJam::Stub> m_stub;
+};
+
+// Default options of the tests: in-process only, 2 workers, checkpoint every cycle.
+ServerOptions testOptions(const std::string& db);
+
+// N = 64 disks, compressed from 0.75 by dphi = 5e-3 to the targets.
+v1::PreparationSpec smallPreparation(std::vector<double> phi_targets, uint64_t seed = 1);
+// omega = 0.1 (1257 steps per cycle at dt = 0.05), gamma0_F = 1e-3.
+v1::OscillationSpec smallOscillation(uint64_t preparation_job, double phi, int cycles_initial = 2, int cycles_probe = 2,
+                                     double gamma0_initial = 0.1, double theta = 0.0, int samples_per_cycle = 32);
+
+grpc::Status submit(v1::ShearJam::Stub& stub, const v1::JobSpec& spec, v1::SubmitJobResponse* out,
+                    bool force_rerun = false, int priority = 0);
+v1::Job submitOk(v1::ShearJam::Stub& stub, const v1::JobSpec& spec, bool force_rerun = false);
+v1::Job getJob(v1::ShearJam::Stub& stub, uint64_t id);
+// Polls until the job is in a terminal state (or the timeout passes; the test then fails).
+v1::Job waitTerminal(v1::ShearJam::Stub& stub, uint64_t id, std::chrono::seconds timeout = std::chrono::seconds(90));
+// Polls until pred(job) holds.
+template <class P>
+v1::Job waitUntil(v1::ShearJam::Stub& stub, uint64_t id, P pred, std::chrono::seconds timeout = std::chrono::seconds(90)) {
+    auto deadline = std::chrono::steady_clock::now() + timeout;
+    v1::Job j;
+    while (std::chrono::steady_clock::now() < deadline) {
+        j = getJob(stub, id);
+        if (pred(j)) return j;
+        std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
+    ADD_FAILURE() << "timeout waiting on job " << id << ": " << j.ShortDebugString();
+    return j;
+}
+
+std::vector<v1::LoopSample> streamLoop(v1::ShearJam::Stub& stub, uint64_t job, uint64_t from_seq, bool replay_only,
+                                       grpc::Status* status = nullptr);
+v1::ResultRow resultOf(v1::ShearJam::Stub& stub, uint64_t job);
+std::size_t jobCount(v1::ShearJam::Stub& stub);
+
+// Field-by-field, bit-for-bit equality of results (== on doubles).
+void expectSameResult(const v1::ResultRow& a, const v1::ResultRow& b);
+void expectSameSamples(const std::vector<v1::LoopSample>& a, const std::vector<v1::LoopSample>& b);
+
+}  // namespace shearjam::test
