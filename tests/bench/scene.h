@@ -1,0 +1,47 @@
+// The benchmark scene: a dense packing at phi = 0.84, made quickly and deterministically by the
+// benchmark itself (no files), shared by bench_shear and export_scene so that our engine and
+// LAMMPS run exactly the same configuration.
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <string>
+
+#include "dem/world.h"
+
+namespace bench {
+
+struct SceneInfo {
+    std::size_t n = 0;
+    std::size_t tiles_per_side = 1;  // the base packing is repeated tiles x tiles
+    uint64_t relax_steps = 0;        // steps spent relaxing the base packing
+    double temperature = 0;          // kinetic temperature of the base packing at the end
+    double pressure = 0;             // of the final (tiled) state, contact part
+    double z = 0;                    // coordination number of the final state
+    double seconds = 0;              // wall time to make it
+};
+
+struct Scene {
+    dem::WorldState state;  // mu = 1, default engine parameters, at rest, gamma = 0, valid Verlet list
+    SceneInfo info;
+};
+
+constexpr double kPhi = 0.84;
+constexpr std::size_t kBaseN = 1000;
+
+// Makes the scene for n = kBaseN * k^2 disks (k = 1, 2, 4, ...: 1e3, 4e3, 1.6e4, 6.4e4, 2.56e5,
+// 1.024e6). Recipe (docs/BENCHMARKS.md): kBaseN bidisperse disks placed uniformly at random at
+// phi = 0.84 (seed), relaxed frictionless (mu = 0) with the paper's dashpots until the kinetic
+// temperature drops below 1e-8 or 40,000 steps pass; that periodic packing is repeated k x k
+// (it is periodic at gamma = 0, so the copy is force-balanced as well); friction is then switched
+// on (mu = 1) with zero tangential history, which leaves it in equilibrium. Throws
+// std::invalid_argument if n is not of that form.
+Scene makeScene(std::size_t n, uint64_t seed = 1);
+bool validSceneSize(std::size_t n);
+
+// The oscillation of the benchmark: gamma0 = 0.01, omega = 0.01, theta = 0, from the scene's clock.
+dem::Oscillation benchOscillation(const dem::WorldState& scene);
+
+std::string describe(const SceneInfo& info);
+
+}  // namespace bench
