@@ -75,6 +75,7 @@ for d in munged slurmctld slurmd; do pids+=("$(cat "$cluster_dir/run/$d.pid.ours
 
 # 2. throttled array: 3 tasks, at most 1 at a time, each prints its id and id^2 and its times.
 cd "$work"
+# shellcheck disable=SC2016  # expanded by the job's shell, not here
 timeout 120 sbatch --wait --array=0-2%1 --time=5 --signal=B:USR1@30 \
   -o "$work/arr_%a.out" \
   --wrap 'echo "begin $(date +%s.%N)"; echo "task $SLURM_ARRAY_TASK_ID square $((SLURM_ARRAY_TASK_ID*SLURM_ARRAY_TASK_ID))"; sleep 1; echo "end $(date +%s.%N)"' \
@@ -130,7 +131,7 @@ while true; do sleep 1 & wait $!; done
 SH
 chmod +x "$work/fake-worker.sh"
 wjid=$(sbatch --parsable --array=0-1%1 --time=5 -o "$work/worker_%a.out" \
-  --export=ALL,SHEARJAM_SERVER=127.0.0.1:1,SHEARJAM_TOKEN_FILE="$work/token",SHEARJAM_WORKER="$work/fake-worker.sh" \
+  --export="ALL,SHEARJAM_SERVER=127.0.0.1:1,SHEARJAM_TOKEN_FILE=$work/token,SHEARJAM_WORKER=$work/fake-worker.sh" \
   "$src/deploy/slurm/shearjam-worker.sbatch")
 wait_until 30 is_running "${wjid}_0" || fail "worker task 0 not RUNNING within 30 s (state $(job_state "${wjid}_0"))"
 wait_until 10 file_has "$work/worker_0.out" "args: " || fail "stand-in worker did not start: $(cat "$work/worker_0.out" 2>/dev/null)"
