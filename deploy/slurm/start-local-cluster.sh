@@ -47,7 +47,7 @@ cleanup_on_error() {
   local rc=$?
   if [[ $rc -ne 0 ]]; then
     log "start-up failed (rc=$rc); logs are in $dir/log; stopping what was started"
-    "$(dirname "${BASH_SOURCE[0]}")/stop-local-cluster.sh" "$dir" >&2 || true
+    SHEARJAM_SLURM_KEEP=1 "$(dirname "${BASH_SOURCE[0]}")/stop-local-cluster.sh" "$dir" >&2 || true
   fi
 }
 trap cleanup_on_error EXIT
