@@ -4,12 +4,15 @@
 // Nc_I cycles at --gamma0 and Nc_F probe cycles at --probe (MODEL.md §8), printing G', G'' and
 // eta of every cycle and the state right after the amplitude switch (tau/P, R1 - R2, Z).
 // An example on top of the core library: it prints to stdout, the library does not.
+#include <algorithm>
+#include <cerrno>
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
 #include <exception>
 #include <string>
+#include <type_traits>
 
 #include "dem/protocols.h"
 
