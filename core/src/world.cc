@@ -425,8 +425,10 @@ WorldState World::state() const {
     s.step = m.step;
     s.shear = m.shear;
     s.particles = m.p;
+    // The pairs carry the tangential histories, so they travel even when a rebuild is pending
+    // (e.g. right after scaleBox): the restored world rebuilds from them and keeps every u_t.
+    s.pairs = m.pairs;
     if (!m.rebuild_pending) {
-        s.pairs = m.pairs;
         s.x_ref = m.x_ref;
         s.y_ref = m.y_ref;
         s.strain_ref = m.strain_ref;

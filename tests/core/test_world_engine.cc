@@ -200,6 +200,22 @@ TEST(Determinism, HistorySurvivesRebuildsAndResorting) {
     EXPECT_EQ(histories(w.state()), before);
 }
 
+// A state taken while a rebuild is pending (right after an affine compression) still carries the
+// contact histories, and a world restored from it continues exactly as the original.
+TEST(Determinism, StateTakenRightAfterCompressionKeepsHistories) {
+    World a = shearedRun(1);
+    a.step(200);
+    a.scaleBox(0.999);
+    const WorldState s = a.state();
+    std::size_t with_history = 0;
+    for (const auto& q : s.pairs) with_history += q.ut != 0.0;
+    EXPECT_GT(with_history, 50u);
+    World b(s, 1);
+    a.step(300);
+    b.step(300);
+    EXPECT_EQ(stateHash(a.state()), stateHash(b.state()));
+}
+
 // Golden hash: any change to the arithmetic of the step (order of sums, time levels, contact
 // law) changes it. Update deliberately, with the reason in the commit message.
 TEST(Determinism, GoldenHash) {

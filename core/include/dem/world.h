@@ -40,7 +40,7 @@ struct WorldState {
     Oscillation shear;
     Particles particles;
     std::vector<NeighborPair> pairs;
-    std::vector<double> x_ref, y_ref;  // positions at the last neighbor rebuild
+    std::vector<double> x_ref, y_ref;  // positions at the last neighbor rebuild; empty: rebuild first
     double strain_ref = 0.0;           // strain at the last neighbor rebuild
 };
 
