@@ -1,0 +1,4 @@
+# Validation tools (not tests): experiments whose output goes into docs/STABILITY.md and docs/VALIDATION.md.
+add_executable(stability_scan stability_scan.cc)
+target_link_libraries(stability_scan PRIVATE dem_protocols Eigen3::Eigen)
+target_compile_options(stability_scan PRIVATE -O2)
