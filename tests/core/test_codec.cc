@@ -5,12 +5,17 @@
 #include <bit>
 #include <charconv>
 #include <cmath>
+#include <cstdlib>
 #include <cstring>
+#include <filesystem>
+#include <fstream>
 #include <limits>
 #include <numbers>
 #include <random>
 #include <sstream>
 #include <string>
+
+#include <unistd.h>
 
 #include "dem/codec.h"
 
@@ -669,3 +674,69 @@ TEST(LammpsDump, FrameHasTheLammpsLayout) {
 
 }  // namespace
 }  // namespace dem
+
+#ifdef SHEARJAM_LMP
+// ---------------------------------------------------------------------------------------
+// Against the real LAMMPS (found at configure time): it must read our data file into the same
+// masses and positions, and we must read the file its write_data produces.
+// ---------------------------------------------------------------------------------------
+namespace dem {
+namespace {
+
+std::string slurp(const std::filesystem::path& p) {
+    std::ifstream f(p, std::ios::binary);
+    std::ostringstream s;
+    s << f.rdbuf();
+    return s.str();
+}
+
+TEST(LammpsInterop, LammpsReadsOurDataFileAndWeReadItsWriteData) {
+    World w = shearedWorld(6, 21);
+    w.step(900);  // gamma ~ 0.19: a tilted cell
+    const WorldState s = w.state();
+    const double gamma = s.shear.strain(s.time);
+    const double rate = s.shear.rate(s.time - 0.5 * s.engine.dt);
+    const auto dir = std::filesystem::temp_directory_path() /
+                     ("shearjam_lmp_" + std::to_string(std::random_device{}()) + std::to_string(::getpid()));
+    std::filesystem::create_directories(dir);
+    {
+        std::ofstream(dir / "ours.data") << toLammpsData(s);
+        // read_data converts the density column with a sphere's volume; density/disc restores
+        // the areal convention of our file (docs/STATE_FORMAT.md §2).
+        std::ofstream(dir / "in.lmp") << "units lj\ndimension 2\natom_style sphere\nboundary p p p\n"
+                                         "read_data ours.data\nvariable rho equal 4.0/PI\n"
+                                         "set type * density/disc ${rho}\nwrite_data theirs.data\n";
+    }
+    const std::string cmd = "cd '" + dir.string() +
+                            "' && OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 OMP_NUM_THREADS=1 '" +
+                            SHEARJAM_LMP + "' -in in.lmp -log none -screen none > lmp.out 2>&1";
+    const int rc = std::system(cmd.c_str());
+    const std::string theirs = slurp(dir / "theirs.data");
+    const std::string lmp_out = slurp(dir / "lmp.out");
+    std::filesystem::remove_all(dir);
+    ASSERT_EQ(rc, 0) << lmp_out;
+    ASSERT_FALSE(theirs.empty());
+    // LAMMPS's write_data uses the sphere-volume density.
+    const WorldState back = fromLammpsData(theirs, s.contact, s.engine, rate, LammpsDensity::Sphere);
+    ASSERT_EQ(back.particles.size(), s.particles.size());
+    EXPECT_NEAR(back.L, s.L, 1e-12 * s.L);
+    const double gb = back.shear.strain(back.time);
+    EXPECT_NEAR(gb - std::nearbyint(gb), gamma - std::nearbyint(gamma), 1e-12);
+    for (std::size_t k = 0; k < back.particles.size(); ++k) {
+        const uint32_t id = back.particles.id[k];
+        const std::size_t o = std::find(s.particles.id.begin(), s.particles.id.end(), id) - s.particles.id.begin();
+        ASSERT_LT(o, s.particles.size());
+        EXPECT_NEAR(back.particles.d[k], s.particles.d[o], 1e-15) << "id " << id;
+        EXPECT_NEAR(back.particles.m[k], s.particles.m[o], 1e-12 * s.particles.m[o]) << "id " << id;
+        const auto [dx, dy] = minimumImage(back.particles.x[k] - s.particles.x[o], back.particles.y[k] - s.particles.y[o],
+                                           s.L, gamma);
+        EXPECT_LT(std::hypot(dx, dy), 1e-12) << "id " << id;
+        EXPECT_NEAR(back.particles.cx[k], s.particles.cx[o], 1e-12) << "id " << id;
+        EXPECT_NEAR(back.particles.cy[k], s.particles.cy[o], 1e-15) << "id " << id;
+        EXPECT_NEAR(back.particles.w[k], s.particles.w[o], 1e-15) << "id " << id;
+    }
+}
+
+}  // namespace
+}  // namespace dem
+#endif
