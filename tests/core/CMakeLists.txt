@@ -12,3 +12,14 @@ shearjam_add_test(test_world_physics test_world_physics.cc)
 shearjam_add_test(test_world_engine test_world_engine.cc)
 shearjam_add_test(test_classify test_classify.cc)
 shearjam_add_test(test_protocols test_protocols.cc)
+
+# State codec (native blobs, LAMMPS data/dump): needs the dem_codec target.
+if(TARGET dem_codec)
+  shearjam_add_test(test_codec test_codec.cc)
+  target_link_libraries(test_codec PRIVATE dem_codec)
+  # With Debian's lammps installed, test_codec also checks that LAMMPS reads our data files.
+  find_program(SHEARJAM_LMP lmp)
+  if(SHEARJAM_LMP)
+    target_compile_definitions(test_codec PRIVATE SHEARJAM_LMP="${SHEARJAM_LMP}")
+  endif()
+endif()
