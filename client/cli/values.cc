@@ -1,6 +1,7 @@
 #include "values.h"
 
 #include <cmath>
+#include <cstdio>
 #include <cstdlib>
 #include <numbers>
 
@@ -25,6 +26,14 @@ bool plainNumber(const std::string& s, double* out) {
     char* end = nullptr;
     *out = std::strtod(s.c_str(), &end);
     return end == s.c_str() + s.size() && std::isfinite(*out);
+}
+
+// Range items are rounded to 12 significant digits, so that 0.80:0.84:0.01 yields 0.84 and not
+// 0.8400000000000001: a later exact filter (`results --phi 0.84`) must find the point.
+double clean(double v) {
+    char buf[32];
+    std::snprintf(buf, sizeof buf, "%.12g", v);
+    return std::strtod(buf, nullptr);
 }
 
 }  // namespace
@@ -74,7 +83,7 @@ std::vector<double> parseList(const std::string& text, const std::string& flag) 
                 for (int k = 0;; ++k) {
                     const double v = a * std::pow(s, k);
                     if (v > b * (1 + 1e-9)) break;
-                    out.push_back(v);
+                    out.push_back(clean(v));
                     if (out.size() > 100000) throw bad(flag, item, "a range of at most 100000 values");
                 }
             } else {
@@ -82,7 +91,7 @@ std::vector<double> parseList(const std::string& text, const std::string& flag) 
                 for (long k = 0;; ++k) {
                     const double v = a + static_cast<double>(k) * s;  // no accumulated rounding
                     if (v > b + tol) break;
-                    out.push_back(v);
+                    out.push_back(clean(v));
                     if (out.size() > 100000) throw bad(flag, item, "a range of at most 100000 values");
                 }
             }

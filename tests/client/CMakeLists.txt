@@ -1,0 +1,20 @@
+# Client tests: unit tests of the CLI's parsing and output (GoogleTest), the CLI end to end against
+# a real shearjamd and its embedded default (bash driver), and the Python client (pytest, run by
+# Debian's /usr/bin/python3, which sees python3-grpcio/protobuf/numpy/matplotlib).
+if(TARGET shearjam_cli_lib)
+  add_executable(client_unit_tests test_values.cc test_output.cc)
+  target_link_libraries(client_unit_tests PRIVATE shearjam_cli_lib GTest::gtest_main)
+  gtest_discover_tests(client_unit_tests TEST_PREFIX "client.")
+endif()
+
+if(TARGET shearjam AND TARGET shearjamd)
+  add_test(NAME client_cli_e2e
+    COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli_e2e.sh
+      $<TARGET_FILE:shearjam> $<TARGET_FILE:shearjamd> ${SHEARJAM_PYTHON_PROTO_DIR})
+  set_tests_properties(client_cli_e2e PROPERTIES TIMEOUT 120)
+
+  add_test(NAME client_python
+    COMMAND /usr/bin/python3 -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/python)
+  set_tests_properties(client_python PROPERTIES TIMEOUT 120
+    ENVIRONMENT "SHEARJAMD=$<TARGET_FILE:shearjamd>;SHEARJAM_PROTO_PATH=${SHEARJAM_PYTHON_PROTO_DIR};PYTHONPATH=${CMAKE_SOURCE_DIR}/client/python")
+endif()

@@ -1,0 +1,189 @@
+#!/usr/bin/env bash
+# End-to-end tests of the `shearjam` CLI against a real shearjamd, and of its embedded default.
+# usage: cli_e2e.sh SHEARJAM SHEARJAMD PYTHON_STUBS_DIR
+# Every check prints one line; the script exits 1 at the end if any failed.
+set -u
+CLI=$(realpath "$1")
+DAEMON=$(realpath "$2")
+STUBS=$(realpath "$3")
+HERE=$(cd "$(dirname "$0")" && pwd)
+PY=/usr/bin/python3
+WORK=$(mktemp -d /tmp/shearjam-cli-e2e.XXXXXX)
+FAILS=0
+DPID=""
+RPID=""
+
+cleanup() {
+    [ -n "$DPID" ] && kill "$DPID" 2>/dev/null && wait "$DPID" 2>/dev/null
+    [ -n "$RPID" ] && kill "$RPID" 2>/dev/null && wait "$RPID" 2>/dev/null
+    rm -rf "$WORK"
+}
+trap cleanup EXIT
+
+free_port() { $PY -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1",0)); print(s.getsockname()[1])'; }
+
+# expect RC PATTERN CMD...: runs CMD (stdout -> $WORK/out, stderr -> $WORK/err); the exit code must
+# be RC and PATTERN (an extended regex; "" for none) must occur in stdout or stderr.
+expect() {
+    local want=$1 pattern=$2
+    shift 2
+    "$@" >"$WORK/out" 2>"$WORK/err"
+    local rc=$?
+    local ok=1
+    [ "$rc" = "$want" ] || ok=0
+    if [ -n "$pattern" ] && ! cat "$WORK/out" "$WORK/err" | grep -Eq -- "$pattern"; then ok=0; fi
+    if [ $ok = 1 ]; then
+        echo "ok    rc=$rc  $*"
+    else
+        echo "FAIL  rc=$rc (wanted $want, pattern '$pattern')  $*"
+        echo "----- stdout"; head -c 3000 "$WORK/out"; echo "----- stderr"; head -c 3000 "$WORK/err"; echo "-----"
+        FAILS=$((FAILS + 1))
+    fi
+}
+check() {  # check DESCRIPTION CONDITION...
+    local what=$1
+    shift
+    if "$@"; then echo "ok    $what"; else echo "FAIL  $what"; FAILS=$((FAILS + 1)); fi
+}
+
+PORT=$(free_port)
+SERVER=127.0.0.1:$PORT
+"$DAEMON" --listen "$SERVER" --db "$WORK/daemon.db" --workers 2 >"$WORK/daemon.log" 2>&1 &
+DPID=$!
+for _ in $(seq 100); do
+    "$CLI" --server "$SERVER" --deadline 1 info >/dev/null 2>&1 && break
+    sleep 0.1
+done
+S=(--server "$SERVER")
+SMALL=(--n 64 --dphi 1e-3 --omega 0.1 --cycles-initial 2 --cycles-probe 1 --samples-per-cycle 32)
+
+echo "== against shearjamd at $SERVER"
+expect 0 "engine version" "$CLI" "${S[@]}" info
+expect 0 "Subcommands" "$CLI" --help
+expect 0 "--gamma0" "$CLI" submit sweep --help
+expect 0 "--view" "$CLI" loop --help
+
+# A sweep with --wait: progress bar, then the G' table and the phase grid.
+expect 0 "phase diagram" "$CLI" "${S[@]}" submit sweep "${SMALL[@]}" --phi 0.80,0.84 --gamma0 0.02,0.2 --theta 0,pi/2 --seed 7 --wait
+SWEEP=$(grep -Eo 'submitted job [0-9]+' "$WORK/out" | grep -Eo '[0-9]+')
+check "sweep submitted (id '$SWEEP')" test -n "$SWEEP"
+check "results table printed" grep -q "G'" "$WORK/out"
+check "progress bar reached SUCCEEDED" grep -Eq '100.0% SUCCEEDED' "$WORK/err"
+check "phase grid has only J/SJ/F/UJ cells" bash -c "sed -n '/^g0_I/,/^G.0/p' '$WORK/out' | sed '1,2d;\$d' | awk '{for(i=2;i<=NF;i++) if (\$i!~/^(J|SJ|F|UJ)\$/) exit 1}'"
+
+# Deduplication: the same sweep again is the same job, printed alone with -q.
+expect 0 "^${SWEEP}\$" "$CLI" "${S[@]}" -q submit sweep "${SMALL[@]}" --phi 0.80,0.84 --gamma0 0.02,0.2 --theta 0,pi/2 --seed 7
+
+expect 0 "SUCCEEDED" "$CLI" "${S[@]}" list
+expect 0 "osc" "$CLI" "${S[@]}" list --kind osc --state succeeded --parent "$SWEEP"
+check "8 oscillation children listed" test "$(grep -cE '^ *[0-9]+ +osc +SUCCEEDED' "$WORK/out")" = 8
+expect 0 "SUCCEEDED" "$CLI" "${S[@]}" show "$SWEEP"
+expect 0 "" "$CLI" "${S[@]}" show "$SWEEP" --json
+check "show --json is JSON with the sweep's id" $PY -c "import json,sys; j=json.load(open('$WORK/out')); sys.exit(j['id']!='$SWEEP')"
+
+expect 0 "^job_id,sweep_id" "$CLI" "${S[@]}" results --sweep "$SWEEP" --csv
+check "results --csv has 8 rows" test "$(($(wc -l <"$WORK/out") - 1))" = 8
+OSC=$(sed -n 2p "$WORK/out" | cut -d, -f1)
+expect 0 "" "$CLI" "${S[@]}" results --sweep "$SWEEP" --json
+check "results --json has 8 rows" $PY -c "import json,sys; sys.exit(len(json.load(open('$WORK/out'))['rows'])!=8)"
+expect 0 "G''" "$CLI" "${S[@]}" results --sweep "$SWEEP" --phi 0.83: --theta 0
+check "results filters: 2 rows with phi >= 0.83, theta = 0" test "$(grep -cE '^ *[0-9]+ +64 ' "$WORK/out")" = 2
+expect 0 "cycles" "$CLI" "${S[@]}" results --sweep "$SWEEP" --cycles
+expect 0 "UJ|SJ|J|F" "$CLI" "${S[@]}" phase "$SWEEP"
+expect 0 "labels" "$CLI" "${S[@]}" phase "$SWEEP" --json
+
+# Loops: replay, resume, a compact view.
+expect 0 "^seq,cycle,t,gamma,shear_stress,pressure" "$CLI" "${S[@]}" loop "$OSC"
+check "loop: 3 cycles x 32 samples, seq gap-free" $PY -c "
+import csv,sys; r=list(csv.DictReader(open('$WORK/out')))
+sys.exit(not (len(r)==96 and [int(x['seq']) for x in r]==list(range(96))))"
+expect 0 "" "$CLI" "${S[@]}" loop "$OSC" --from-seq 90 --replay-only --no-header
+check "loop --from-seq 90: samples 90..95" test "$(cut -d, -f1 "$WORK/out" | tr '\n' ' ')" = "90 91 92 93 94 95 "
+expect 0 "sigma vs gamma" "$CLI" "${S[@]}" loop "$OSC" --view
+
+# A live loop: opened while the run is queued behind its preparation, it delivers every sample.
+PREP=$("$CLI" "${S[@]}" -q submit prepare --n 128 --phi 0.82 --dphi 1e-3 --seed 3)
+LIVE=$("$CLI" "${S[@]}" -q submit oscillate --from-prep "$PREP" --phi 0.82 --gamma0 0.1 --omega 0.05 \
+    --cycles-initial 10 --cycles-probe 2 --samples-per-cycle 16)
+check "live job queued or running when the stream opens" bash -c "'$CLI' --server $SERVER show $LIVE | grep -Eq 'QUEUED|RUNNING'"
+expect 0 "" "$CLI" "${S[@]}" loop "$LIVE"
+check "live loop: 12 cycles x 16 samples" test "$(($(wc -l <"$WORK/out") - 1))" = 192
+expect 0 "SUCCEEDED" "$CLI" "${S[@]}" watch "$LIVE"
+
+# States: LAMMPS data out, imported back; native bytes to a file.
+expect 0 "LAMMPS data" "$CLI" "${S[@]}" state --final "$OSC" --lammps -o "$WORK/final.data"
+check "LAMMPS data file written" grep -q "atoms" "$WORK/final.data"
+expect 0 "^[0-9]+\$" "$CLI" "${S[@]}" -q import "$WORK/final.data" --name e2e
+IMPORTED=$(cat "$WORK/out")
+expect 0 "imported" "$CLI" "${S[@]}" state --list
+expect 0 "native" "$CLI" "${S[@]}" state "$IMPORTED" -o "$WORK/state.bin"
+check "native state written" test -s "$WORK/state.bin"
+expect 0 "" "$CLI" "${S[@]}" state --prep "$PREP" --phi 0.82 --lammps
+
+# --spec: a JobSpec in protobuf's JSON mapping; flags override its fields.
+cat >"$WORK/prep.json" <<'EOF'
+{"preparation": {"n": 64, "phiTargets": [0.8], "dphi": 0.001, "seed": 21}}
+EOF
+expect 0 "SUCCEEDED" "$CLI" "${S[@]}" submit --spec "$WORK/prep.json" --wait
+expect 0 "N=64" "$CLI" "${S[@]}" submit prepare --spec "$WORK/prep.json" --seed 22
+check "--seed overrode the file's seed" bash -c "'$CLI' --server $SERVER show \$(grep -Eo 'job [0-9]+' '$WORK/out' | head -1 | grep -Eo '[0-9]+') --json | grep -q '\"seed\": \"22\"'"
+
+# Cancel: a long run, cancelled; watching it then exits 4.
+LONG=$("$CLI" "${S[@]}" -q submit oscillate --from-prep "$PREP" --phi 0.82 --gamma0 0.1 --omega 0.01 --cycles-initial 1000)
+expect 0 "CANCELLED" "$CLI" "${S[@]}" cancel "$LONG"
+expect 4 "CANCELLED" "$CLI" "${S[@]}" watch "$LONG"
+
+echo "== bad input: non-zero exit codes and messages that say what to do"
+NJOBS=$("$CLI" "${S[@]}" list | wc -l)
+expect 2 "n = 1 .*allowed" "$CLI" "${S[@]}" submit sweep --n 1 --phi 0.8 --gamma0 0.1
+expect 2 "dphi = -1" "$CLI" "${S[@]}" submit prepare --n 64 --phi 0.8 --dphi -1
+expect 2 "--phi = 'abc' is not" "$CLI" "${S[@]}" submit sweep --n 64 --phi abc --gamma0 0.1
+expect 2 "--gamma0 = '1:0.1:x10' is not" "$CLI" "${S[@]}" submit sweep --n 64 --phi 0.8 --gamma0 1:0.1:x10
+expect 2 "needs --n" "$CLI" "${S[@]}" submit prepare --phi 0.8
+expect 2 "needs a starting state" "$CLI" "${S[@]}" submit oscillate --gamma0 0.1
+expect 2 "subcommand" "$CLI" "${S[@]}" submit
+echo '{"sweep": {"nonsense": 1}}' >"$WORK/bad.json"
+expect 2 "not a JobSpec" "$CLI" "${S[@]}" submit --spec "$WORK/bad.json"
+expect 2 "different kind" "$CLI" "${S[@]}" submit sweep --spec "$WORK/prep.json"
+check "refused submissions stored nothing" test "$("$CLI" "${S[@]}" list | wc -l)" = "$NJOBS"
+expect 5 "does not exist|not found|NOT_FOUND" "$CLI" "${S[@]}" show 999999
+expect 5 "what to do" "$CLI" "${S[@]}" loop 999999
+expect 5 "" "$CLI" "${S[@]}" state 999999 --lammps
+expect 2 "state needs exactly one" "$CLI" "${S[@]}" state
+expect 2 "--state = bogus" "$CLI" "${S[@]}" list --state bogus
+expect 2 "" "$CLI" "${S[@]}" list --no-such-flag
+expect 2 "" "$CLI" "${S[@]}" show notanumber
+expect 2 "" "$CLI" --tls-ca "$WORK/missing.pem" "${S[@]}" info
+CLOSED=$(free_port)
+expect 3 "start one with .shearjamd --listen 127.0.0.1:$CLOSED" "$CLI" --server "127.0.0.1:$CLOSED" --deadline 2 list
+
+echo "== the token reaches the daemon as 'authorization: Bearer <token>'"
+PYTHONPATH="$STUBS" $PY "$HERE/record_server.py" "$WORK/rec.port" "$WORK/rec.log" &
+RPID=$!
+for _ in $(seq 100); do [ -s "$WORK/rec.port" ] && break; sleep 0.1; done
+RPORT=$(cat "$WORK/rec.port")
+expect 0 "recorder" "$CLI" --server "127.0.0.1:$RPORT" --token t0ken --deadline 5 info
+expect 0 "recorder" env SHEARJAM_TOKEN=envtoken "$CLI" --server "127.0.0.1:$RPORT" info
+check "bearer token sent from --token and from \$SHEARJAM_TOKEN, with the deadline" $PY -c "
+import json,sys; calls=[json.loads(l) for l in open('$WORK/rec.log')]
+sys.exit(not (calls[0]['metadata'].get('authorization')=='Bearer t0ken' and 0<calls[0]['time_remaining']<=5.1
+              and calls[1]['metadata'].get('authorization')=='Bearer envtoken'))"
+
+echo "== embedded default: no --server and nothing at the default address"
+mkdir -p "$WORK/fresh"
+cd "$WORK/fresh" || exit 1
+export SHEARJAM_DEFAULT_SERVER=127.0.0.1:$(free_port)
+expect 0 "phase diagram" "$CLI" submit sweep --n 64 --dphi 1e-3 --omega 0.1 --cycles-initial 2 --cycles-probe 1 \
+    --samples-per-cycle 16 --phi 0.80,0.84 --gamma0 0.05 --theta 0
+check "embedded daemon announced" grep -q "running an embedded one on shearjam.db" "$WORK/err"
+check "./shearjam.db created" test -s "$WORK/fresh/shearjam.db"
+expect 0 "G'" "$CLI" results
+check "results persisted across embedded runs (2 rows)" test "$(grep -cE '^ *[0-9]+ +64 ' "$WORK/out")" = 2
+expect 0 "UJ|SJ|J|F" "$CLI" -q phase 1
+expect 3 "no daemon answered" "$CLI" --no-embedded list
+expect 2 "cannot start the embedded daemon" "$CLI" --db "$WORK/daemon.db" list
+unset SHEARJAM_DEFAULT_SERVER
+
+"$CLI" "${S[@]}" info >/dev/null 2>&1 || { echo "FAIL  the daemon died during the tests; its log:"; tail -20 "$WORK/daemon.log"; FAILS=$((FAILS + 1)); }
+echo "== $FAILS failure(s)"
+[ "$FAILS" = 0 ]

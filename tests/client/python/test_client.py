@@ -1,0 +1,231 @@
+"""The Python client against a real shearjamd: submit, watch, stream a loop live, query, plot."""
+
+import math
+import os
+import threading
+import time
+
+import numpy as np
+import pytest
+
+import shearjam
+from shearjam import plot
+from shearjam.client import to_dict
+
+from conftest import OSC, SMALL
+from test_plot import _assert_png
+
+
+def test_server_info(client):
+    info = client.server_info()
+    assert info["version"] and info["engine_version"]
+    assert info["max_n"] >= 128
+
+
+def test_submit_preparation_and_watch(client):
+    job = client.submit_preparation(64, [0.80, 0.82], seed=11, **SMALL)
+    assert job["kind"] == "PREPARATION" and job["state"] in ("QUEUED", "RUNNING", "SUCCEEDED")
+    events = list(client.watch(job["id"], timeout=60))
+    assert events[0]["type"] == "SNAPSHOT"
+    assert events[-1]["job"]["state"] == "SUCCEEDED"
+    # Progress never goes back while the job runs.
+    fractions = [e["job"]["progress"]["fraction"] for e in events if e["job"]["state"] == "RUNNING"]
+    assert fractions == sorted(fractions)
+    done = client.get_job(job["id"])
+    # One prepared state per target, at that area fraction.
+    assert sorted(round(p["phi"], 9) for p in done["prepared"]) == [0.80, 0.82]
+    assert all(p["state_id"] > 0 and p["n"] == 64 for p in done["prepared"])
+
+
+def test_stream_loop_live(client):
+    """A stream opened before the run starts follows it live: every sample, in order, gap-free,
+    the first one arriving before the job has finished."""
+    prep = client.submit_preparation(128, [0.82], seed=5, **SMALL)
+    gamma0, omega, nc_i, nc_f, per_cycle = 0.1, 0.05, 20, 2, 16
+    osc = client.submit_oscillation(preparation=(prep["id"], 0.82), gamma0_initial=gamma0, omega=omega,
+                                    cycles_initial=nc_i, cycles_probe=nc_f, samples_per_cycle=per_cycle)
+    assert client.get_job(osc["id"])["state"] in ("QUEUED", "RUNNING")
+    arrivals, samples = [], []
+    for s in client.stream_loop(osc["id"], timeout=120):
+        arrivals.append(time.time())
+        samples.append(s)
+    job = client.get_job(osc["id"])
+    assert job["state"] == "SUCCEEDED"
+    seqs = [s["seq"] for s in samples]
+    assert seqs == list(range(len(samples)))
+    assert len(samples) == job["samples_stored"] == (nc_i + nc_f) * per_cycle
+    assert arrivals[0] < job["finished_unix_ms"] / 1000.0, "the first sample came only after the job ended"
+    # The strain follows gamma(t) = gamma0 (1 - cos(omega t)) at theta = 0 (SPEC §3): within [0, 2 gamma0]
+    # during the initial cycles, and it reaches close to 2 gamma0.
+    g = np.array([s["gamma"] for s in samples if s["cycle"] < nc_i])
+    assert g.min() >= -1e-12 and g.max() <= 2 * gamma0 + 1e-12 and g.max() > 1.9 * gamma0
+    # Cycles are numbered 0.. over initial then probe cycles, per_cycle samples each.
+    assert np.bincount([s["cycle"] for s in samples]).tolist() == [per_cycle] * (nc_i + nc_f)
+
+    # Resume from the middle: the same samples, from that seq on; replay_only ends at once.
+    tail = list(client.stream_loop(osc["id"], from_seq=100, replay_only=True))
+    assert [s["seq"] for s in tail] == seqs[100:]
+    assert tail == samples[100:]
+    arr = client.loop_array(osc["id"])
+    assert arr["gamma"].shape == (len(samples),) and np.array_equal(arr["seq"], np.arange(len(samples)))
+
+
+def test_live_plot_while_streaming(client, tmp_path):
+    """shearjam.plot.live_loop redraws from the live stream and leaves a non-trivial PNG."""
+    prep = client.submit_preparation(64, [0.84], seed=2, **SMALL)
+    osc = client.submit_oscillation(preparation=(prep["id"], 0.84), gamma0_initial=0.2, **OSC)
+    path = tmp_path / "live_loop.png"
+    view = plot.live_loop(client.stream_loop(osc["id"], timeout=60), path, redraw_every=16, n=64)
+    assert view.count == (OSC["cycles_initial"] + OSC["cycles_probe"]) * OSC["samples_per_cycle"]
+    assert view.redraws > 3
+    _assert_png(str(path))
+
+
+def test_sweep_results_and_phase_diagram(client, sweep):
+    assert sweep["state"] == "SUCCEEDED" and sweep["kind"] == "SWEEP"
+    rows = client.results(sweep_id=sweep["id"])
+    assert len(rows) == 8
+    assert sorted({(r["phi"], r["gamma0_initial"], round(r["theta"], 12)) for r in rows}) == sorted(
+        {(p, g, round(t, 12)) for p in (0.80, 0.84) for g in (0.02, 0.2) for t in (0.0, math.pi / 2)})
+    for r in rows:
+        assert r["n"] == 64 and r["omega"] == 0.1 and r["sweep_id"] == sweep["id"]
+        assert math.isfinite(r["storage_modulus"]) and math.isfinite(r["viscosity"])
+        # eta = G''/omega (SPEC §5): the client passes the daemon's numbers through unchanged.
+        assert r["viscosity"] == pytest.approx(r["loss_modulus"] / r["omega"], rel=1e-12)
+    # Filters: a phi range and an exact theta select the matching rows only.
+    sub = client.results(sweep_id=sweep["id"], phi=(0.83, None), theta=0.0)
+    assert len(sub) == 2 and all(r["phi"] == 0.84 and r["theta"] == 0.0 for r in sub)
+    with_cycles = client.results(sweep_id=sweep["id"], include_cycles=True)
+    assert all(len(r["cycles"]) == OSC["cycles_initial"] + OSC["cycles_probe"] for r in with_cycles)
+    cols = client.results_array(sweep_id=sweep["id"])
+    assert cols["storage_modulus"].shape == (8,) and cols["phi"].dtype == float
+
+    d = client.phase_diagram(sweep["id"])
+    assert d["points_finished"] == d["points_total"] == 8
+    assert {(l["phi"], l["gamma0_initial"]) for l in d["labels"]} == {(p, g) for p in (0.80, 0.84) for g in (0.02, 0.2)}
+    assert all(l["phase"] in ("J", "SJ", "F", "UJ") for l in d["labels"])
+    # The labels follow the thresholds applied to the rows (MODEL.md §9), recomputed here.
+    g_th = 1e-4
+    for l in d["labels"]:
+        gs = [r["storage_modulus"] for r in rows if r["phi"] == l["phi"] and r["gamma0_initial"] == l["gamma0_initial"]]
+        solid = [g > g_th for g in gs]
+        if all(solid):
+            assert l["phase"] in ("J", "SJ")
+        elif not any(solid):
+            assert l["phase"] == "UJ"
+        else:
+            assert l["phase"] == "F"
+
+
+def test_plots_from_daemon_results(client, sweep, tmp_path):
+    rows = client.results(sweep_id=sweep["id"])
+    _assert_png(plot.plot_moduli_vs_amplitude(rows, tmp_path / "moduli.png", theta=0.0, n=64))
+    _assert_png(plot.plot_modulus_vs_theta(rows, tmp_path / "theta.png", n=64))
+    d = client.phase_diagram(sweep["id"])
+    _assert_png(plot.plot_phase_diagram(d["labels"], tmp_path / "phase.png", dst=d["dst"], n=64))
+    fc = client.force_chains({"job_final": rows[-1]["job_id"]})
+    assert fc["positions"].shape == (64, 2) and fc["diameters"].shape == (64,)
+    assert np.all((fc["positions"] >= 0) & (fc["positions"] < fc["box"]))
+    assert len(fc["contacts"]["i"]) > 0 and np.all(fc["contacts"]["force"] >= 0)
+    _assert_png(plot.plot_force_chains(fc["positions"], fc["diameters"], fc["box"], tmp_path / "chains.png",
+                                       contacts=fc["contacts"], gamma=fc["gamma"]))
+    samples = list(client.stream_loop(rows[0]["job_id"], replay_only=True))
+    _assert_png(plot.plot_loop(samples, tmp_path / "loop.png", n=64))
+
+
+def test_deduplication(client, sweep):
+    again = client.submit_sweep(64, phis=[0.80, 0.84], gamma0_initials=[0.02, 0.2], thetas=[0.0, math.pi / 2],
+                                seed=7, **SMALL, **OSC)
+    assert again["deduplicated"] and again["id"] == sweep["id"]
+
+
+def test_bad_input_is_refused_and_stores_nothing(client):
+    before = len(client.list_jobs())
+    with pytest.raises(shearjam.InvalidArgument) as e:
+        client.submit_preparation(64, [0.80], dphi=-1.0)
+    assert "dphi" in e.value.details and "-1" in e.value.details
+    with pytest.raises(shearjam.InvalidArgument) as e:
+        client.submit_sweep(64, phis=[0.80], gamma0_initials=[0.1], thetas=[7.0], **SMALL)
+    assert "theta" in e.value.details
+    with pytest.raises(shearjam.ShearjamError) as e:
+        client.submit({"sweep": {"no_such_field": 1}})
+    assert e.value.code == "INVALID_ARGUMENT"
+    assert len(client.list_jobs()) == before
+    with pytest.raises(shearjam.NotFound):
+        client.get_job(10 ** 9)
+    with pytest.raises(shearjam.NotFound):
+        list(client.stream_loop(10 ** 9))
+
+
+def test_cancel(client):
+    prep = client.submit_preparation(64, [0.80], seed=13, **SMALL)
+    osc = client.submit_oscillation(preparation=(prep["id"], 0.80), gamma0_initial=0.1, omega=0.01,
+                                    cycles_initial=1000, cycles_probe=1)
+    client.cancel(osc["id"])
+    with pytest.raises(shearjam.JobFailed) as e:
+        client.wait(osc["id"], timeout=30)
+    assert e.value.job["state"] == "CANCELLED"
+    assert client.get_job(osc["id"])["state"] == "CANCELLED"
+
+
+def test_states_download_and_import(client, sweep):
+    rows = client.results(sweep_id=sweep["id"])
+    native = client.get_state({"job_final": rows[0]["job_id"]})
+    assert native["info"]["n"] == 64 and len(native["native"]) > 64 * 8
+    lmp = client.get_state({"job_final": rows[0]["job_id"]}, lammps=True)
+    assert "atoms" in lmp["lammps_data"] and "xy xz yz" in lmp["lammps_data"]
+    info = client.import_state(lmp["lammps_data"], name="roundtrip")
+    assert info["origin"] == "IMPORTED" and info["n"] == 64 and info["name"] == "roundtrip"
+    assert info["phi"] == pytest.approx(native["info"]["phi"], rel=1e-9)
+    assert any(s["state_id"] == info["state_id"] for s in client.list_states())
+
+
+def test_token_and_deadline_are_sent():
+    """The client sends `authorization: Bearer <token>` on every call (issue 7), checked against a
+    minimal in-process gRPC server that records the metadata it receives."""
+    from concurrent import futures
+
+    import grpc
+    from shearjam.v1 import shearjam_pb2 as pb
+    from shearjam.v1 import shearjam_pb2_grpc as pb_grpc
+
+    seen = []
+
+    class Recorder(pb_grpc.ShearJamServicer):
+        def GetServerInfo(self, request, context):
+            seen.append((dict(context.invocation_metadata()), context.time_remaining()))
+            return pb.GetServerInfoResponse(version="recorder")
+
+    server = grpc.server(futures.ThreadPoolExecutor(max_workers=2))
+    pb_grpc.add_ShearJamServicer_to_server(Recorder(), server)
+    port = server.add_insecure_port("127.0.0.1:0")
+    server.start()
+    try:
+        with shearjam.Client(f"127.0.0.1:{port}", token="s3cret", timeout=5) as c:
+            assert c.server_info()["version"] == "recorder"
+        with shearjam.Client(f"127.0.0.1:{port}") as c:
+            c.server_info()
+    finally:
+        server.stop(None)
+    assert seen[0][0].get("authorization") == "Bearer s3cret"
+    assert 0 < seen[0][1] <= 5.1  # the deadline travels as a timeout (rounded up by gRPC)
+    assert "authorization" not in seen[1][0]
+
+
+def test_unreachable_server_is_reported():
+    from shearjam.daemon import free_port
+    with shearjam.Client(f"127.0.0.1:{free_port()}", timeout=2) as c:
+        assert not c.ping(timeout=0.5)
+        with pytest.raises(shearjam.ServerUnavailable) as e:
+            c.server_info()
+        assert "shearjamd" in e.value.hint
+
+
+def test_to_dict_conventions():
+    from shearjam.v1 import shearjam_pb2 as pb
+    d = to_dict(pb.Job(id=3, state=pb.JOB_STATE_RUNNING,
+                       spec=pb.JobSpec(oscillation=pb.OscillationSpec(state_id=4, omega=0.1))))
+    assert d["id"] == 3 and d["state"] == "RUNNING"
+    osc = d["spec"]["oscillation"]
+    assert osc["state_id"] == 4 and "preparation" not in osc  # only the set member of a oneof
+    assert osc["omega"] == 0.1 and osc["theta"] is None        # unset optional -> None
