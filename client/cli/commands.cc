@@ -2,6 +2,7 @@
 
 #include <google/protobuf/util/json_util.h>
 
+#include <algorithm>
 #include <atomic>
 #include <csignal>
 #include <fstream>
@@ -116,18 +117,21 @@ pb::GetPhaseDiagramResponse phaseDiagram(Connection& c, const pb::GetPhaseDiagra
 }
 
 // "points 3/8 done, 1 running" for a sweep, from its children (rate-limited by the caller).
-std::string sweepSummary(Connection& c, uint64_t sweep_id) {
+std::string sweepSummary(Connection& c, uint64_t sweep_id, double* fraction) {
     pb::ListJobsRequest req;
     req.set_parent_id(sweep_id);
     req.add_kinds(pb::JOB_KIND_OSCILLATION);
     req.set_page_size(1000);
     int done = 0, running = 0, failed = 0, total = 0;
+    double sum = 0;  // the points' own fractions: the bar moves while long points run
     for (const auto& j : listJobs(c, req)) {
         ++total;
+        sum += terminal(j.state()) ? 1.0 : std::clamp(j.progress().fraction(), 0.0, 1.0);
         done += j.state() == pb::JOB_STATE_SUCCEEDED;
         running += j.state() == pb::JOB_STATE_RUNNING;
         failed += j.state() == pb::JOB_STATE_FAILED || j.state() == pb::JOB_STATE_CANCELLED;
     }
+    *fraction = total ? sum / total : 0.0;
     std::string s = "points " + std::to_string(done) + "/" + std::to_string(total) + " done";
     if (running) s += ", " + std::to_string(running) + " running";
     if (failed) s += ", " + std::to_string(failed) + " failed";
@@ -145,6 +149,7 @@ pb::Job watchJob(Connection& c, uint64_t id, bool progress) {
     pb::JobEvent ev;
     pb::Job last;
     std::string extra;
+    double sweep_fraction = -1;
     auto last_summary = std::chrono::steady_clock::time_point{};
     pb::JobState last_state = pb::JOB_STATE_UNSPECIFIED;
     while (reader->Read(&ev)) {
@@ -152,7 +157,7 @@ pb::Job watchJob(Connection& c, uint64_t id, bool progress) {
         if (last.kind() == pb::JOB_KIND_SWEEP && progress) {
             const auto now = std::chrono::steady_clock::now();
             if (now - last_summary > std::chrono::seconds(1) || terminal(last.state())) {
-                extra = sweepSummary(c, id);
+                extra = sweepSummary(c, id, &sweep_fraction);
                 last_summary = now;
             }
         }
@@ -160,7 +165,10 @@ pb::Job watchJob(Connection& c, uint64_t id, bool progress) {
             !terminal(last.state()))
             bar.note("job " + std::to_string(id) + ": " + jobStateName(last_state) + " -> " + jobStateName(last.state()));
         last_state = last.state();
-        bar.update(last, extra);
+        // A sweep's fraction is shown from its points when they say more than the sweep's own.
+        pb::Job shown = last;
+        if (sweep_fraction > shown.progress().fraction()) shown.mutable_progress()->set_fraction(sweep_fraction);
+        bar.update(shown, extra);
     }
     const grpc::Status st = reader->Finish();
     bar.finish();
@@ -196,7 +204,7 @@ void printResultsTable(const std::vector<pb::ResultRow>& rows, bool cycles, std:
     Table t({"job", "N", "mu", "phi", "g0_I", "theta", "omega", "G'", "G''", "eta", "tau/P", "R1-R2", "Z"});
     for (const auto& r : rows)
         t.add({std::to_string(r.job_id()), std::to_string(r.n()), fmt(r.mu()), fmt(r.phi()), fmt(r.gamma0_initial()),
-               fmt(r.theta()), fmt(r.omega()), fmt(r.storage_modulus()), fmt(r.loss_modulus()), fmt(r.viscosity()),
+               fmtAngle(r.theta()), fmt(r.omega()), fmt(r.storage_modulus()), fmt(r.loss_modulus()), fmt(r.viscosity()),
                fmt(r.stress_anisotropy()), fmt(r.fabric_anisotropy()), fmt(r.z())});
     t.print(os);
     if (!cycles) return;
@@ -439,7 +447,8 @@ int cmdSubmit(Session& s, const SubmitOptions& o) {
     if (!wait) return kOk;
     const pb::Job done = watchJob(c, job.id(), !o.quiet);
     const int rc = reportOutcome(done);
-    if (rc == kOk && done.kind() == pb::JOB_KIND_SWEEP && !o.no_report && !o.quiet) {
+    // A failed sweep still reports the points that finished (the grid then says "partial").
+    if (done.kind() == pb::JOB_KIND_SWEEP && done.state() != pb::JOB_STATE_CANCELLED && !o.no_report && !o.quiet) {
         pb::QueryResultsRequest q;
         q.set_sweep_id(done.id());
         std::cout << "\nresults of sweep " << done.id() << " (G' storage, G'' loss modulus, eta = G''/omega):\n";

@@ -69,9 +69,7 @@ std::string jobKindName(pb::JobKind k) {
     }
 }
 
-namespace {
-
-std::string thetaText(double theta) {
+std::string fmtAngle(double theta) {
     // Multiples of pi/4 read better as such; anything else as a number.
     const double q = theta / (std::numbers::pi / 4);
     const long k = std::lround(q);
@@ -81,6 +79,8 @@ std::string thetaText(double theta) {
     }
     return fmt(theta);
 }
+
+namespace {
 
 template <class R>
 std::string listText(const R& values, bool theta = false) {
@@ -93,7 +93,7 @@ std::string listText(const R& values, bool theta = false) {
             continue;
         }
         if (i) out += ',';
-        out += theta ? thetaText(values[i]) : fmt(values[i]);
+        out += theta ? fmtAngle(values[i]) : fmt(values[i]);
     }
     return n == 1 ? out : "[" + out + "]";
 }
@@ -114,7 +114,7 @@ std::string summarize(const pb::JobSpec& spec) {
         if (o.has_preparation()) os << "phi=" << fmt(o.preparation().phi()) << " (job " << o.preparation().job_id() << ")";
         else os << "state " << o.state_id();
         os << " g0=" << fmt(o.has_gamma0_initial() ? o.gamma0_initial() : 0.1)
-           << " th=" << thetaText(o.has_theta() ? o.theta() : 0.0)
+           << " th=" << fmtAngle(o.has_theta() ? o.theta() : 0.0)
            << " w=" << fmt(o.has_omega() ? o.omega() : 1e-4);
         break;
     }
@@ -290,7 +290,7 @@ void printPhaseGrid(const pb::GetPhaseDiagramResponse& d, std::ostream& os) {
         std::map<double, std::vector<const pb::DstPoint*>> by_theta;
         for (const auto& x : d.dst()) by_theta[x.theta()].push_back(&x);
         for (const auto& [theta, pts] : by_theta) {
-            os << "gamma_DST(theta=" << thetaText(theta) << "):";
+            os << "gamma_DST(theta=" << fmtAngle(theta) << "):";
             for (const auto* x : pts) os << "  " << fmt(x->phi()) << ": " << (x->has_gamma_dst() ? fmt(x->gamma_dst(), 3) : "-");
             os << "\n";
         }

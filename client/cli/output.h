@@ -18,6 +18,7 @@ namespace pb = ::shearjam::v1;
 bool isTerminal(std::FILE* f);
 std::string fmt(double v, int precision = 4);       // %.{p}g
 std::string fmtExact(double v);                     // %.17g: round-trips
+std::string fmtAngle(double theta);                // 0, pi/4, pi/2, ... else a number
 std::string fmtDuration(double seconds);            // 45s, 3m05s, 2h07m, 3d04h
 std::string fmtTime(int64_t unix_ms);               // local ISO time, "-" for 0
 std::string jobStateName(pb::JobState s);           // QUEUED, RUNNING, ...

@@ -136,14 +136,17 @@ class Client:
     `authorization: Bearer <token>` on every call. tls_ca: PEM file of the CA that signed the
     daemon's certificate (turns TLS on); tls_cert/tls_key: a client certificate for mutual TLS.
     timeout: deadline in seconds of each unary call (streams run until they end).
+    options: extra gRPC channel arguments, e.g. [("grpc.max_receive_message_length", 1 << 28)].
     """
 
     def __init__(self, address: str = DEFAULT_ADDRESS, *, token: str | None = None, tls_ca: str | None = None,
                  tls_cert: str | None = None, tls_key: str | None = None, timeout: float = 30.0,
-                 channel: grpc.Channel | None = None):
+                 channel: grpc.Channel | None = None, options: Sequence[tuple[str, Any]] = ()):
         self.address = address
         self.timeout = timeout
         self._metadata = (("authorization", f"Bearer {token}"),) if token else ()
+        # States of large N come back in one message: allow more than gRPC's 4 MiB default.
+        opts = [("grpc.max_receive_message_length", 256 << 20), *options]
         if channel is not None:
             self._channel = channel
         elif tls_ca or tls_cert:
@@ -154,9 +157,9 @@ class Client:
                 root_certificates=read(tls_ca) if tls_ca else None,
                 private_key=read(tls_key) if tls_key else None,
                 certificate_chain=read(tls_cert) if tls_cert else None)
-            self._channel = grpc.secure_channel(address, creds)
+            self._channel = grpc.secure_channel(address, creds, options=opts)
         else:
-            self._channel = grpc.insecure_channel(address)
+            self._channel = grpc.insecure_channel(address, options=opts)
         self._stub = pb_grpc.ShearJamStub(self._channel)
 
     # -- plumbing
@@ -434,12 +437,14 @@ class Client:
 def wait_for_server(address: str, timeout: float = 10.0, **kwargs) -> Client:
     """A Client once a daemon answers at address; raises ServerUnavailable after timeout seconds."""
     deadline = time.monotonic() + timeout
-    c = Client(address, **kwargs)
     while time.monotonic() < deadline:
+        # A fresh channel per try (see LocalDaemon.start: gRPC's reconnect backoff).
+        c = Client(address, options=[("grpc.use_local_subchannel_pool", 1)], **kwargs)
         if c.ping(timeout=min(1.0, max(0.05, deadline - time.monotonic()))):
-            return c
+            c.close()
+            return Client(address, **kwargs)
+        c.close()
         time.sleep(0.05)
-    c.close()
     from .errors import ServerUnavailable
     raise ServerUnavailable(f"no shearjamd answered at {address} within {timeout:g} s",
                             hint="start it with `shearjamd --listen ADDRESS` or check the address")

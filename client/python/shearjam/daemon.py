@@ -70,17 +70,19 @@ class LocalDaemon:
         self._log = open(self.log_path, "ab")
         self.proc = subprocess.Popen(cmd, stdout=self._log, stderr=subprocess.STDOUT)
         deadline = time.monotonic() + self.start_timeout
-        probe = Client(self.address)
-        try:
-            while time.monotonic() < deadline:
-                if self.proc.poll() is not None:
-                    raise ServerUnavailable(f"shearjamd exited with status {self.proc.returncode} at start; "
-                                            f"see {self.log_path}: {self.log_tail()}")
+        while time.monotonic() < deadline:
+            if self.proc.poll() is not None:
+                raise ServerUnavailable(f"shearjamd exited with status {self.proc.returncode} at start; "
+                                        f"see {self.log_path}: {self.log_tail()}")
+            # A fresh channel per try, with its own subchannel: a refused connection otherwise leaves
+            # the shared subchannel in gRPC's reconnect backoff, which adds seconds to every start.
+            probe = Client(self.address, options=[("grpc.use_local_subchannel_pool", 1)])
+            try:
                 if probe.ping(timeout=0.5):
                     return self
-                time.sleep(0.05)
-        finally:
-            probe.close()
+            finally:
+                probe.close()
+            time.sleep(0.05)
         self.stop()
         raise ServerUnavailable(f"shearjamd did not answer at {self.address} within {self.start_timeout:g} s; "
                                 f"see {self.log_path}")

@@ -229,3 +229,19 @@ def test_to_dict_conventions():
     osc = d["spec"]["oscillation"]
     assert osc["state_id"] == 4 and "preparation" not in osc  # only the set member of a oneof
     assert osc["omega"] == 0.1 and osc["theta"] is None        # unset optional -> None
+
+
+def test_quick_sweep_example_writes_the_plots(daemon, tmp_path):
+    """client/python/examples/quick_sweep.py, on a tiny sweep: exit 0, the G' table, five PNGs."""
+    import subprocess
+    import sys
+    script = os.path.join(os.path.dirname(__file__), "..", "..", "..", "client", "python", "examples", "quick_sweep.py")
+    out = tmp_path / "plots"
+    r = subprocess.run([sys.executable, script, "--server", daemon.address, "--out", str(out), "--n", "64",
+                        "--phi", "0.80,0.84", "--gamma0", "0.02,0.2", "--theta", "0,pi/2", "--omega", "0.1",
+                        "--cycles-initial", "2", "--cycles-probe", "1", "--samples-per-cycle", "32", "--seed", "7"],
+                       capture_output=True, text=True, timeout=90)
+    assert r.returncode == 0, r.stderr
+    assert "G' of sweep" in r.stdout
+    for name in ("loop", "moduli", "theta", "phase", "force_chains"):
+        _assert_png(str(out / f"{name}.png"))
