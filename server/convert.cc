@@ -122,7 +122,9 @@ void canonicalizePreparation(v1::PreparationSpec& p, const Limits& limits, std::
     std::size_t before = errors.size();
     Check c(errors, path);
     c.integer<uint64_t>("n", p.n(), 2, limits.max_n);
-    c.real("phi_initial", p.phi_initial(), 0.0, 0.9, true);
+    // Not below 0.01: the engine's cell grid grows as N / phi_initial (a tiny phi_initial asked it for
+    // tens of GB or overflowed its int cell count: tests/fuzz regressions/*spec/tiny_phi_initial).
+    c.real("phi_initial", p.phi_initial(), 0.01, 0.9, false);
     c.real("dphi", p.dphi(), 0.0, 0.1, true);
     c.real("temperature_threshold", p.temperature_threshold(), 0.0, 1.0, true);
     c.integer<uint64_t>("max_relax_steps", p.max_relax_steps(), 1, 10'000'000'000ULL);

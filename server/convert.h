@@ -13,7 +13,7 @@
 
 namespace shearjam {
 
-namespace v1 = ::shearjam::v1;
+// v1:: below is the nested namespace shearjam::v1 itself (an alias of the same name is ill-formed; clang rejects it).
 
 // Configurable limits (shearjamd flags), with safe defaults.
 struct Limits {

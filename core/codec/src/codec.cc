@@ -783,6 +783,9 @@ std::string sectionName(const DataLine& l) {
     return name;
 }
 
+// Smallest area fraction fromLammpsData accepts (see there).
+constexpr double kMinImportAreaFraction = 0.01;
+
 struct AtomRecord {
     int64_t id;
     double d, density, x, y;
@@ -1177,6 +1180,19 @@ WorldState fromLammpsData(std::string_view text, const ContactParams& contact, c
             dataFail(v.line, "atom id " + std::to_string(v.id) + " has velocities on line " +
                                  std::to_string(vel_of[k]->line) + " too");
         vel_of[k] = &v;
+    }
+
+    // The engine's cell grid has (L / (d_max + skin))^2 cells (core/src/world.cc): a huge box
+    // around a few disks overflows its int cell count or exhausts memory at the first step
+    // (tests/fuzz/regressions/lammps/huge_box). shearjam runs dense packings: a gas is refused.
+    {
+        double area = 0;
+        for (const AtomRecord& a : atoms) area += std::numbers::pi * a.d * a.d / 4.0;
+        const double phi = area / (L * L);
+        if (!(phi >= kMinImportAreaFraction))
+            throw CodecError("LAMMPS data: area fraction sum(pi d^2/4) / L^2 = " + num(phi) + " for the box side " +
+                             num(L) + ", allowed >= " + num(kMinImportAreaFraction) +
+                             " (a dense packing; is the file in units of the disk diameter?)");
     }
 
     const double gamma = xy / L;  // triclinic tilt = Lees–Edwards shift (MODEL.md §5)

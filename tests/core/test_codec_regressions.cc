@@ -1,0 +1,100 @@
+// Regression tests of the inputs the fuzz targets (tests/fuzz) showed to break the codec's
+// promise: hostile bytes or text give a CodecError naming the problem, never a crash, and an
+// accepted import is a state the engine can run. The inputs themselves live in
+// tests/fuzz/regressions/ (the fuzz-smoke ctest replays them through the harnesses too).
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <iterator>
+#include <string>
+#include <vector>
+
+#include "dem/codec.h"
+#include "dem/particles.h"
+#include "dem/world.h"
+
+namespace {
+
+using namespace dem;
+
+std::string readFile(const std::filesystem::path& p) {
+    std::ifstream in(p, std::ios::binary);
+    return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+}
+
+std::vector<std::filesystem::path> regressionFiles(const char* target) {
+    std::vector<std::filesystem::path> out;
+    const std::filesystem::path dir = std::filesystem::path(SHEARJAM_FUZZ_REGRESSIONS) / target;
+    if (std::filesystem::is_directory(dir))
+        for (const auto& e : std::filesystem::directory_iterator(dir))
+            if (e.is_regular_file()) out.push_back(e.path());
+    return out;
+}
+
+// One disk in a box of side 1e12 (area fraction 6e-25). The importer used to accept it, and the
+// first step of the World built on it converted L / (d + skin) = 9e11 to int (undefined
+// behaviour, core/src/world.cc rebuild) or asked for ~1e23 cells.
+constexpr const char* kHugeBox = R"(huge box
+1 atoms
+1 atom types
+0 1e12 xlo xhi
+0 1e12 ylo yhi
+
+Atoms # sphere
+
+1 1 1 1.2732395447351628 5 5 0
+)";
+
+TEST(CodecRegressions, LammpsImportRefusesAFewDisksInAHugeBox) {
+    try {
+        fromLammpsData(kHugeBox, ContactParams{}, EngineParams{});
+        FAIL() << "a 1e12 box around one disk was accepted";
+    } catch (const CodecError& e) {
+        const std::string what = e.what();
+        EXPECT_NE(what.find("area fraction"), std::string::npos) << what;
+        EXPECT_NE(what.find("1e+12"), std::string::npos) << "the message names the box side: " << what;
+        EXPECT_NE(what.find("allowed >= 0.01"), std::string::npos) << what;
+    }
+}
+
+// The bound is not in the way of real packings: a box at area fraction 0.02 (twice the bound)
+// imports, and the engine builds its Verlet list and steps it.
+TEST(CodecRegressions, LammpsImportStillAcceptsADiluteButRunnableBox) {
+    Particles p = makeBidisperse(16);
+    const double L = boxSideForPhi(p, 0.02);
+    placeUniformly(p, L, 5);
+    const WorldState s = World(ContactParams{}, EngineParams{}, p, L).state();
+    const WorldState back = fromLammpsData(toLammpsData(s), ContactParams{}, EngineParams{});
+    ASSERT_EQ(back.particles.size(), 16u);
+    EXPECT_NEAR(back.L, L, 1e-12 * L);
+    World w(back);
+    w.step(10);
+    EXPECT_EQ(w.stepCount(), 10u);
+}
+
+// Every input a fuzzer kept as a regression: only CodecError may escape the decoders.
+TEST(CodecRegressions, RegressionInputsDecodeOrThrowCodecError) {
+    const auto states = regressionFiles("state");
+    const auto lammps = regressionFiles("lammps");
+    ASSERT_FALSE(states.empty() && lammps.empty()) << "no inputs under " << SHEARJAM_FUZZ_REGRESSIONS;
+    for (const auto& f : states) {
+        const std::string bytes = readFile(f);
+        for (int kind = 0; kind < 3; ++kind) {
+            try {
+                if (kind == 0) decodeState(bytes);
+                if (kind == 1) decodePreparationCheckpoint(bytes);
+                if (kind == 2) decodeOscillationCheckpoint(bytes);
+            } catch (const CodecError&) {
+            }
+        }
+    }
+    for (const auto& f : lammps) {
+        const std::string bytes = readFile(f);
+        // The harness's first byte selects options (tests/fuzz/fuzz_lammps.cc); the rest is the file.
+        const std::string text = bytes.empty() ? bytes : bytes.substr(1);
+        EXPECT_THROW(fromLammpsData(text, ContactParams{}, EngineParams{}), CodecError) << f;
+    }
+}
+
+}  // namespace

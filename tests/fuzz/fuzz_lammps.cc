@@ -1,0 +1,34 @@
+// Fuzz target: LAMMPS data import (dem::fromLammpsData), the text that ImportState accepts
+// from users (server/service.cc). Promise: any text either throws dem::CodecError or gives a
+// state that encodes, and that the engine can build a World on and step; nothing else.
+#include <string>
+#include <string_view>
+
+#include "dem/codec.h"
+#include "dem/world.h"
+#include "fuzz_common.h"
+
+extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
+    // The first byte picks the density convention and the shear rate, the rest is the file.
+    if (size < 1) return 0;
+    const dem::LammpsDensity density = (data[0] & 1) ? dem::LammpsDensity::Sphere : dem::LammpsDensity::Disc;
+    const double rate = (data[0] & 2) ? 1e-3 : 0.0;
+    const std::string_view text(reinterpret_cast<const char*>(data + 1), size - 1);
+    dem::WorldState s;
+    try {
+        s = dem::fromLammpsData(text, dem::ContactParams{}, dem::EngineParams{}, rate, density);
+    } catch (const dem::CodecError&) {
+        return 0;
+    }
+    // An imported state is stored (encodeState) and later run (World + step).
+    const std::string blob = dem::encodeState(s);
+    if (dem::decodeState(blob).particles.size() != s.particles.size()) fuzz::violated("import does not round-trip");
+    (void)dem::toLammpsData(s);
+    dem::World w(s, 1);
+    try {
+        w.step(1);
+        (void)w.measure();
+    } catch (const dem::SimulationError&) {
+    }
+    return 0;
+}

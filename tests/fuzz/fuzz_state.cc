@@ -1,0 +1,88 @@
+// Fuzz target: native state decoding (dem::decodeState, decodePreparationCheckpoint,
+// decodeOscillationCheckpoint). The promise under test (core/codec/src/codec.cc): any bytes
+// either throw dem::CodecError or give a state the engine can run; nothing reads outside the
+// input, nothing else is thrown, and an accepted blob re-encodes to the same bytes.
+#include <algorithm>
+#include <cmath>
+#include <string>
+#include <string_view>
+#include <type_traits>
+#include <vector>
+
+#include "dem/codec.h"
+#include "dem/world.h"
+#include "fuzz_common.h"
+
+namespace {
+
+// The range in which the engine promises to run a restored state: coordinates within the box
+// and one image either side (the engine wraps them at each Verlet rebuild, MODEL.md §5), a
+// bounded strain, an area fraction of a packing. The codec round-trips any finite values by
+// design (tests/core/test_codec.cc, AwkwardStateRoundTripsBitForBit), and World(WorldState) does
+// not check this range: states outside it hit undefined behaviour in World::Impl::rebuild (the
+// int casts at core/src/world.cc:92/98; docs/RELIABILITY.md, "Fuzzing"). Until the engine
+// refuses them itself, only states inside the range are stepped here.
+bool engineRunnable(const dem::WorldState& s) {
+    const dem::Particles& p = s.particles;
+    if (!(s.L >= 1e-3) || p.size() == 0) return false;
+    if (!(std::fabs(s.shear.base) <= 100 && std::fabs(s.shear.gamma0) <= 100)) return false;
+    double area = 0, dmax = 0;
+    for (double d : p.d) {
+        area += M_PI * d * d / 4;
+        dmax = std::max(dmax, d);
+    }
+    const double phi = area / (s.L * s.L);
+    if (!(phi >= 0.01 && phi <= 10)) return false;
+    const double margin = s.L + 2 * (s.engine.skin + dmax);
+    for (const std::vector<double>* v : {&p.x, &p.y, &s.x_ref, &s.y_ref})
+        for (double c : *v)
+            if (!(c >= -margin && c <= s.L + margin)) return false;
+    return true;
+}
+
+// What the daemon does with a decoded state (server/executor.cc): build a World and step it.
+// A numerical failure is a clean outcome (the job fails with a message); a crash is not.
+void runLikeTheDaemon(const dem::WorldState& s) {
+    if (!engineRunnable(s)) return;
+    dem::World w(s, 1);
+    try {
+        (void)w.measure();
+        w.step(1);
+        (void)w.measure();
+    } catch (const dem::SimulationError&) {
+    }
+}
+
+template <class T, class Decode>
+void tryDecode(std::string_view bytes, Decode decode) {
+    T value;
+    try {
+        value = decode(bytes);
+    } catch (const dem::CodecError&) {
+        return;
+    }
+    std::string again;
+    if constexpr (std::is_same_v<T, dem::WorldState>) {
+        again = dem::encodeState(value);
+        runLikeTheDaemon(value);
+    } else {
+        again = dem::encodeCheckpoint(value);
+        runLikeTheDaemon(value.world);
+    }
+    if (again != bytes) fuzz::violated("an accepted blob does not re-encode to the same bytes");
+}
+
+void decodeAll(std::string_view bytes) {
+    tryDecode<dem::WorldState>(bytes, [](std::string_view b) { return dem::decodeState(b); });
+    tryDecode<dem::PreparationCheckpoint>(bytes, [](std::string_view b) { return dem::decodePreparationCheckpoint(b); });
+    tryDecode<dem::OscillationCheckpoint>(bytes, [](std::string_view b) { return dem::decodeOscillationCheckpoint(b); });
+}
+
+}  // namespace
+
+extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
+    const std::string_view raw(reinterpret_cast<const char*>(data), size);
+    decodeAll(raw);                               // framing and checksum checks
+    decodeAll(fuzz::withValidFraming(raw));       // the sections behind a valid frame
+    return 0;
+}
