@@ -116,30 +116,81 @@ pb::GetPhaseDiagramResponse phaseDiagram(Connection& c, const pb::GetPhaseDiagra
     return resp;
 }
 
-// "points 3/8 done, 1 running" for a sweep, from its children (rate-limited by the caller).
-std::string sweepSummary(Connection& c, uint64_t sweep_id, double* fraction) {
+// Where a sweep stands, from its children: the fraction (the points' own fractions averaged, so
+// the bar moves while long points run), the summed speed, and "points 3/8 done, 1 running".
+struct SweepStatus {
+    double fraction = 0, steps_per_second = 0;
+    std::string text;
+};
+
+SweepStatus sweepStatus(Connection& c, uint64_t sweep_id) {
     pb::ListJobsRequest req;
     req.set_parent_id(sweep_id);
-    req.add_kinds(pb::JOB_KIND_OSCILLATION);
     req.set_page_size(1000);
     int done = 0, running = 0, failed = 0, total = 0;
-    double sum = 0;  // the points' own fractions: the bar moves while long points run
+    double sum = 0;
+    SweepStatus st;
+    std::string preparing;
     for (const auto& j : listJobs(c, req)) {
+        if (j.state() == pb::JOB_STATE_RUNNING) st.steps_per_second += j.progress().steps_per_second();
+        if (j.kind() == pb::JOB_KIND_PREPARATION) {
+            if (j.state() == pb::JOB_STATE_RUNNING) preparing = "preparing " + fmt(100 * j.progress().fraction(), 3) + "%";
+            continue;
+        }
         ++total;
         sum += terminal(j.state()) ? 1.0 : std::clamp(j.progress().fraction(), 0.0, 1.0);
         done += j.state() == pb::JOB_STATE_SUCCEEDED;
         running += j.state() == pb::JOB_STATE_RUNNING;
         failed += j.state() == pb::JOB_STATE_FAILED || j.state() == pb::JOB_STATE_CANCELLED;
     }
-    *fraction = total ? sum / total : 0.0;
-    std::string s = "points " + std::to_string(done) + "/" + std::to_string(total) + " done";
-    if (running) s += ", " + std::to_string(running) + " running";
-    if (failed) s += ", " + std::to_string(failed) + " failed";
-    return s;
+    st.fraction = total ? sum / total : 0.0;
+    st.text = "points " + std::to_string(done) + "/" + std::to_string(total) + " done";
+    if (running) st.text += ", " + std::to_string(running) + " running";
+    if (failed) st.text += ", " + std::to_string(failed) + " failed";
+    if (!preparing.empty()) st.text = preparing + ", " + st.text;
+    return st;
+}
+
+void sleepUnlessInterrupted(std::chrono::milliseconds total) {
+    for (auto t = std::chrono::milliseconds(0); t < total && !InterruptScope::interrupted(); t += std::chrono::milliseconds(50))
+        std::this_thread::sleep_for(std::chrono::milliseconds(50));
+}
+
+// A sweep reports little itself (its state follows its children), so it is followed by polling its
+// children four times a second; the bar shows their combined progress and an ETA from this clock.
+pb::Job watchSweep(Connection& c, pb::Job job, bool progress) {
+    grpc::ClientContext unused;  // Ctrl-C only needs the flag here: no stream is open between polls
+    InterruptScope interrupt(&unused);
+    ProgressBar bar(progress);
+    const auto t0 = std::chrono::steady_clock::now();
+    double f0 = -1;
+    for (;;) {
+        const SweepStatus st = sweepStatus(c, job.id());
+        pb::Job shown = job;
+        auto* p = shown.mutable_progress();
+        p->set_fraction(std::max(p->fraction(), st.fraction));
+        p->set_cycles_total(0);
+        p->set_steps_per_second(st.steps_per_second);
+        const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+        if (f0 < 0) f0 = p->fraction();
+        // The rate seen by this command (not since submission: the sweep may have waited in the queue).
+        if (p->fraction() > f0 && elapsed > 1) p->set_eta_seconds(elapsed * (1 - p->fraction()) / (p->fraction() - f0));
+        bar.update(shown, st.text);
+        if (terminal(job.state())) break;
+        sleepUnlessInterrupted(std::chrono::milliseconds(250));
+        throwIfInterrupted();
+        job = getJob(c, job.id());
+    }
+    bar.finish();
+    return job;
 }
 
 // Follows a job until it is terminal, drawing the progress bar. Returns the last job seen.
 pb::Job watchJob(Connection& c, uint64_t id, bool progress) {
+    {
+        const pb::Job first = getJob(c, id);
+        if (first.kind() == pb::JOB_KIND_SWEEP) return watchSweep(c, first, progress);
+    }
     auto ctx = c.context(true);
     InterruptScope interrupt(ctx.get());
     pb::WatchJobRequest req;
@@ -148,27 +199,13 @@ pb::Job watchJob(Connection& c, uint64_t id, bool progress) {
     ProgressBar bar(progress);
     pb::JobEvent ev;
     pb::Job last;
-    std::string extra;
-    double sweep_fraction = -1;
-    auto last_summary = std::chrono::steady_clock::time_point{};
     pb::JobState last_state = pb::JOB_STATE_UNSPECIFIED;
     while (reader->Read(&ev)) {
         last = ev.job();
-        if (last.kind() == pb::JOB_KIND_SWEEP && progress) {
-            const auto now = std::chrono::steady_clock::now();
-            if (now - last_summary > std::chrono::seconds(1) || terminal(last.state())) {
-                extra = sweepSummary(c, id, &sweep_fraction);
-                last_summary = now;
-            }
-        }
-        if (last.state() != last_state && last_state != pb::JOB_STATE_UNSPECIFIED && progress &&
-            !terminal(last.state()))
+        if (last.state() != last_state && last_state != pb::JOB_STATE_UNSPECIFIED && progress && !terminal(last.state()))
             bar.note("job " + std::to_string(id) + ": " + jobStateName(last_state) + " -> " + jobStateName(last.state()));
         last_state = last.state();
-        // A sweep's fraction is shown from its points when they say more than the sweep's own.
-        pb::Job shown = last;
-        if (sweep_fraction > shown.progress().fraction()) shown.mutable_progress()->set_fraction(sweep_fraction);
-        bar.update(shown, extra);
+        bar.update(last);
     }
     const grpc::Status st = reader->Finish();
     bar.finish();
