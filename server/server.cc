@@ -109,9 +109,15 @@ void Server::stop() {
         health->SetServingStatus(false);
         health->SetServingStatus("shearjam.v1.ShearJam", false);
     }
+    auto ms = [&] {
+        return std::chrono::duration_cast<std::chrono::milliseconds>(std::chrono::steady_clock::now() - t0).count();
+    };
     s.service->beginShutdown();
     s.executor->shutdown();  // running jobs checkpoint and go back to QUEUED
-    s.grpc_server->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(1));
+    spdlog::debug("stop: executor down at {} ms", ms());
+    // Our streams end by themselves within ~200 ms of beginShutdown(); the deadline cancels the rest.
+    s.grpc_server->Shutdown(std::chrono::system_clock::now() + std::chrono::milliseconds(500));
+    spdlog::debug("stop: gRPC down at {} ms", ms());
     if (s.reaper.joinable()) s.reaper.join();
     s.store->flush();
     s.grpc_server.reset();

@@ -157,9 +157,20 @@ void ShearJamService::jobToProto(const JobRow& row, v1::Job* out) {
 
     auto r = m_ctx.store.read();
     if (row.kind == JobKind::Sweep) {
-        auto q = r->prepare("SELECT job_id FROM sweep_members WHERE sweep_id = ? ORDER BY job_id");
+        // A sweep's progress counts its finished members.
+        int total = 0, finished = 0;
+        auto q = r->prepare(
+            "SELECT m.job_id, j.state FROM sweep_members m JOIN jobs j ON j.id = m.job_id WHERE m.sweep_id = ? ORDER BY m.job_id");
         q->bind(1, row.id);
-        while (q->step()) out->add_children(static_cast<uint64_t>(q->getInt(0)));
+        while (q->step()) {
+            out->add_children(static_cast<uint64_t>(q->getInt(0)));
+            ++total;
+            if (isTerminal(static_cast<JobState>(q->getInt(1)))) ++finished;
+        }
+        auto* p = out->mutable_progress();
+        p->set_cycle(finished);
+        p->set_cycles_total(total);
+        p->set_fraction(total > 0 ? static_cast<double>(finished) / total : 1.0);
     }
     if (row.kind == JobKind::Preparation) {
         auto q = r->prepare("SELECT id, phi, n, pressure, z FROM states WHERE job_id = ? AND origin = 1 ORDER BY phi");
