@@ -325,31 +325,34 @@ void addContactEngineFlags(CLI::App* app, SpecFlags& f) {
 
 namespace {
 // The oscillation parameters live in OscillationSpec for one job and in OscillationParams for a sweep.
-template <class SetOsc, class SetSweep>
-void addOscParam(CLI::App* app, SpecFlags& f, bool sweep, const std::string& name, const std::string& desc,
-                 SetOsc osc, SetSweep sw) {
+void addOscReal(CLI::App* app, SpecFlags& f, bool sweep, const std::string& name, const std::string& desc,
+                void (pb::OscillationSpec::*osc)(double), void (pb::OscillationParams::*sw)(double)) {
     f.add<std::string>(app, name, desc, [=](pb::JobSpec& s, const std::string& v) {
-        const double x = parseNumber(v, name);
-        if (sweep) sw(s.mutable_sweep()->mutable_oscillation(), x);
-        else osc(s.mutable_oscillation(), x);
+         const double x = parseNumber(v, name);
+         if (sweep) (s.mutable_sweep()->mutable_oscillation()->*sw)(x);
+         else (s.mutable_oscillation()->*osc)(x);
+     })->type_name("NUMBER");
+}
+void addOscInt(CLI::App* app, SpecFlags& f, bool sweep, const std::string& name, const std::string& desc,
+               void (pb::OscillationSpec::*osc)(int32_t), void (pb::OscillationParams::*sw)(int32_t)) {
+    f.add<int>(app, name, desc, [=](pb::JobSpec& s, const int& x) {
+        if (sweep) (s.mutable_sweep()->mutable_oscillation()->*sw)(x);
+        else (s.mutable_oscillation()->*osc)(x);
     });
 }
 void addCommonOscFlags(CLI::App* app, SpecFlags& f, bool sweep) {
     using O = pb::OscillationSpec;
     using P = pb::OscillationParams;
-    addOscParam(app, f, sweep, "--gamma0-probe", "probe amplitude gamma0_F (default 1e-4)",
-                [](O* o, double x) { o->set_gamma0_probe(x); }, [](P* p, double x) { p->set_gamma0_probe(x); });
-    addOscParam(app, f, sweep, "--omega", "angular frequency (default 1e-4; results are unchanged up to ~1e-2)",
-                [](O* o, double x) { o->set_omega(x); }, [](P* p, double x) { p->set_omega(x); });
-    addOscParam(app, f, sweep, "--cycles-initial", "initial cycles Nc_I (default 10)",
-                [](O* o, double x) { o->set_cycles_initial(static_cast<int>(x)); },
-                [](P* p, double x) { p->set_cycles_initial(static_cast<int>(x)); });
-    addOscParam(app, f, sweep, "--cycles-probe", "probe cycles Nc_F (default 10)",
-                [](O* o, double x) { o->set_cycles_probe(static_cast<int>(x)); },
-                [](P* p, double x) { p->set_cycles_probe(static_cast<int>(x)); });
-    addOscParam(app, f, sweep, "--samples-per-cycle", "loop samples stored per cycle (default 256)",
-                [](O* o, double x) { o->set_samples_per_cycle(static_cast<int>(x)); },
-                [](P* p, double x) { p->set_samples_per_cycle(static_cast<int>(x)); });
+    addOscReal(app, f, sweep, "--gamma0-probe", "probe amplitude gamma0_F (default 1e-4)", &O::set_gamma0_probe,
+               &P::set_gamma0_probe);
+    addOscReal(app, f, sweep, "--omega", "angular frequency (default 1e-4; results are unchanged up to ~1e-2)",
+               &O::set_omega, &P::set_omega);
+    addOscInt(app, f, sweep, "--cycles-initial", "initial cycles Nc_I (default 10)", &O::set_cycles_initial,
+              &P::set_cycles_initial);
+    addOscInt(app, f, sweep, "--cycles-probe", "probe cycles Nc_F (default 10)", &O::set_cycles_probe,
+              &P::set_cycles_probe);
+    addOscInt(app, f, sweep, "--samples-per-cycle", "loop samples stored per cycle (default 256)",
+              &O::set_samples_per_cycle, &P::set_samples_per_cycle);
 }
 }  // namespace
 

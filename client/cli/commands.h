@@ -9,6 +9,7 @@
 #include <functional>
 #include <memory>
 #include <string>
+#include <type_traits>
 #include <vector>
 
 #include "connection.h"
@@ -36,6 +37,7 @@ public:
                      std::function<void(pb::JobSpec&, const T&)> set) {
         auto value = std::make_shared<T>();
         CLI::Option* opt = app->add_option(name, *value, description);
+        if constexpr (std::is_same_v<T, std::string>) opt->type_name("NUMBER");  // parsed by values.h (pi/2 etc.)
         m_apply.push_back([value, opt, set](pb::JobSpec& spec) {
             if (opt->count() > 0) set(spec, *value);
         });

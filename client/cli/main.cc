@@ -78,6 +78,8 @@ int main(int argc, char** argv) {
     auto* sweep = submit->add_subcommand(
         "sweep", "phi x gamma0_I x theta from one compression; then the results table and the phase grid");
     addSweepFlags(sweep, sweep_flags);
+    prepare->get_option("--phi")->type_name("LIST");
+    for (const char* name : {"--phi", "--gamma0", "--theta"}) sweep->get_option(name)->type_name("LIST");
     for (auto* sub : {prepare, oscillate, sweep})
         sub->footer("Lists: 0.80,0.82 | 0.80:0.84:0.01 (step) | 0.01:1:x10 (factor); angles: pi/2, 3pi/4.\n"
                     "Unset values take the daemon's defaults (the paper's parameters).");
