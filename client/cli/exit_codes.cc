@@ -12,7 +12,8 @@ CliError fromStatus(const grpc::Status& status, const std::string& what, const s
     case grpc::StatusCode::UNAVAILABLE:
         return CliError(kUnreachable, what + ": no daemon answered at " + server + " (" + status.error_message() + ")",
                         "start one with `shearjamd --listen " + server +
-                            "`, or leave out --server to run an embedded daemon on ./shearjam.db");
+                            "`, or leave out --server to run an embedded daemon on ./shearjam.db; if the daemon "
+                            "uses TLS, give --tls-ca (and --tls-cert/--tls-key for mutual TLS)");
     case grpc::StatusCode::UNAUTHENTICATED:
     case grpc::StatusCode::PERMISSION_DENIED:
         return CliError(kUnauthenticated, msg, "pass the daemon's token with --token (or $SHEARJAM_TOKEN)");

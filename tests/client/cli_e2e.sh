@@ -11,11 +11,11 @@ PY=/usr/bin/python3
 WORK=$(mktemp -d /tmp/shearjam-cli-e2e.XXXXXX)
 FAILS=0
 DPID=""
-RPID=""
+RPIDS=()
 
 cleanup() {
     [ -n "$DPID" ] && kill "$DPID" 2>/dev/null && wait "$DPID" 2>/dev/null
-    [ -n "$RPID" ] && kill "$RPID" 2>/dev/null && wait "$RPID" 2>/dev/null
+    for p in "${RPIDS[@]}"; do kill "$p" 2>/dev/null && wait "$p" 2>/dev/null; done
     rm -rf "$WORK"
 }
 trap cleanup EXIT
@@ -157,17 +157,36 @@ expect 2 "" "$CLI" --tls-ca "$WORK/missing.pem" "${S[@]}" info
 CLOSED=$(free_port)
 expect 3 "start one with .shearjamd --listen 127.0.0.1:$CLOSED" "$CLI" --server "127.0.0.1:$CLOSED" --deadline 2 list
 
+# start_recorder NAME [CERT KEY [CLIENT_CA]]: a recording stand-in server; sets RPORT.
+start_recorder() {
+    local name=$1
+    shift
+    PYTHONPATH="$STUBS" $PY "$HERE/record_server.py" "$WORK/$name.port" "$WORK/$name.log" "$@" &
+    RPIDS+=($!)
+    for _ in $(seq 100); do [ -s "$WORK/$name.port" ] && break; sleep 0.1; done
+    RPORT=$(cat "$WORK/$name.port")
+}
+
 echo "== the token reaches the daemon as 'authorization: Bearer <token>'"
-PYTHONPATH="$STUBS" $PY "$HERE/record_server.py" "$WORK/rec.port" "$WORK/rec.log" &
-RPID=$!
-for _ in $(seq 100); do [ -s "$WORK/rec.port" ] && break; sleep 0.1; done
-RPORT=$(cat "$WORK/rec.port")
+start_recorder rec
 expect 0 "recorder" "$CLI" --server "127.0.0.1:$RPORT" --token t0ken --deadline 5 info
 expect 0 "recorder" env SHEARJAM_TOKEN=envtoken "$CLI" --server "127.0.0.1:$RPORT" info
 check "bearer token sent from --token and from \$SHEARJAM_TOKEN, with the deadline" $PY -c "
 import json,sys; calls=[json.loads(l) for l in open('$WORK/rec.log')]
 sys.exit(not (calls[0]['metadata'].get('authorization')=='Bearer t0ken' and 0<calls[0]['time_remaining']<=5.1
               and calls[1]['metadata'].get('authorization')=='Bearer envtoken'))"
+
+echo "== TLS (--tls-ca) and mutual TLS (--tls-cert/--tls-key)"
+C=$WORK/certs
+bash "$HERE/make_certs.sh" "$C"
+start_recorder tls "$C/server.pem" "$C/server.key"
+expect 0 "recorder" "$CLI" --server "127.0.0.1:$RPORT" --tls-ca "$C/ca.pem" --token tls-token info
+check "token sent over TLS" grep -q '"Bearer tls-token"' "$WORK/tls.log"
+expect 3 "no daemon answered" "$CLI" --server "127.0.0.1:$RPORT" --deadline 3 info
+start_recorder mtls "$C/server.pem" "$C/server.key" "$C/ca.pem"
+expect 0 "recorder" "$CLI" --server "127.0.0.1:$RPORT" --tls-ca "$C/ca.pem" --tls-cert "$C/client.pem" --tls-key "$C/client.key" info
+expect 3 "" "$CLI" --server "127.0.0.1:$RPORT" --tls-ca "$C/ca.pem" --deadline 3 info
+expect 2 "needs --tls-key" "$CLI" --server "127.0.0.1:$RPORT" --tls-ca "$C/ca.pem" --tls-cert "$C/client.pem" info
 
 echo "== embedded default: no --server and nothing at the default address"
 mkdir -p "$WORK/fresh"

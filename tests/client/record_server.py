@@ -1,6 +1,8 @@
 """A stand-in gRPC server for the CLI tests: answers GetServerInfo and writes the metadata and
 deadline of each call to a file, so a test can check what the CLI sent (e.g. the bearer token).
-usage: record_server.py PORT_FILE LOG_FILE   (binds a free loopback port and writes it to PORT_FILE)"""
+usage: record_server.py PORT_FILE LOG_FILE [CERT KEY [CLIENT_CA]]
+Binds a free loopback port and writes it to PORT_FILE. With CERT and KEY it serves TLS; with
+CLIENT_CA too it requires a client certificate signed by that CA (mutual TLS)."""
 
 import json
 import sys
@@ -24,7 +26,16 @@ class Recorder(pb_grpc.ShearJamServicer):
 
 server = grpc.server(futures.ThreadPoolExecutor(max_workers=2))
 pb_grpc.add_ShearJamServicer_to_server(Recorder(), server)
-port = server.add_insecure_port("127.0.0.1:0")
+if len(sys.argv) >= 5:
+    def read(p):
+        with open(p, "rb") as f:
+            return f.read()
+    client_ca = read(sys.argv[5]) if len(sys.argv) >= 6 else None
+    creds = grpc.ssl_server_credentials([(read(sys.argv[4]), read(sys.argv[3]))], root_certificates=client_ca,
+                                        require_client_auth=client_ca is not None)
+    port = server.add_secure_port("127.0.0.1:0", creds)
+else:
+    port = server.add_insecure_port("127.0.0.1:0")
 server.start()
 with open(port_file + ".tmp", "w") as f:
     f.write(str(port))

@@ -212,6 +212,48 @@ def test_token_and_deadline_are_sent():
     assert "authorization" not in seen[1][0]
 
 
+def test_tls_and_mutual_tls(tmp_path):
+    """Client(tls_ca=...) verifies the daemon's certificate and still sends the token; with
+    tls_cert/tls_key it passes a server that requires a client certificate."""
+    import subprocess
+    from concurrent import futures
+
+    import grpc
+    from shearjam.v1 import shearjam_pb2 as pb
+    from shearjam.v1 import shearjam_pb2_grpc as pb_grpc
+
+    certs = tmp_path / "certs"
+    subprocess.run(["bash", os.path.join(os.path.dirname(__file__), "..", "make_certs.sh"), str(certs)], check=True)
+    read = lambda name: (certs / name).read_bytes()  # noqa: E731
+    seen = []
+
+    class Recorder(pb_grpc.ShearJamServicer):
+        def GetServerInfo(self, request, context):
+            seen.append(dict(context.invocation_metadata()).get("authorization"))
+            return pb.GetServerInfoResponse(version="tls")
+
+    for mutual in (False, True):
+        server = grpc.server(futures.ThreadPoolExecutor(max_workers=2))
+        pb_grpc.add_ShearJamServicer_to_server(Recorder(), server)
+        creds = grpc.ssl_server_credentials([(read("server.key"), read("server.pem"))],
+                                            root_certificates=read("ca.pem") if mutual else None,
+                                            require_client_auth=mutual)
+        port = server.add_secure_port("127.0.0.1:0", creds)
+        server.start()
+        try:
+            kw = {"tls_cert": str(certs / "client.pem"), "tls_key": str(certs / "client.key")} if mutual else {}
+            with shearjam.Client(f"127.0.0.1:{port}", tls_ca=str(certs / "ca.pem"), token="tt", timeout=5, **kw) as c:
+                assert c.server_info()["version"] == "tls"
+            # Without the CA (plaintext), or without the client certificate (mutual), the call fails.
+            bad = {"tls_ca": str(certs / "ca.pem")} if mutual else {}
+            with shearjam.Client(f"127.0.0.1:{port}", timeout=3, **bad) as c:
+                with pytest.raises(shearjam.ServerUnavailable):
+                    c.server_info()
+        finally:
+            server.stop(None)
+    assert seen == ["Bearer tt", "Bearer tt"]
+
+
 def test_unreachable_server_is_reported():
     from shearjam.daemon import free_port
     with shearjam.Client(f"127.0.0.1:{free_port()}", timeout=2) as c:
