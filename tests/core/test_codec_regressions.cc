@@ -73,6 +73,25 @@ TEST(CodecRegressions, LammpsImportStillAcceptsADiluteButRunnableBox) {
     EXPECT_EQ(w.stepCount(), 10u);
 }
 
+// A coordinate far outside the box (LAMMPS remaps any coordinate of a periodic dimension): the
+// wrap x - floor(x / L) L rounded to -2 for x = 1.4294967295369276e16 in a box of 2.76, and
+// 13.24 for 1e17, so the imported state broke its own invariant [0, L)^2 (found by fuzz_lammps).
+TEST(CodecRegressions, LammpsImportWrapsFarAwayCoordinatesIntoTheBox) {
+    for (const char* x : {"14294967295369276", "1e17", "-3.3e15", "123456.789"}) {
+        const std::string text = std::string("far\n2 atoms\n0 2.7600000000000002 xlo xhi\n0 2.7600000000000002 ylo yhi\n"
+                                             "\nAtoms # sphere\n\n1 1 1 1 ") +
+                                 x + " 0.5 0\n2 1 1 1 1.5 " + x + " 0\n";
+        const WorldState s = fromLammpsData(text, ContactParams{}, EngineParams{});
+        ASSERT_EQ(s.particles.size(), 2u);
+        for (std::size_t k = 0; k < 2; ++k) {
+            EXPECT_GE(s.particles.x[k], 0.0) << x;
+            EXPECT_LT(s.particles.x[k], s.L) << x;
+            EXPECT_GE(s.particles.y[k], 0.0) << x;
+            EXPECT_LT(s.particles.y[k], s.L) << x;
+        }
+    }
+}
+
 // Every input a fuzzer kept as a regression: only CodecError may escape the decoders.
 TEST(CodecRegressions, RegressionInputsDecodeOrThrowCodecError) {
     const auto states = regressionFiles("state");
@@ -93,7 +112,14 @@ TEST(CodecRegressions, RegressionInputsDecodeOrThrowCodecError) {
         const std::string bytes = readFile(f);
         // The harness's first byte selects options (tests/fuzz/fuzz_lammps.cc); the rest is the file.
         const std::string text = bytes.empty() ? bytes : bytes.substr(1);
-        EXPECT_THROW(fromLammpsData(text, ContactParams{}, EngineParams{}), CodecError) << f;
+        try {
+            const WorldState s = fromLammpsData(text, ContactParams{}, EngineParams{});
+            for (std::size_t k = 0; k < s.particles.size(); ++k) {
+                EXPECT_TRUE(s.particles.x[k] >= 0 && s.particles.x[k] < s.L) << f << " particle " << k;
+                EXPECT_TRUE(s.particles.y[k] >= 0 && s.particles.y[k] < s.L) << f << " particle " << k;
+            }
+        } catch (const CodecError&) {
+        }
     }
 }
 

@@ -20,6 +20,13 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
     } catch (const dem::CodecError&) {
         return 0;
     }
+    // Header promises: ids 0..N-1, positions wrapped into the primary cell [0, L)^2.
+    const dem::Particles& p = s.particles;
+    for (std::size_t k = 0; k < p.size(); ++k) {
+        if (p.id[k] != k) fuzz::violated("imported ids are not 0..N-1 in order");
+        if (!(p.x[k] >= 0 && p.x[k] < s.L && p.y[k] >= 0 && p.y[k] < s.L))
+            fuzz::violated("an imported position lies outside [0, L)^2");
+    }
     // An imported state is stored (encodeState) and later run (World + step).
     const std::string blob = dem::encodeState(s);
     if (dem::decodeState(blob).particles.size() != s.particles.size()) fuzz::violated("import does not round-trip");

@@ -20,12 +20,16 @@ namespace {
 // bounded strain, an area fraction of a packing. The codec round-trips any finite values by
 // design (tests/core/test_codec.cc, AwkwardStateRoundTripsBitForBit), and World(WorldState) does
 // not check this range: states outside it hit undefined behaviour in World::Impl::rebuild (the
-// int casts at core/src/world.cc:92/98; docs/RELIABILITY.md, "Fuzzing"). Until the engine
+// int casts at core/src/world.cc:92/98/142; docs/RELIABILITY.md, "Fuzzing"). Until the engine
 // refuses them itself, only states inside the range are stepped here.
 bool engineRunnable(const dem::WorldState& s) {
     const dem::Particles& p = s.particles;
     if (!(s.L >= 1e-3) || p.size() == 0) return false;
     if (!(std::fabs(s.shear.base) <= 100 && std::fabs(s.shear.gamma0) <= 100)) return false;
+    // omega (t - t_origin) + theta overflowing to inf makes the strain NaN (consider() then casts
+    // NaN to int, core/src/world.cc:142); the first step evaluates the schedule up to t + dt.
+    for (double t : {s.time - s.engine.dt, s.time, s.time + s.engine.dt})
+        if (!std::isfinite(s.shear.strain(t)) || !std::isfinite(s.shear.rate(t))) return false;
     double area = 0, dmax = 0;
     for (double d : p.d) {
         area += M_PI * d * d / 4;

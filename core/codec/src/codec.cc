@@ -783,6 +783,15 @@ std::string sectionName(const DataLine& l) {
     return name;
 }
 
+// v reduced into [0, L) (for finite v); a no-op for v already there.
+double wrapInto(double v, double L) {
+    if (v >= 0 && v < L) return v;
+    v = std::fmod(v, L);  // exact, in (-L, L)
+    if (v < 0) v += L;    // may round up to L
+    if (v >= L) v -= L;
+    return v;
+}
+
 // Smallest area fraction fromLammpsData accepts (see there).
 constexpr double kMinImportAreaFraction = 0.01;
 
@@ -1223,6 +1232,11 @@ WorldState fromLammpsData(std::string_view text, const ContactParams& contact, c
         x -= std::floor(x / L) * L;
         if (y >= L) y -= L;
         if (x >= L) x -= L;
+        // Far outside the box (LAMMPS allows any coordinate in a periodic dimension) the
+        // subtractions above round to a value outside [0, L) (tests/fuzz/regressions/lammps/
+        // far_outside_box); fmod is exact.
+        y = wrapInto(y, L);
+        x = wrapInto(x, L);
         p.x[k] = x;
         p.y[k] = y;
         if (!std::isfinite(p.cx[k]) || !std::isfinite(x) || !std::isfinite(y))
