@@ -101,6 +101,19 @@ const bench::Scene& sceneFor(std::size_t n) {
     return *g_cache.scene;
 }
 
+// The timed part alone, out of line so that profilers can select it
+// (valgrind --tool=callgrind --collect-atstart=no --toggle-collect='*timedSteps*').
+[[gnu::noinline]] void timedSteps(dem::World& w, uint64_t steps, bool stress) {
+    if (stress) {
+        for (uint64_t k = 0; k < steps; ++k) {
+            const dem::StressTensor s = w.stepMeasuringStress();
+            benchmark::DoNotOptimize(s);
+        }
+    } else {
+        w.step(steps);
+    }
+}
+
 void runShear(benchmark::State& st, std::size_t n, int threads, uint64_t steps, bool stress) {
     const bench::Scene& scene = sceneFor(n);
     dem::WorldStats stats{};
@@ -112,14 +125,7 @@ void runShear(benchmark::State& st, std::size_t n, int threads, uint64_t steps, 
         w.setShear(bench::benchOscillation(scene.state));
         rebuilds0 = w.stats().rebuilds;
         const auto t0 = std::chrono::steady_clock::now();
-        if (stress) {
-            for (uint64_t k = 0; k < steps; ++k) {
-                const dem::StressTensor s = w.stepMeasuringStress();
-                benchmark::DoNotOptimize(s);
-            }
-        } else {
-            w.step(steps);
-        }
+        timedSteps(w, steps, stress);
         seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
         st.SetIterationTime(seconds);
         stats = w.stats();

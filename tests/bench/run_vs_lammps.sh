@@ -52,7 +52,7 @@ assert int(b["steps"]) == int(sys.argv[1]), "bench_shear ran %s steps" % b["step
 print(b["real_time"] * scale, b["cpu_time"] * scale)' "$steps" <"$work/bench.json"
 }
 
-# LAMMPS: prints "loop_s"; checks that it read the same scene (N, box, total mass, pressure at step 0).
+# LAMMPS: prints "loop_s cpu_s"; checks that it read the same scene (N, box, total mass, pressure at step 0).
 lammps() {
   local ranks=$1 log=$work/lammps_$1.log
   local cmd=(lmp -in "$here/shear.lmp" -var data "$work/scene.data" -var steps "$steps" -var g0 $g0 -var w $omega
@@ -65,8 +65,9 @@ log, facts, steps = open(sys.argv[1]).read(), sys.argv[2].split(), int(sys.argv[
 ours = dict(zip(facts[0::2], map(float, facts[1::2])))
 scene = re.search(r"^LAMMPS_SCENE N (\S+) L (\S+) mass (\S+)", log, re.M)
 loop = re.search(r"^Loop time of (\S+) on (\d+) procs for (\d+) steps with (\d+) atoms", log, re.M)
+cpu = re.search(r"^(\S+)% CPU use with", log, re.M)
 rows = re.findall(r"^\s*0\s+(\S+)\s+(\S+)\s+(\S+)\s*$", log, re.M)
-if not (scene and loop and rows):
+if not (scene and loop and rows and cpu):
     sys.exit("could not parse the LAMMPS log")
 n, L, mass = float(scene.group(1)), float(scene.group(2)), float(scene.group(3))
 p0 = float(rows[0][0])
@@ -80,7 +81,8 @@ if abs(p0 - ours["pressure"]) > 1e-6 * abs(ours["pressure"]): problems.append("p
 if int(loop.group(3)) != steps: problems.append("%s steps" % loop.group(3))
 if problems:
     sys.exit("LAMMPS did not run the same scene: " + "; ".join(problems))
-print(loop.group(1))
+# LAMMPS reports the CPU share of its loop per rank; times the ranks gives its CPU time.
+print(loop.group(1), float(loop.group(1)) * float(cpu.group(1)) / 100 * int(loop.group(2)))
 EOF
 }
 
@@ -88,12 +90,12 @@ median() { printf '%s\n' "$@" | sort -g | awk '{a[NR]=$1} END {m=(NR%2)?a[(NR+1)
 rate() { awk -v t="$1" -v n=$n -v s="$steps" 'BEGIN {printf "%.3g", n*s/t}'; }
 
 echo "scene: N=$n phi=0.84, gamma0=$g0 omega=$omega dt=0.05, $steps steps, $reps repetitions"
-o1=(); c1=(); l1=()
+o1=(); c1=(); l1=(); lc1=()
 for ((r = 1; r <= reps; ++r)); do
   read -r wall cpu < <(ours 1)
-  lw=$(lammps 1)
-  o1+=("$wall"); c1+=("$cpu"); l1+=("$lw")
-  printf 'rep %d: ours 1 thread %.3f s (cpu %.3f s), LAMMPS 1 rank %.3f s\n' "$r" "$wall" "$cpu" "$lw"
+  read -r lw lc < <(lammps 1)
+  o1+=("$wall"); c1+=("$cpu"); l1+=("$lw"); lc1+=("$lc")
+  printf 'rep %d: ours 1 thread %.3f s (cpu %.3f s), LAMMPS 1 rank %.3f s (cpu %.3f s)\n' "$r" "$wall" "$cpu" "$lw" "$lc"
 done
 o2=()
 for ((r = 1; r <= reps; ++r)); do
@@ -101,13 +103,16 @@ for ((r = 1; r <= reps; ++r)); do
   o2+=("$wall")
   printf 'rep %d: ours 2 threads %.3f s\n' "$r" "$wall"
 done
-l2=$(lammps 2)
+read -r l2 _ < <(lammps 2)
 
-mo1=$(median "${o1[@]}"); mc1=$(median "${c1[@]}"); ml1=$(median "${l1[@]}"); mo2=$(median "${o2[@]}")
+mo1=$(median "${o1[@]}"); mc1=$(median "${c1[@]}"); ml1=$(median "${l1[@]}"); mlc1=$(median "${lc1[@]}")
+mo2=$(median "${o2[@]}")
 echo "load average at end: $(cut -d' ' -f1-3 /proc/loadavg)"
 echo "median wall times (s): ours 1 thread $mo1, ours 2 threads $mo2, LAMMPS 1 rank $ml1, LAMMPS 2 ranks $l2 (single run)"
 echo "particle-steps/s: ours 1 thread $(rate "$mo1"), ours 2 threads $(rate "$mo2"), LAMMPS 1 rank $(rate "$ml1"), LAMMPS 2 ranks $(rate "$l2")"
 awk -v a="$mo1" -v b="$mo2" 'BEGIN {printf "ours 2-thread scaling (N=4000): %.2fx\n", a/b}'
 awk -v a="$l2" -v b="$mo2" 'BEGIN {printf "speedup vs LAMMPS (2 threads vs 2 ranks, N=4000): %.2f\n", a/b}'
-awk -v a="$ml1" -v b="$mc1" 'BEGIN {printf "speedup vs LAMMPS on CPU time of ours (1 thread, N=4000): %.2f\n", a/b}'
+# On a busy machine wall times include waiting for a core; CPU times (ours: process CPU time of the
+# run, LAMMPS: its reported CPU share of the loop) show what each would take on a core of its own.
+awk -v a="$mlc1" -v b="$mc1" 'BEGIN {printf "speedup vs LAMMPS on CPU time (1 thread, N=4000): %.2f\n", a/b}'
 awk -v a="$ml1" -v b="$mo1" 'BEGIN {printf "speedup vs LAMMPS (1 thread, N=4000): %.2f\n", a/b}'
