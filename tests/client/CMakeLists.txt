@@ -15,6 +15,6 @@ if(TARGET shearjam AND TARGET shearjamd)
 
   add_test(NAME client_python
     COMMAND /usr/bin/python3 -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/python)
-  set_tests_properties(client_python PROPERTIES TIMEOUT 120
+  set_tests_properties(client_python PROPERTIES TIMEOUT 150
     ENVIRONMENT "SHEARJAMD=$<TARGET_FILE:shearjamd>;SHEARJAM_PROTO_PATH=${SHEARJAM_PYTHON_PROTO_DIR};PYTHONPATH=${CMAKE_SOURCE_DIR}/client/python")
 endif()

@@ -22,12 +22,13 @@ trap cleanup EXIT
 
 free_port() { $PY -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1",0)); print(s.getsockname()[1])'; }
 
-# expect RC PATTERN CMD...: runs CMD (stdout -> $WORK/out, stderr -> $WORK/err); the exit code must
+# expect RC PATTERN CMD...: runs CMD (stdout -> $WORK/out, stderr -> $WORK/err, at most 40 s); the exit code must
 # be RC and PATTERN (an extended regex; "" for none) must occur in stdout or stderr.
 expect() {
     local want=$1 pattern=$2
     shift 2
-    "$@" >"$WORK/out" 2>"$WORK/err"
+    # A hung call fails this check (rc 124) instead of the whole test at ctest's timeout.
+    timeout 40 "$@" >"$WORK/out" 2>"$WORK/err"
     local rc=$?
     local ok=1
     [ "$rc" = "$want" ] || ok=0

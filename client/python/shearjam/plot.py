@@ -205,6 +205,8 @@ def plot_moduli_vs_amplitude(records: Iterable[Any], path: str | os.PathLike, *,
     ax_g = fig.add_subplot(1, 2, 1)
     ax_e = fig.add_subplot(1, 2, 2)
     phis = sorted({k[0] for k in groups})
+    thetas = sorted({k[1] for k in groups})
+    styles = ["-", "--", ":", "-."]  # one line style per theta when several are drawn
     cmap = colormaps["plasma"]
     for (phi, th), rs in groups.items():
         rs = sorted(rs, key=lambda r: float(_field(r, "gamma0_initial")))
@@ -213,8 +215,9 @@ def plot_moduli_vs_amplitude(records: Iterable[Any], path: str | os.PathLike, *,
         eta = np.array([float(_field(r, "viscosity")) for r in rs])
         color = cmap(0.85 * phis.index(phi) / max(1, len(phis) - 1))
         label = f"φ = {phi:.4g}" + ("" if theta is not None else f", θ = {_theta_label(th)}")
-        ax_g.plot(*_positive(g0, gp), "o-", color=color, ms=4, label=label)
-        ax_e.plot(*_positive(g0, eta), "o-", color=color, ms=4, label=label)
+        ls = styles[thetas.index(th) % len(styles)]
+        ax_g.plot(*_positive(g0, gp), marker="o", ls=ls, color=color, ms=4, label=label)
+        ax_e.plot(*_positive(g0, eta), marker="o", ls=ls, color=color, ms=4, label=label)
     ax_g.axhline(g_th, color="k", ls="--", lw=0.8, label=f"G_th = {g_th:g}")
     ax_e.axhline(eta_th, color="k", ls="--", lw=0.8, label=f"η_th = {eta_th:g}")
     for ax, ylabel in ((ax_g, "storage modulus G′  [k_n]"), (ax_e, "viscosity η  [√(m0 kn)]")):

@@ -46,7 +46,7 @@ def test_stream_loop_live(client):
                                     cycles_initial=nc_i, cycles_probe=nc_f, samples_per_cycle=per_cycle)
     assert client.get_job(osc["id"])["state"] in ("QUEUED", "RUNNING")
     arrivals, samples = [], []
-    for s in client.stream_loop(osc["id"], timeout=120):
+    for s in client.stream_loop(osc["id"], timeout=30):
         arrivals.append(time.time())
         samples.append(s)
     job = client.get_job(osc["id"])
@@ -75,7 +75,7 @@ def test_live_plot_while_streaming(client, tmp_path):
     prep = client.submit_preparation(64, [0.84], seed=2, **SMALL)
     osc = client.submit_oscillation(preparation=(prep["id"], 0.84), gamma0_initial=0.2, **OSC)
     path = tmp_path / "live_loop.png"
-    view = plot.live_loop(client.stream_loop(osc["id"], timeout=60), path, redraw_every=16, n=64)
+    view = plot.live_loop(client.stream_loop(osc["id"], timeout=20), path, redraw_every=16, n=64)
     assert view.count == (OSC["cycles_initial"] + OSC["cycles_probe"]) * OSC["samples_per_cycle"]
     assert view.redraws > 3
     _assert_png(str(path))
