@@ -166,6 +166,7 @@ int main(int argc, char** argv) {
                                          "/threads:" + std::to_string(t) + "/steps:" + std::to_string(steps);
                 benchmark::RegisterBenchmark(name.c_str(), [=](benchmark::State& st) { runShear(st, n, t, steps, stress); })
                     ->UseManualTime()
+                    ->MeasureProcessCPUTime()
                     ->Iterations(1)
                     ->Unit(benchmark::kMillisecond);
             }
