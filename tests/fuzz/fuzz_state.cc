@@ -15,16 +15,22 @@
 
 namespace {
 
-// The range in which the engine promises to run a restored state: coordinates within the box
-// and one image either side (the engine wraps them at each Verlet rebuild, MODEL.md §5), a
-// bounded strain, an area fraction of a packing. The codec round-trips any finite values by
-// design (tests/core/test_codec.cc, AwkwardStateRoundTripsBitForBit), and World(WorldState) does
-// not check this range: states outside it hit undefined behaviour in World::Impl::rebuild (the
-// int casts at core/src/world.cc:92/98/142; docs/RELIABILITY.md, "Fuzzing"). Until the engine
-// refuses them itself, only states inside the range are stepped here.
+// The states the engine can run: coordinates within the box and one image either side (the
+// engine wraps them at each Verlet rebuild, MODEL.md §5), a bounded and finite strain, the area
+// fraction of a packing, contact and engine parameters in their validated ranges. The codec
+// round-trips any finite values by design (tests/core/test_codec.cc,
+// AwkwardStateRoundTripsBitForBit) and World(WorldState) checks nothing, so a state outside this
+// range reaches undefined behaviour in World::Impl::rebuild (int conversions at
+// core/src/world.cc:92/98/142, an out-of-range cell index; docs/RELIABILITY.md, "Fuzzing").
+// Until the engine refuses such states itself, only states inside the range are stepped here.
 bool engineRunnable(const dem::WorldState& s) {
     const dem::Particles& p = s.particles;
     if (!(s.L >= 1e-3) || p.size() == 0) return false;
+    // The parameters the engine validates on every other path (dem::validate; the codec only
+    // requires them positive): a skin of 1e217 would make the margin below meaningless.
+    dem::EngineParams e = s.engine;
+    e.threads = 1;
+    if (!dem::validate(s.contact).empty() || !dem::validate(e).empty()) return false;
     if (!(std::fabs(s.shear.base) <= 100 && std::fabs(s.shear.gamma0) <= 100)) return false;
     // omega (t - t_origin) + theta overflowing to inf makes the strain NaN (consider() then casts
     // NaN to int, core/src/world.cc:142); the first step evaluates the schedule up to t + dt.
