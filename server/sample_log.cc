@@ -9,6 +9,7 @@ SampleLog::SampleLog(uint64_t first_seq, std::size_t capacity)
     : m_first(first_seq), m_next(first_seq), m_committed(first_seq), m_capacity(capacity < 1 ? 1 : capacity) {}
 
 void SampleLog::append(const dem::LoopSample& s) {
+    bool wake = false;
     {
         std::lock_guard lock(m_mutex);
         if (s.seq != m_next)
@@ -22,8 +23,9 @@ void SampleLog::append(const dem::LoopSample& s) {
             m_ring.pop_front();
             ++m_first;
         }
+        wake = !m_targets.empty() && *m_targets.begin() < m_next;
     }
-    m_cv.notify_all();
+    if (wake) m_cv.notify_all();
 }
 
 void SampleLog::markCommitted(uint64_t through) {
@@ -52,7 +54,9 @@ SampleLog::ReadStatus SampleLog::read(uint64_t cursor, std::size_t max, std::vec
 
 void SampleLog::waitFor(uint64_t cursor, std::chrono::milliseconds timeout) const {
     std::unique_lock lock(m_mutex);
+    auto it = m_targets.insert(cursor);
     m_cv.wait_for(lock, timeout, [&] { return m_finished || m_next > cursor; });
+    m_targets.erase(it);
 }
 
 uint64_t SampleLog::next() const {

@@ -12,6 +12,7 @@
 #include <cstdint>
 #include <deque>
 #include <map>
+#include <set>
 #include <memory>
 #include <mutex>
 #include <vector>
@@ -36,6 +37,8 @@ public:
     // the ring (read the database from cursor first).
     ReadStatus read(uint64_t cursor, std::size_t max, std::vector<dem::LoopSample>& out) const;
     // Waits until a sample with seq >= cursor exists, the log finished, or the timeout passed.
+    // Appends wake only waiters whose sample has arrived (no wakeup per sample for a reader that
+    // waits for a batch).
     void waitFor(uint64_t cursor, std::chrono::milliseconds timeout) const;
 
     uint64_t next() const;
@@ -52,6 +55,7 @@ private:
     uint64_t m_committed;
     std::size_t m_capacity;
     bool m_finished = false;
+    mutable std::multiset<uint64_t> m_targets;  // the seq each waiter waits for
 };
 
 // The logs of the jobs running in this process.

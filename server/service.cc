@@ -4,6 +4,7 @@
 
 #include <chrono>
 #include <cmath>
+#include <thread>
 
 #include "dem/codec.h"
 
@@ -433,28 +434,40 @@ Status ShearJamService::StreamLoop(grpc::ServerContext* ctx, const v1::StreamLoo
         std::vector<dem::LoopSample> buf;
         constexpr std::size_t kPage = 256;
 
+        // Writes a batch with one flush at its end (the buffer hint lets gRPC coalesce the rest).
+        auto writeBatch = [&](const std::vector<dem::LoopSample>& batch) -> bool {
+            for (std::size_t k = 0; k < batch.size(); ++k) {
+                toProto(batch[k], &msg);
+                grpc::WriteOptions wo;
+                if (k + 1 < batch.size()) wo.set_buffer_hint();
+                if (!writer->Write(msg, wo)) return false;
+                ++cursor;
+            }
+            return true;
+        };
         // Pages the database from cursor; returns how many samples were sent (or -1: writer closed).
         auto fromDatabase = [&]() -> long {
-            auto r = m_ctx.store.read();
-            auto q = r->prepare(
-                "SELECT seq, cycle, t, gamma, shear_stress, pressure FROM loop_samples "
-                "WHERE job_id = ? AND seq >= ? ORDER BY seq LIMIT ?");
-            q->bind(1, job_id).bind(2, cursor).bind(3, static_cast<int64_t>(kPage));
-            long sent = 0;
-            while (q->step()) {
-                uint64_t seq = static_cast<uint64_t>(q->getInt(0));
-                if (seq != cursor) break;  // a hole (being rewritten by a resumed run): wait for it
-                msg.set_seq(seq);
-                msg.set_cycle(static_cast<int32_t>(q->getInt(1)));
-                msg.set_t(q->getDouble(2));
-                msg.set_gamma(q->getDouble(3));
-                msg.set_shear_stress(q->getDouble(4));
-                msg.set_pressure(q->getDouble(5));
-                if (!writer->Write(msg)) return -1;
-                ++cursor;
-                ++sent;
+            std::vector<dem::LoopSample> page;
+            {
+                auto r = m_ctx.store.read();
+                auto q = r->prepare(
+                    "SELECT seq, cycle, t, gamma, shear_stress, pressure FROM loop_samples "
+                    "WHERE job_id = ? AND seq >= ? ORDER BY seq LIMIT ?");
+                q->bind(1, job_id).bind(2, cursor).bind(3, static_cast<int64_t>(kPage));
+                while (q->step()) {
+                    dem::LoopSample s;
+                    s.seq = static_cast<uint64_t>(q->getInt(0));
+                    if (s.seq != cursor + page.size()) break;  // a hole (being rewritten by a resumed run): wait
+                    s.cycle = static_cast<int>(q->getInt(1));
+                    s.t = q->getDouble(2);
+                    s.gamma = q->getDouble(3);
+                    s.shear_stress = q->getDouble(4);
+                    s.pressure = q->getDouble(5);
+                    page.push_back(s);
+                }
             }
-            return sent;
+            if (!writeBatch(page)) return -1;
+            return static_cast<long>(page.size());
         };
 
         while (true) {
@@ -467,19 +480,18 @@ Status ShearJamService::StreamLoop(grpc::ServerContext* ctx, const v1::StreamLoo
                 if (log->read(cursor, kPage, buf) == SampleLog::ReadStatus::InDatabase) {
                     long sent = fromDatabase();
                     if (sent < 0) return Status::OK;
-                    if (sent == 0) log->waitFor(cursor, 50ms);  // the rows are being committed
+                    if (sent == 0) std::this_thread::sleep_for(20ms);  // the rows are being committed
                     continue;
                 }
                 if (!buf.empty()) {
-                    for (const auto& s : buf) {
-                        toProto(s, &msg);
-                        if (!writer->Write(msg)) return Status::OK;
-                        ++cursor;
-                    }
+                    if (!writeBatch(buf)) return Status::OK;
                     continue;
                 }
                 if (!log->finished()) {
                     log->waitFor(cursor, 200ms);
+                    // Live samples arrive one by one; gathering them for up to 50 ms (or a full
+                    // page) keeps a stream at <= ~20 writes per second, whatever the sample rate.
+                    if (log->next() > cursor) log->waitFor(cursor + kPage - 1, 50ms);
                     continue;
                 }
                 // Finished log, nothing beyond cursor in it: fall through to the record.

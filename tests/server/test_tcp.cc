@@ -33,6 +33,47 @@ int healthStatus(const std::shared_ptr<grpc::Channel>& channel) {
     return 0;  // field absent: UNKNOWN
 }
 
+// grpc.reflection.v1alpha.ServerReflection/ServerReflectionInfo with list_services (field 7, an
+// empty string): the response lists the registered services by name.
+std::string reflectionListServices(const std::shared_ptr<grpc::Channel>& channel) {
+    grpc::GenericStub generic(channel);
+    grpc::CompletionQueue cq;
+    grpc::ClientContext ctx;
+    ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(5));
+    auto call = generic.PrepareCall(&ctx, "/grpc.reflection.v1alpha.ServerReflection/ServerReflectionInfo", &cq);
+    void* tag = nullptr;
+    bool ok = false;
+    auto step = [&](void* t) {
+        EXPECT_TRUE(cq.Next(&tag, &ok));
+        EXPECT_EQ(tag, t);
+        return ok;
+    };
+    call->StartCall(reinterpret_cast<void*>(1));
+    if (!step(reinterpret_cast<void*>(1))) return "";
+    const char req[] = {0x3a, 0x00};
+    grpc::Slice slice(req, sizeof req);
+    grpc::ByteBuffer request(&slice, 1);
+    call->Write(request, reinterpret_cast<void*>(2));
+    step(reinterpret_cast<void*>(2));
+    grpc::ByteBuffer response;
+    call->Read(&response, reinterpret_cast<void*>(3));
+    std::string bytes;
+    if (step(reinterpret_cast<void*>(3))) {
+        std::vector<grpc::Slice> slices;
+        response.Dump(&slices);
+        for (auto& s : slices) bytes.append(reinterpret_cast<const char*>(s.begin()), s.size());
+    }
+    call->WritesDone(reinterpret_cast<void*>(4));
+    step(reinterpret_cast<void*>(4));
+    grpc::Status status;
+    call->Finish(&status, reinterpret_cast<void*>(5));
+    step(reinterpret_cast<void*>(5));
+    cq.Shutdown();
+    while (cq.Next(&tag, &ok)) {
+    }
+    return bytes;
+}
+
 }  // namespace
 
 TEST(Tcp, SubmitRunStreamAndQueryOverALoopbackPort) {
@@ -45,6 +86,7 @@ TEST(Tcp, SubmitRunStreamAndQueryOverALoopbackPort) {
     auto channel = grpc::CreateChannel("127.0.0.1:" + std::to_string(d.server().port()), grpc::InsecureChannelCredentials());
     auto stub = v1::ShearJam::NewStub(channel);
     EXPECT_EQ(healthStatus(channel), 1);
+    EXPECT_NE(reflectionListServices(channel).find("shearjam.v1.ShearJam"), std::string::npos);
 
     grpc::ClientContext ictx;
     v1::GetServerInfoResponse info;
