@@ -176,23 +176,31 @@ TEST_F(ServiceTest, SweepSharesOnePreparationAndYieldsAPhaseDiagram) {
 TEST_F(ServiceTest, StreamReplaysStoredSamplesThenFollowsLiveWithoutGapOrDuplicate) {
     auto prep = prepared({0.80});
     v1::JobSpec spec;
-    *spec.mutable_oscillation() = smallOscillation(prep.id(), 0.80, 4, 4, 0.1, 0.0, 64);
+    *spec.mutable_oscillation() = smallOscillation(prep.id(), 0.80, 20, 20, 0.1, 0.0, 16);
+    spec.mutable_oscillation()->set_omega(0.05);  // 40 cycles of 2513 steps: long enough to join mid-run
     auto job = submitOk(stub(), spec);
-    // One subscriber from the start while the job runs, a second one joining mid-run from seq 100.
-    std::vector<v1::LoopSample> live_all, live_late;
+    // One subscriber from the start, a second one joining mid-run from seq 50 (it replays 50..
+    // from the database, then follows the ring), a third resuming from a seq not yet produced.
+    std::vector<v1::LoopSample> live_all, live_late, live_ahead;
     std::thread first([&] { live_all = streamLoop(stub(), job.id(), 0, false); });
-    waitUntil(stub(), job.id(), [](const v1::Job& j) { return j.samples_stored() > 150 || j.state() == v1::JOB_STATE_SUCCEEDED; });
-    std::thread second([&] { live_late = streamLoop(stub(), job.id(), 100, false); });
+    auto mid = waitUntil(stub(), job.id(), [](const v1::Job& j) {
+        return j.samples_stored() >= 100 || j.state() == v1::JOB_STATE_SUCCEEDED;
+    });
+    EXPECT_EQ(mid.state(), v1::JOB_STATE_RUNNING) << "the job ended before the late subscribers joined";
+    std::thread second([&] { live_late = streamLoop(stub(), job.id(), 50, false); });
+    std::thread third([&] { live_ahead = streamLoop(stub(), job.id(), 600, false); });
     first.join();
     second.join();
+    third.join();
     job = waitTerminal(stub(), job.id());
     ASSERT_EQ(job.state(), v1::JOB_STATE_SUCCEEDED) << job.error();
 
     auto stored = streamLoop(stub(), job.id(), 0, true);
-    ASSERT_EQ(stored.size(), 8u * 64u);
+    ASSERT_EQ(stored.size(), 40u * 16u);
     for (std::size_t k = 0; k < stored.size(); ++k) ASSERT_EQ(stored[k].seq(), k);
     expectSameSamples(live_all, stored);
-    expectSameSamples(live_late, std::vector<v1::LoopSample>(stored.begin() + 100, stored.end()));
+    expectSameSamples(live_late, std::vector<v1::LoopSample>(stored.begin() + 50, stored.end()));
+    expectSameSamples(live_ahead, std::vector<v1::LoopSample>(stored.begin() + 600, stored.end()));
     // Resuming from a sequence number after the end gives nothing, and ends.
     EXPECT_TRUE(streamLoop(stub(), job.id(), stored.size(), false).empty());
 }
