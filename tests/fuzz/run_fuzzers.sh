@@ -14,9 +14,10 @@ shift || true
 targets=("$@")
 [[ ${#targets[@]} -gt 0 ]] || targets=(state lammps spec json_spec)
 
+mkdir -p "$build"
 cmake -S "$root" -B "$build" -G Ninja -DCMAKE_CXX_COMPILER=clang++ -DCMAKE_BUILD_TYPE=Debug \
-  -DSHEARJAM_FUZZ=ON -DSHEARJAM_BUILD_BENCH=OFF >"$build.configure.log" 2>&1 ||
-  { cat "$build.configure.log"; exit 1; }
+  -DSHEARJAM_FUZZ=ON -DSHEARJAM_BUILD_BENCH=OFF >"$build/configure.log" 2>&1 ||
+  { cat "$build/configure.log"; exit 1; }
 cmake --build "$build" --target fuzz_all -j"${SHEARJAM_FUZZ_BUILD_JOBS:-2}"
 
 corpus=$build/fuzz-corpus
