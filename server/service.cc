@@ -434,13 +434,13 @@ Status ShearJamService::StreamLoop(grpc::ServerContext* ctx, const v1::StreamLoo
         std::vector<dem::LoopSample> buf;
         constexpr std::size_t kPage = 256;
 
-        // Writes a batch with one flush at its end (the buffer hint lets gRPC coalesce the rest).
+        // Writes a batch. No buffer hint: a sync ServerWriter::Write waits for its write to
+        // complete, and a buffered write completes only after a later unbuffered one, so a hinted
+        // Write blocked the handler for good (found by tests/client; gdb showed StreamLoop inside Write).
         auto writeBatch = [&](const std::vector<dem::LoopSample>& batch) -> bool {
             for (std::size_t k = 0; k < batch.size(); ++k) {
                 toProto(batch[k], &msg);
-                grpc::WriteOptions wo;
-                if (k + 1 < batch.size()) wo.set_buffer_hint();
-                if (!writer->Write(msg, wo)) return false;
+                if (!writer->Write(msg)) return false;
                 ++cursor;
             }
             return true;
