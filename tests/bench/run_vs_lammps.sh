@@ -7,7 +7,8 @@
 #
 # Each repetition runs ours (1 thread) then LAMMPS (1 rank) back to back, so that both see the
 # same machine load; medians are reported. Then ours on 2 threads (scaling) and, once, LAMMPS on
-# 2 ranks for context. The last line is, exactly:
+# 2 ranks for context. With SHEARJAM_BENCH_ALL=1 it first runs bench_shear over all sizes
+# (N = 1e3 ... 1.024e6, 1 and 2 threads; about 2 more minutes). The last line is, exactly:
 #   speedup vs LAMMPS (1 thread, N=4000): X.XX
 set -euo pipefail
 
@@ -88,6 +89,11 @@ EOF
 
 median() { printf '%s\n' "$@" | sort -g | awk '{a[NR]=$1} END {m=(NR%2)?a[(NR+1)/2]:(a[NR/2]+a[NR/2+1])/2; printf "%.6g", m}'; }
 rate() { awk -v t="$1" -v n=$n -v s="$steps" 'BEGIN {printf "%.3g", n*s/t}'; }
+
+if [[ ${SHEARJAM_BENCH_ALL:-0} == 1 ]]; then
+  echo "bench_shear, all sizes (docs/BENCHMARKS.md):"
+  "$bench" --benchmark_counters_tabular=true 2>&1 | grep -v '^\*\*\*WARNING'
+fi
 
 echo "scene: N=$n phi=0.84, gamma0=$g0 omega=$omega dt=0.05, $steps steps, $reps repetitions"
 o1=(); c1=(); l1=(); lc1=()
