@@ -10,8 +10,6 @@
 
 namespace shearjam {
 
-namespace v1 = ::shearjam::v1;
-
 // ---------------------------------------------------------------- ProgressBoard
 
 void ProgressBoard::set(uint64_t id, const v1::Progress& p) {
