@@ -39,7 +39,7 @@ std::vector<FieldError> validate(const EngineParams& p) {
     std::vector<FieldError> e;
     requireRange(e, "engine.dt", p.dt, 0.0, 1.0, true, false);
     requireRange(e, "engine.skin", p.skin, 0.0, 1.0, true, false);
-    requireRange(e, "engine.max_overlap_fraction", p.max_overlap_fraction, 0.0, 1.0, true, true);
+    requireRange(e, "engine.max_overlap_fraction", p.max_overlap_fraction, 0.0, 1.0, true, false);
     if (p.threads < 1 || p.threads > 256) e.push_back({"engine.threads", std::to_string(p.threads), "[1, 256]"});
     return e;
 }

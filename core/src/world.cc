@@ -89,7 +89,9 @@ void World::Impl::rebuild() {
     // itself, so small boxes use the all-pairs search instead.
     m_dmax = maxDiameter();
     const double rc = m_dmax + ep.skin;
-    const int nc = static_cast<int>(std::floor(L / rc));
+    // More cells than ~4 per disk only cost memory (and a corrupt L must not overflow int).
+    const double max_cells = 2.0 * std::sqrt(static_cast<double>(n)) + 8.0;
+    const int nc = static_cast<int>(std::min(std::floor(L / rc), max_cells));
     const bool use_cells = nc >= 5;
     const int ncell = use_cells ? nc : 1;
     const double cs = L / ncell;
@@ -203,6 +205,7 @@ void World::Impl::buildIncidence() {
     pfx.assign(pairs.size(), 0.0);
     pfy.assign(pairs.size(), 0.0);
     pft.assign(pairs.size(), 0.0);
+    pstick.assign(pairs.size(), 0);
     stats.pairs = pairs.size();
 }
 
@@ -238,6 +241,9 @@ StressTensor World::Impl::advance() {
     double* fxp = pfx.data();
     double* fyp = pfy.data();
     double* ftp = pft.data();
+    uint8_t* stp = pstick.data();
+    // Spin self-damping per sticking contact, dt zeta_t (d_i/2)^2 / I_i (MODEL.md §4); 0 disables.
+    const double self_damping = ep.implicit_spin_damping ? dt * cp.zeta_t * 0.25 : 0.0;
 
     const int threads = ep.threads;
 #pragma omp parallel num_threads(threads) if (threads > 1)
@@ -253,6 +259,7 @@ StressTensor World::Impl::advance() {
             g.dij = 0.5 * (d[q.i] + d[q.j]);
             if (g.r2 >= g.dij * g.dij) {  // apart: no force, history erased (MODEL.md §2)
                 fxp[k] = fyp[k] = ftp[k] = 0.0;
+                stp[k] = 0;
                 q.ut = 0.0;
                 return 0.0;
             }
@@ -267,6 +274,7 @@ StressTensor World::Impl::advance() {
             fxp[k] = fx;
             fyp[k] = fy;
             ftp[k] = c.ft;
+            stp[k] = !c.sliding;
             if constexpr (kStress) {
                 acc[0] += g.dx * fx;
                 acc[1] += g.dx * fy;
@@ -292,18 +300,23 @@ StressTensor World::Impl::advance() {
 #pragma omp for schedule(static) reduction(| : bad_particle) reduction(max : max_disp2_new)
         for (std::size_t i = 0; i < n; ++i) {
             double fx = 0.0, fy = 0.0, ft = 0.0;
+            unsigned sticking = 0;
             for (uint32_t e = inc_start[i]; e < inc_start[i + 1]; ++e) {
                 const uint32_t k = inc[e] >> 1;
                 const double sign = (inc[e] & 1u) ? -1.0 : 1.0;
                 fx += sign * fxp[k];
                 fy += sign * fyp[k];
                 ft += ftp[k];
+                sticking += stp[k];
             }
             const double torque = -0.5 * d[i] * ft;  // -(d_i/2) F_t on both disks (MODEL.md §2)
+            // Implicit self-damping: with a = dt zeta_t S (d_i/2)^2 / I_i for S sticking contacts,
+            // taking that part of the torque at w^{n+1/2} turns the kick into w += dt T/(I (1 + a)).
+            const double spin_gain = 1.0 / (1.0 + self_damping * sticking * d[i] * d[i] * inv_I[i]);
             const double cy_old = p.cy[i];
             const double cx = p.cx[i] + dt * (fx * inv_m[i] - gdot_half * cy_old);  // SLLOD: -gdot c_y e_x
             const double cy = cy_old + dt * fy * inv_m[i];
-            const double w = p.w[i] + dt * torque * inv_I[i];
+            const double w = p.w[i] + dt * torque * inv_I[i] * spin_gain;
             const double y_mid = p.y[i] + 0.5 * dt * cy;
             const double xn = p.x[i] + dt * cx + dgamma * y_mid;
             const double yn = p.y[i] + dt * cy;
@@ -380,8 +393,84 @@ StressTensor World::Impl::advance() {
     return s;
 }
 
+namespace {
+
+std::string num(double v) {
+    std::ostringstream s;
+    s.precision(17);
+    s << v;
+    return s.str();
+}
+
+void requireValid(const WorldState& s) {
+    const auto errors = validate(s);
+    if (!errors.empty()) throw std::invalid_argument("invalid simulation state: " + describe(errors));
+}
+
+}  // namespace
+
+std::vector<FieldError> validate(const WorldState& s) {
+    std::vector<FieldError> e = validate(s.contact);
+    for (auto& x : validate(s.engine)) e.push_back(x);
+    const Particles& p = s.particles;
+    const std::size_t n = p.size();
+    auto bad = [&](const std::string& field, const std::string& value, const std::string& allowed) {
+        if (e.size() < 20) e.push_back({field, value, allowed});  // enough to act on, never megabytes
+    };
+    if (!(std::isfinite(s.L) && s.L > 0 && s.L <= 1e7)) bad("L", num(s.L), "(0, 1e7]");
+    if (n < 1 || n > 50'000'000) bad("particles.size", std::to_string(n), "[1, 5e7]");
+    for (const auto* v : {&p.y, &p.cx, &p.cy, &p.w, &p.d, &p.m})
+        if (v->size() != n) bad("particles", "arrays of unequal length", "x, y, cx, cy, w, d, m and id of one length");
+    if (p.id.size() != n) bad("particles.id", "length " + std::to_string(p.id.size()), "length " + std::to_string(n));
+    if (!e.empty()) return e;
+    const double L = s.L;
+    for (std::size_t k = 0; k < n; ++k) {
+        const std::string at = "[" + std::to_string(k) + "]";
+        // Between rebuilds disks are not wrapped, but they never stray further than this.
+        if (!(std::isfinite(p.x[k]) && p.x[k] >= -L && p.x[k] <= 2 * L)) bad("particles.x" + at, num(p.x[k]), "[-L, 2L]");
+        if (!(std::isfinite(p.y[k]) && p.y[k] >= -L && p.y[k] <= 2 * L)) bad("particles.y" + at, num(p.y[k]), "[-L, 2L]");
+        if (!std::isfinite(p.cx[k] + p.cy[k] + p.w[k])) bad("particles.velocity" + at, "non-finite", "finite values");
+        // The minimum image is unique only while a pair cutoff stays below L/2 (MODEL.md §5).
+        if (!(std::isfinite(p.d[k]) && p.d[k] > 0 && p.d[k] + s.engine.skin < 0.5 * L))
+            bad("particles.d" + at, num(p.d[k]), "(0, L/2 - skin)");
+        if (!(std::isfinite(p.m[k]) && p.m[k] > 0 && p.m[k] < 1e12)) bad("particles.m" + at, num(p.m[k]), "(0, 1e12)");
+    }
+    std::vector<uint32_t> ids = p.id;
+    std::sort(ids.begin(), ids.end());
+    if (std::adjacent_find(ids.begin(), ids.end()) != ids.end()) bad("particles.id", "duplicate ids", "unique ids");
+    const Oscillation& o = s.shear;
+    const double strain = o.strain(s.time);
+    if (!(std::isfinite(s.time) && std::isfinite(o.omega) && o.omega >= 0 && std::isfinite(strain) &&
+          std::fabs(strain) <= 1e6 && std::isfinite(o.rate(s.time))))
+        bad("shear", "strain " + num(strain) + " at t = " + num(s.time), "a finite strain of at most 1e6 in magnitude");
+    for (std::size_t k = 0; k < s.pairs.size(); ++k) {
+        const NeighborPair& q = s.pairs[k];
+        if (q.i >= n || q.j >= n || q.i == q.j || q.ky < -1 || q.ky > 1 || std::abs(q.kx) > 1'000'000 ||
+            !std::isfinite(q.ut)) {
+            bad("pairs[" + std::to_string(k) + "]", "(" + std::to_string(q.i) + ", " + std::to_string(q.j) + ")",
+                "distinct indices below N, ky in {-1, 0, 1}, finite history");
+            break;
+        }
+    }
+    if (!s.x_ref.empty() || !s.y_ref.empty()) {
+        bool ok = s.x_ref.size() == n && s.y_ref.size() == n && std::isfinite(s.strain_ref);
+        for (std::size_t k = 0; ok && k < n; ++k) ok = std::isfinite(s.x_ref[k] + s.y_ref[k]);
+        if (!ok) bad("x_ref/y_ref", "inconsistent", "empty, or N finite reference positions");
+    }
+    return e;
+}
+
 World::World(const ContactParams& contact, const EngineParams& engine, Particles particles, double L)
     : m_impl(std::make_unique<Impl>()) {
+    {
+        WorldState check;
+        check.contact = contact;
+        check.engine = engine;
+        check.L = L;
+        check.particles = std::move(particles);
+        requireValid(check);
+        particles = std::move(check.particles);
+    }
     m_impl->cp = contact;
     m_impl->ep = engine;
     m_impl->p = std::move(particles);
@@ -391,6 +480,7 @@ World::World(const ContactParams& contact, const EngineParams& engine, Particles
 }
 
 World::World(const WorldState& s, int threads) : m_impl(std::make_unique<Impl>()) {
+    requireValid(s);
     Impl& m = *m_impl;
     m.cp = s.contact;
     m.ep = s.engine;

@@ -62,6 +62,7 @@ struct World::Impl {
     // Verlet list and its per-pair force results from the last force evaluation.
     std::vector<NeighborPair> pairs;
     std::vector<double> pfx, pfy, pft;
+    std::vector<uint8_t> pstick;  // 1 while the pair sticks (its dashpot acts on the spins)
     // Incidence lists: for particle i, inc[inc_start[i] .. inc_start[i+1]) = 2*pair + role
     // (role 0: i of the pair, 1: j). Summation in this fixed order makes the result independent
     // of how many threads run the loop.

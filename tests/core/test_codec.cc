@@ -186,7 +186,7 @@ TEST(StateCodec, LayoutMatchesStateFormatDoc) {
     EXPECT_EQ(static_cast<unsigned char>(blob[8]), 1);
     EXPECT_EQ(static_cast<unsigned char>(blob[12]), 1);
     const std::size_t n = s.particles.size(), np = s.pairs.size();
-    const std::size_t payload = (12 + 40) + (12 + 28) + (12 + 64) + (12 + 8 + 60 * n) + (12 + 16 + 16 * n) + (12 + 8 + 24 * np);
+    const std::size_t payload = (12 + 40) + (12 + 29) + (12 + 64) + (12 + 8 + 60 * n) + (12 + 16 + 16 * n) + (12 + 8 + 24 * np);
     EXPECT_EQ(blob.size(), 24 + payload + 8);
     uint64_t declared = 0;
     std::memcpy(&declared, blob.data() + 16, 8);  // little-endian host (x86-64, aarch64)

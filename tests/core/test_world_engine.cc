@@ -73,7 +73,9 @@ TEST(NeighborList, MatchesAllPairsSearchAtManyStrains) {
                 const double cut = 0.5 * (q.d[i] + q.d[j]) + ep.skin;
                 if (std::fabs(r - cut) < 1e-9) continue;  // too close to call
                 const bool in = listed.count(key(q.id[i], q.id[j])) > 0;
-                EXPECT_EQ(in, r < cut) << "gamma " << gamma << " ids " << q.id[i] << "," << q.id[j] << " r " << r;
+                if (in != (r < cut))  // (an EXPECT per pair would dominate the run time)
+                    ADD_FAILURE() << "gamma " << gamma << " ids " << q.id[i] << "," << q.id[j] << " r " << r
+                                  << (in ? " listed beyond the cutoff" : " missing from the list");
                 needed += r < cut;
             }
         EXPECT_GT(needed, 500);
@@ -147,10 +149,12 @@ uint64_t stateHash(const WorldState& s) {
     return h;
 }
 
-World shearedRun(int threads) {
+World shearedRun(int threads, bool implicit_spin_damping = true) {
     double L;
     Particles p = randomPacking(400, 0.84, 3, &L);
-    World w(ContactParams{}, randomStartEngine(threads), std::move(p), L);
+    EngineParams ep = randomStartEngine(threads);
+    ep.implicit_spin_damping = implicit_spin_damping;
+    World w(ContactParams{}, ep, std::move(p), L);
     w.step(300);  // relax the random overlaps a little
     Oscillation osc;
     osc.gamma0 = 0.05;
@@ -221,7 +225,11 @@ TEST(Determinism, StateTakenRightAfterCompressionKeepsHistories) {
 TEST(Determinism, GoldenHash) {
     World w = shearedRun(1);
     w.step(500);
-    EXPECT_EQ(stateHash(w.state()), 6644282244051320808ull) << "golden hash changed";
+    EXPECT_EQ(stateHash(w.state()), 3384389466419430463ull) << "golden hash changed";
+    // The plain explicit spin kick (the paper's leapfrog, MODEL.md §4) has its own hash.
+    World plain = shearedRun(1, false);
+    plain.step(500);
+    EXPECT_EQ(stateHash(plain.state()), 6644282244051320808ull) << "golden hash (explicit spin damping) changed";
 }
 
 TEST(Failure, RunawayOverlapStopsWithStepAndParticle) {
@@ -249,19 +257,36 @@ Particles isolatedTrio(double* L) {
     return p;
 }
 
-TEST(Failure, NonFiniteVelocityStopsNamingTheParticle) {
+TEST(Failure, NonFiniteInputIsRefusedNamingTheField) {
     double L;
     Particles p = isolatedTrio(&L);
     p.cx[1] = std::nan("");
-    const uint32_t id = p.id[1];
-    World w(ContactParams{}, EngineParams{}, std::move(p), L);
+    try {
+        World w(ContactParams{}, EngineParams{}, std::move(p), L);
+        FAIL() << "expected std::invalid_argument";
+    } catch (const std::invalid_argument& e) {
+        EXPECT_NE(std::string(e.what()).find("particles.velocity[1]"), std::string::npos) << e.what();
+    }
+}
+
+// Two disks on the same spot have no contact normal: the first force is NaN, and the step must
+// stop naming one of them rather than carry NaN on.
+TEST(Failure, NonFiniteValueDuringARunStopsNamingTheParticle) {
+    double L;
+    Particles p = isolatedTrio(&L);
+    p.x[2] = p.x[1];
+    p.y[2] = p.y[1];
+    EngineParams ep;
+    ep.max_overlap_fraction = 1.0;  // let the NaN, not the overlap guard, stop the run
+    World w(ContactParams{}, ep, std::move(p), L);
     try {
         w.step(3);
         FAIL() << "expected a SimulationError";
     } catch (const SimulationError& e) {
         EXPECT_EQ(e.kind, SimulationError::Kind::NotFinite);
-        EXPECT_EQ(e.particle_id, id);
-        EXPECT_NE(std::string(e.what()).find("id " + std::to_string(id)), std::string::npos) << e.what();
+        EXPECT_TRUE(e.particle_id == 1 || e.particle_id == 2) << e.particle_id;
+        EXPECT_EQ(e.step, 0u);
+        EXPECT_NE(std::string(e.what()).find("non-finite value at step 0"), std::string::npos) << e.what();
     }
 }
 

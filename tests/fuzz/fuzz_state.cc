@@ -1,7 +1,8 @@
 // Fuzz target: native state decoding (dem::decodeState, decodePreparationCheckpoint,
 // decodeOscillationCheckpoint). The promise under test (core/codec/src/codec.cc): any bytes
 // either throw dem::CodecError or give a state the engine can run; nothing reads outside the
-// input, nothing else is thrown, and an accepted blob re-encodes to the same bytes.
+// input, nothing else is thrown, and an accepted blob re-encodes to the same bytes (older
+// blobs without the spin-damping flag: to one byte more, and canonically from then on).
 #include <algorithm>
 #include <cmath>
 #include <string>
@@ -79,7 +80,15 @@ void tryDecode(std::string_view bytes, Decode decode) {
         again = dem::encodeCheckpoint(value);
         runLikeTheDaemon(value.world);
     }
-    if (again != bytes) fuzz::violated("an accepted blob does not re-encode to the same bytes");
+    // Blobs from before the spin-damping flag (28-byte ENGN) are upgraded on re-encoding; every
+    // other accepted blob is canonical. Either way one round trip must reach a fixed point.
+    if (again != bytes) {
+        std::string third;
+        if constexpr (std::is_same_v<T, dem::WorldState>) third = dem::encodeState(decode(again));
+        else third = dem::encodeCheckpoint(decode(again));
+        if (third != again || again.size() != bytes.size() + 1)
+            fuzz::violated("an accepted blob does not re-encode to the same bytes");
+    }
 }
 
 void decodeAll(std::string_view bytes) {

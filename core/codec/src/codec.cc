@@ -13,6 +13,8 @@
 #include <limits>
 #include <numbers>
 #include <numeric>
+#include <optional>
+#include <cstddef>
 #include <tuple>
 #include <utility>
 #include <vector>
@@ -49,7 +51,8 @@ const char* kindName(uint32_t kind) {
 // The codec writes every field of these structs by hand; a field added to one of them without a
 // matching change here (and a format version bump) would be silently dropped from checkpoints.
 static_assert(sizeof(ContactParams) == 5 * 8, "ContactParams changed: update codec.cc and STATE_FORMAT.md");
-static_assert(sizeof(EngineParams) == 4 * 8, "EngineParams changed: update codec.cc and STATE_FORMAT.md");
+static_assert(sizeof(EngineParams) == 4 * 8 && offsetof(EngineParams, implicit_spin_damping) == 3 * 8 + 4,
+              "EngineParams changed: update codec.cc and STATE_FORMAT.md");
 static_assert(sizeof(Oscillation) == 5 * 8, "Oscillation changed: update codec.cc and STATE_FORMAT.md");
 static_assert(sizeof(NeighborPair) == 24, "NeighborPair changed: update codec.cc and STATE_FORMAT.md");
 static_assert(sizeof(Measurements) == 21 * 8, "Measurements changed: update codec.cc and STATE_FORMAT.md");
@@ -373,6 +376,7 @@ void writeWorld(Writer& w, const WorldState& s) {
     w.f64(s.engine.skin);
     w.f64(s.engine.max_overlap_fraction);
     w.i32(s.engine.threads);
+    w.u8(s.engine.implicit_spin_damping ? 1 : 0);  // appended to the section; absent: 0 (older blobs)
     w.endSection(at);
 
     at = w.beginSection("CLCK");
@@ -438,11 +442,20 @@ WorldState readWorld(Reader& payload) {
     }
     {
         Reader r = payload.section("ENGN");
-        r.expectLength(3 * 8 + 4);
+        // 28 bytes: blobs written before the spin-damping flag existed, which all used the
+        // explicit spin kick; 29 bytes: the flag follows.
+        const bool has_flag = r.remaining() == 3 * 8 + 4 + 1;
+        r.expectLength(has_flag ? 3 * 8 + 4 + 1 : 3 * 8 + 4);
         s.engine.dt = r.f64At();
         s.engine.skin = r.f64At();
         s.engine.max_overlap_fraction = r.f64At();
         s.engine.threads = static_cast<int32_t>(r.u32At());
+        s.engine.implicit_spin_damping = false;
+        if (has_flag) {
+            const uint8_t flag = r.u8("engine.implicit_spin_damping");
+            if (flag > 1) throw CodecError("engine.implicit_spin_damping = " + std::to_string(flag) + ", allowed 0 or 1");
+            s.engine.implicit_spin_damping = flag == 1;
+        }
     }
     {
         Reader r = payload.section("CLCK");
@@ -1243,7 +1256,15 @@ WorldState fromLammpsData(std::string_view text, const ContactParams& contact, c
             dataFail(a.line, "position or velocity is not finite after the conversion");
     }
 
-    World world(contact, engine, std::move(p), L);
+    // The engine's own checks (box larger than two cutoffs, positions near the box, ...) speak
+    // for the file here: the caller asked to import it, so its problems are the file's.
+    std::optional<World> built;
+    try {
+        built.emplace(contact, engine, std::move(p), L);
+    } catch (const std::invalid_argument& e) {
+        throw CodecError(std::string("LAMMPS data: ") + e.what());
+    }
+    World& world = *built;
     Oscillation shear;
     shear.base = gamma;  // a static strain: the file says where the images are, not how they move
     world.setShear(shear);

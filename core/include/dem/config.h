@@ -23,6 +23,9 @@ struct EngineParams {
     double skin = 0.1;                  // Verlet skin in units of d0 (docs/MODEL.md §5)
     double max_overlap_fraction = 0.2;  // |u_n| / d_ij beyond which the run is declared runaway
     int threads = 1;                    // worker threads in the step loop (results do not depend on it)
+    // Spin kick with the tangential dashpot's self-damping at the new spin (docs/MODEL.md §4):
+    // stable at dt = 0.05 where the plain explicit kick is not (dense small-disk regions).
+    bool implicit_spin_damping = true;
 };
 
 // One bad field of a user request: which field, what it held, what is allowed.

@@ -95,9 +95,15 @@ struct WorldStats {
     std::size_t pairs = 0;  // current Verlet list length
 };
 
+// Everything a World needs to be well defined: valid parameters, a finite box larger than two
+// cutoffs, finite particle data near the box, unique ids, a consistent Verlet list. Decoded or
+// imported states must pass this before they are stepped (World's constructors check it).
+std::vector<FieldError> validate(const WorldState& state);
+
 class World {
 public:
     // L: box side. Particles may overlap; velocities are taken as peculiar velocities.
+    // Both constructors throw std::invalid_argument naming the offending field (validate()).
     World(const ContactParams& contact, const EngineParams& engine, Particles particles, double L);
     explicit World(const WorldState& state, int threads = 1);
     ~World();
