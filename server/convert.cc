@@ -212,6 +212,7 @@ std::vector<dem::FieldError> canonicalize(v1::EngineParams& p, const std::string
     if (!p.has_dt()) p.set_dt(d.dt);
     if (!p.has_skin()) p.set_skin(d.skin);
     if (!p.has_max_overlap_fraction()) p.set_max_overlap_fraction(d.max_overlap_fraction);
+    if (!p.has_implicit_spin_damping()) p.set_implicit_spin_damping(d.implicit_spin_damping);
     std::vector<dem::FieldError> errors;
     Check c(errors, path);
     c.real("dt", p.dt(), 0.0, 0.2, true);
@@ -354,6 +355,7 @@ dem::EngineParams toCore(const v1::EngineParams& p, int threads) {
     if (p.has_dt()) e.dt = p.dt();
     if (p.has_skin()) e.skin = p.skin();
     if (p.has_max_overlap_fraction()) e.max_overlap_fraction = p.max_overlap_fraction();
+    if (p.has_implicit_spin_damping()) e.implicit_spin_damping = p.implicit_spin_damping();
     e.threads = threads;
     return e;
 }
@@ -406,6 +408,7 @@ void toProto(const dem::EngineParams& e, v1::EngineParams* out) {
     out->set_dt(e.dt);
     out->set_skin(e.skin);
     out->set_max_overlap_fraction(e.max_overlap_fraction);
+    out->set_implicit_spin_damping(e.implicit_spin_damping);
 }
 
 void toProto(const dem::Progress& p, v1::Progress* out) {

@@ -321,6 +321,12 @@ void addContactEngineFlags(CLI::App* app, SpecFlags& f) {
                        [](S& s, const std::string& v) { engineOf(s)->set_dt(parseNumber(v, "--dt")); });
     f.add<std::string>(app, "--skin", "Verlet skin (default 0.1)",
                        [](S& s, const std::string& v) { engineOf(s)->set_skin(parseNumber(v, "--skin")); });
+    f.add<std::string>(app, "--spin-damping", "implicit (default, stable at dt = 0.05) or explicit (plain leapfrog kick)",
+                       [](S& s, const std::string& v) {
+                           if (v != "implicit" && v != "explicit")
+                               throw CliError(kUsage, "--spin-damping = '" + v + "' is not one of: implicit, explicit");
+                           engineOf(s)->set_implicit_spin_damping(v == "implicit");
+                       });
 }
 
 namespace {
