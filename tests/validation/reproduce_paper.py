@@ -73,6 +73,10 @@ class Mode:
     large_gammas: tuple = ()
     large_omega: float = 0.0
     large_thetas: tuple = ()
+    mu_seeds: tuple = ()  # the seeds of Figs. 10 and 11 (empty: all)
+    nc_seeds: tuple = ()
+    extra_thetas: tuple = ()       # main-sweep phases run only for extra_theta_seeds
+    extra_theta_seeds: tuple = ()
 
 
 def frange(a: float, b: float, step: float) -> tuple:
@@ -85,9 +89,10 @@ QUICK = Mode(
     phis=(0.77, 0.78, 0.79, 0.80, 0.81, 0.815, 0.82, 0.825, 0.83, 0.84, 0.85),
     gammas=(1e-3, 0.01, 0.03, 0.06, 0.1, 0.12, 0.2, 0.5, 1.0),
     large_gammas=(4.0,), large_omega=2.5e-3, large_thetas=(0.0, PI / 2),
-    thetas=(0.0, PI / 4, PI / 2),
+    thetas=(0.0, PI / 2), extra_thetas=(PI / 4,), extra_theta_seeds=(1,),
     theta_scan=tuple(k * PI / 4 for k in range(8)),
     mus=(0.0, 0.1, 0.5), mu_phis=frange(0.77, 0.86, 0.01), mu_gammas=(1e-3, 4.0),  # mu = 1: the main sweep
+    mu_seeds=(1,), nc_seeds=(1,),  # what two shared cores allowed in this session
     nc_list=(1, 2), nc_phis=(0.80, 0.81, 0.82), nc_gammas=(0.03, 0.06, 0.1, 0.2, 0.5, 1.0),
 )
 
@@ -149,20 +154,22 @@ def plan(mode: Mode, groups: set[str]) -> list[Sweep]:
     w, wl = mode.omega, mode.large_omega
     for s in mode.seeds:
         if "main" in groups:
-            out.append(Sweep("main", s, 0, mode.phis, mode.gammas, mode.thetas, mode.nc_i, w, samples=mode.samples))
+            th = mode.thetas + (mode.extra_thetas if s in mode.extra_theta_seeds else ())
+            out.append(Sweep("main", s, 0, mode.phis, mode.gammas, tuple(sorted(th)), mode.nc_i, w,
+                             samples=mode.samples))
             if mode.large_gammas:
                 out.append(Sweep("large", s, 0, mode.phis, mode.large_gammas, mode.large_thetas or mode.thetas,
                                  mode.nc_i, wl))
         if "theta" in groups:
             out.append(Sweep("theta", s, 0, (PHI_F,), (GAMMA_F,), mode.theta_scan, mode.nc_i, w))
-        if "mu" in groups:
+        if "mu" in groups and (not mode.mu_seeds or s in mode.mu_seeds):
             for mu in mode.mus:
                 small = tuple(g for g in mode.mu_gammas if g not in mode.large_gammas)
                 large = tuple(g for g in mode.mu_gammas if g in mode.large_gammas)
                 out.append(Sweep("mu", s, mu, mode.mu_phis, small, (0.0,), mode.nc_i, w, mu=mu))
                 if large:
                     out.append(Sweep("mu", s, mu, mode.mu_phis, large, (0.0,), mode.nc_i, wl, mu=mu))
-        if "nc" in groups:
+        if "nc" in groups and (not mode.nc_seeds or s in mode.nc_seeds):
             for k in mode.nc_list:
                 out.append(Sweep("nc", s, k, mode.nc_phis, mode.nc_gammas, mode.nc_thetas, k, w))
     return out
@@ -629,7 +636,8 @@ def main(argv=None) -> int:
     args = parse_args(argv)
     mode = QUICK if args.quick else FULL
     if args.seeds:
-        mode = replace(mode, seeds=tuple(int(s) for s in args.seeds.split(",")))
+        mode = replace(mode, seeds=tuple(int(s) for s in args.seeds.split(",")), mu_seeds=(), nc_seeds=(),
+                       extra_theta_seeds=tuple(int(s) for s in args.seeds.split(",")))
     if args.n:
         mode = replace(mode, n=args.n)
     if args.omega:

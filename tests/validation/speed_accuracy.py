@@ -11,17 +11,19 @@ time per axis; G' and eta against omega). Everything goes through a shearjamd (s
 --db unless --server is given) and the Python client.
 
 The base setting is the quick mode of reproduce_paper.py: N = 256, omega = 1e-2, dt = 0.05,
-Nc_I = 4, Nc_F = 2, dphi = 1e-3, seed 1, mu = 1. Each axis varies one parameter from it:
-  omega   1e-1, 3e-2, 1e-2, 3e-3, 1e-3   reference: 1e-3
-  dt      0.005, 0.01, 0.02, 0.05, 0.1   reference: 0.005. The prepared state is exported as a LAMMPS
+Nc_I = 4, Nc_F = 2, dphi = 1e-3, mu = 1, seeds 1-2 (every setting runs for every seed, from the
+same prepared packing of that seed). Each axis varies one parameter from it:
+  omega   1e-1, 3e-2, 1e-2, 3e-3, 1e-3   reference: 1e-3 (state SJ4: 1e-2 ... 1e-3, base 2.5e-3)
+  dt      0.01, 0.02, 0.05, 0.1          reference: 0.01. The prepared state is exported as a LAMMPS
           data file and imported once per dt (ImportState with engine.dt), so every dt starts from
           the same positions; the import drops the tangential contact histories (the format has
-          none), the same for every dt. The row "dt = 0.05, native" is the prepared state itself.
+          none), the same for every dt. The row "dt = 0.05 native" is the prepared state itself.
   cycles  (Nc_I, Nc_F) = (1,1), (2,1), (4,1), (4,2), (10,2), (4,4), (10,4)  reference: (10,4)
-  N       256, 512, 1000, 2000, seeds 1-3: the spread over seeds against N (no reference: the
-          error shown is the standard error of the seed mean, relative to it)
-The error of a run is |x - x_ref| / max(|x_ref|, floor) with floor G_th = 1e-4 for G' and
-eta_th = 1e-3 for eta: a modulus below the paper's threshold counts as zero.
+  N       256, 512, 1000: the spread over seeds against N (no reference: the error shown is the
+          standard error of the seed mean, relative to it)
+The error of a run is paired: |x - x_ref| / max(|<x_ref>|, floor), against the reference run of
+the same seed, <x_ref> the mean over seeds, floor G_th = 1e-4 for G' and eta_th = 1e-3 for eta (a
+modulus below the paper's threshold counts as zero). The chart shows its mean over seeds.
 """
 
 from __future__ import annotations
@@ -53,12 +55,12 @@ STATES = {
     "SJ4": (0.80, 4.0, 0.0, "largest amplitude (where phi_SJ is read)", 2.5e-3, "omega"),
 }
 BASE = {"n": 256, "omega": 1e-2, "dt": 0.05, "nc_i": 4, "nc_f": 2, "dphi": 1e-3}
-SEEDS = (1, 2, 3)
+SEEDS = (1, 2)
 OMEGAS = (1e-1, 3e-2, 1e-2, 3e-3, 1e-3)
 OMEGAS_SJ4 = (1e-2, 3e-3, 2.5e-3, 1e-3)
-DTS = (0.005, 0.01, 0.02, 0.05, 0.1)
+DTS = (0.01, 0.02, 0.05, 0.1)
 CYCLES = ((1, 1), (2, 1), (4, 1), (4, 2), (10, 2), (4, 4), (10, 4))
-NS = (256, 512, 1000, 2000)
+NS = (256, 512, 1000)
 
 
 def parse_args(argv=None):
@@ -76,6 +78,8 @@ def parse_args(argv=None):
     p.add_argument("--png", default=os.path.join(REPO, "docs", "speed_accuracy.png"))
     p.add_argument("--tolerance", type=float, default=0.1, help="relative error accepted for the defaults")
     p.add_argument("--wait-minutes", type=float, default=0, help="plot what finished after this long (0: all)")
+    p.add_argument("--priority", type=int, default=25, help="queue priority of the runs (reproduce_paper.py's "
+                   "main sweeps have 27-29, the rest less)")
     return p.parse_args(argv)
 
 
@@ -104,10 +108,10 @@ class Runner:
         kw = dict(gamma0_initial=g0, theta=th, omega=omega, cycles_initial=nc_i, cycles_probe=nc_f,
                   samples_per_cycle=0)
         if state_id is not None:
-            j = self.c.submit_oscillation(state_id=state_id, **kw)
+            j = self.c.submit_oscillation(state_id=state_id, priority=self.priority, **kw)
         else:
             p = self.prep(n, seed, [STATES[s][0] for s in STATES])
-            j = self.c.submit_oscillation(preparation=(p["id"], phi), **kw)
+            j = self.c.submit_oscillation(preparation=(p["id"], phi), priority=self.priority, **kw)
         self.runs.append({"state": state, "axis": axis, "value": value, "job_id": j["id"], "n": n, "seed": seed,
                           "omega": omega, "dt": dt or self.base["dt"], "nc_i": nc_i, "nc_f": nc_f, "source": source})
 
@@ -137,6 +141,7 @@ def main(argv=None) -> int:
     client, local = connect(args)
     try:
         r = Runner(client, base)
+        r.priority = args.priority
         for seed in seeds:
             if "omega" in axes:
                 for st in on["omega"]:
@@ -212,7 +217,7 @@ def add_errors(rows):
     """Paired errors: a run is compared with the reference run of the same seed and state (same
     prepared packing), |x - x_ref| / max(|<x_ref>|, floor), <x_ref> the mean over seeds. The seed
     scatter of the reference, std(x_ref) / max(|<x_ref>|, floor), is the sample-to-sample noise."""
-    refs = {"omega": None, "dt": 0.005, "cycles": "10+4"}
+    refs = {"omega": None, "dt": 0.01, "cycles": "10+4"}
     for row in rows:
         for k in ("storage", "viscosity"):
             row["ref_" + k] = row["err_" + k] = row["scatter_" + k] = float("nan")

@@ -32,7 +32,33 @@ struct Options {
     uint64_t seed = 1;
     uint64_t steps = 6000;
     bool linear = true;
+    bool crystal = true;
+    double gamma0 = 1e-3, omega = 1e-2;  // shear of the experiment
+    double dphi = 1e-3;
 };
+
+// The densest case for a small disk: a triangular crystal of small disks (Z = 6), compressed
+// by 2 % so that every neighbor touches.
+World smallDiskCrystal(const ContactParams& cp) {
+    const int nx = 7, ny = 8;  // 7 ≈ 8 sqrt(3)/2: the triangular lattice nearly fills a square; ny even
+    const double d = 1.0 / 1.4, a = 0.98 * d;
+    Particles p;
+    p.resize(nx * ny);
+    for (int r = 0; r < ny; ++r)
+        for (int c = 0; c < nx; ++c) {
+            const int k = r * nx + c;
+            p.id[k] = k;
+            p.d[k] = d;
+            p.m[k] = d * d;
+            p.x[k] = (c + 0.5 * (r % 2)) * a;
+            p.y[k] = r * a * std::sqrt(3.0) / 2.0;
+            p.cx[k] = p.cy[k] = p.w[k] = 0;
+        }
+    // The box is square: stretch y by 1 % to fit; every disk keeps 6 overlapping neighbors.
+    const double L = nx * a;
+    for (auto& y : p.y) y *= L / (ny * a * std::sqrt(3.0) / 2.0);
+    return World(cp, EngineParams{}, std::move(p), L);
+}
 
 std::vector<double> parseList(const char* s) {
     std::vector<double> v;
@@ -47,12 +73,20 @@ std::vector<double> parseList(const char* s) {
 
 // One-step leapfrog map of M u' = -C u - K x in mass-scaled coordinates:
 //   u' = (1 - dt C^) u - dt K^ x,  x' = x + dt u'.
-double spectralRadius(const Eigen::MatrixXd& Ch, const Eigen::MatrixXd& Kh, double dt) {
+// With `implicit` (MODEL.md §4, implicit spin self-damping) the diagonal of the spin rows of
+// C is taken at the new velocity: (1 + dt D) u' = (1 - dt (C - D)) u - dt K x.
+double spectralRadius(const Eigen::MatrixXd& Ch, const Eigen::MatrixXd& Kh, double dt, bool implicit = false) {
     const Eigen::Index m = Ch.rows();
     Eigen::MatrixXd A(2 * m, 2 * m);
     const Eigen::MatrixXd I = Eigen::MatrixXd::Identity(m, m);
-    const Eigen::MatrixXd U = I - dt * Ch;  // u' from u
-    const Eigen::MatrixXd X = -dt * Kh;     // u' from x
+    Eigen::VectorXd D = Eigen::VectorXd::Zero(m);
+    if (implicit)
+        for (Eigen::Index k = 2; k < m; k += 3) D(k) = Ch(k, k);
+    const Eigen::VectorXd inv = (Eigen::VectorXd::Ones(m) + dt * D).cwiseInverse();
+    Eigen::MatrixXd Cx = Ch;
+    Cx.diagonal() -= D;
+    const Eigen::MatrixXd U = inv.asDiagonal() * (I - dt * Cx);  // u' from u
+    const Eigen::MatrixXd X = inv.asDiagonal() * (-dt * Kh);      // u' from x
     A.topLeftCorner(m, m) = I + dt * X;     // x' = x + dt u'
     A.topRightCorner(m, m) = dt * U;
     A.bottomLeftCorner(m, m) = X;
@@ -105,20 +139,22 @@ Linearized linearize(const World& w) {
 // ~sqrt(machine epsilon); growth beyond this tolerance is a real instability.
 constexpr double kGrowthTolerance = 1e-5;
 
-bool unstable(const Linearized& lin, double dt) { return spectralRadius(lin.Ch, lin.Kh, dt) > 1.0 + kGrowthTolerance; }
+bool unstable(const Linearized& lin, double dt, bool implicit) {
+    return spectralRadius(lin.Ch, lin.Kh, dt, implicit) > 1.0 + kGrowthTolerance;
+}
 
 // First unstable dt on a grid of 0.005, then bisection inside that interval.
-double criticalDt(const Linearized& lin) {
+double criticalDt(const Linearized& lin, bool implicit = false) {
     double lo = 0.0;
     for (double dt = 0.005; dt <= 0.3 + 1e-12; dt += 0.005) {
-        if (!unstable(lin, dt)) {
+        if (!unstable(lin, dt, implicit)) {
             lo = dt;
             continue;
         }
         double hi = dt;
         for (int it = 0; it < 12; ++it) {
             const double mid = 0.5 * (lo + hi);
-            (unstable(lin, mid) ? hi : lo) = mid;
+            (unstable(lin, mid, implicit) ? hi : lo) = mid;
         }
         return lo;
     }
@@ -151,6 +187,10 @@ int main(int argc, char** argv) {
         else if (a == "--seed") o.seed = std::strtoull(argv[i + 1], nullptr, 10);
         else if (a == "--steps") o.steps = std::strtoull(argv[i + 1], nullptr, 10);
         else if (a == "--linear") o.linear = std::string(argv[i + 1]) != "0";
+        else if (a == "--crystal") o.crystal = std::string(argv[i + 1]) != "0";
+        else if (a == "--gamma0") o.gamma0 = std::strtod(argv[i + 1], nullptr);
+        else if (a == "--omega") o.omega = std::strtod(argv[i + 1], nullptr);
+        else if (a == "--dphi") o.dphi = std::strtod(argv[i + 1], nullptr);
         else {
             std::fprintf(stderr, "unknown option %s\n", a.c_str());
             return 2;
@@ -159,7 +199,7 @@ int main(int argc, char** argv) {
     PreparationSpec prep;
     prep.n = o.n;
     prep.seed = o.seed;
-    prep.dphi = 1e-3;
+    prep.dphi = o.dphi;
     prep.contact.mu = o.mu;
     prep.phi_targets = o.phis;
     std::map<double, WorldState> states;
@@ -167,28 +207,44 @@ int main(int argc, char** argv) {
     cb.on_prepared = [&](double phi, const WorldState& s) { states[phi] = s; };
     prepare(prep, cb, nullptr);
 
-    std::printf("# stability_scan --n %zu --mu %g --seed %llu --steps %llu (prepared with dphi = 1e-3, T_th = 1e-8)\n",
-                o.n, o.mu, static_cast<unsigned long long>(o.seed), static_cast<unsigned long long>(o.steps));
+    std::printf("# stability_scan --n %zu --mu %g --seed %llu --steps %llu --gamma0 %g --omega %g (prepared with dphi = %g, T_th = 1e-8)\n",
+                o.n, o.mu, static_cast<unsigned long long>(o.seed), static_cast<unsigned long long>(o.steps), o.gamma0,
+                o.omega, o.dphi);
     if (o.linear) {
-        std::printf("\n# linear estimate\nphi,Z,lambda_max_damping,dt_damping_only,dt_critical_linear\n");
+        std::printf("\n# linear estimate\nphi,Z,lambda_max_damping,dt_damping_only,dt_critical_linear,dt_critical_linear_implicit_spin\n");
         for (const auto& [phi, s] : states) {
             World w(s);
             const Linearized lin = linearize(w);
             const double lam = maxDampingRate(lin);
-            std::printf("%.4f,%.3f,%.4f,%.4f,%.4f\n", phi, lin.z, lam, 2.0 / lam, criticalDt(lin));
+            // The full one-step map is 6N x 6N and non-symmetric: affordable up to N ~ 200.
+            const bool affordable = w.size() <= 200;
+            const double full = affordable ? criticalDt(lin) : std::nan("");
+            const double full_implicit = affordable ? criticalDt(lin, true) : std::nan("");
+            std::printf("%.4f,%.3f,%.4f,%.4f,%.4f,%.4f\n", phi, lin.z, lam, 2.0 / lam, full, full_implicit);
             std::fflush(stdout);
         }
     }
-    std::printf("\n# experiment: gamma0 = 1e-3, omega = 1e-2, theta = 0 from the prepared state\n");
-    std::printf("phi,dt,steps_done,T_translational,T_rotational,max_overlap,status\n");
+    if (o.crystal) {
+        ContactParams cp;
+        cp.mu = o.mu;
+        const World c = smallDiskCrystal(cp);
+        const Linearized lin = linearize(c);
+        const double lam = maxDampingRate(lin);
+        std::printf("\n# small-disk triangular crystal (56 disks, spacing 0.98 d)\nZ,lambda_max_damping,dt_damping_only,dt_critical_linear,dt_critical_linear_implicit_spin\n");
+        std::printf("%.3f,%.4f,%.4f,%.4f,%.4f\n", lin.z, lam, 2.0 / lam, criticalDt(lin), criticalDt(lin, true));
+    }
+    std::printf("\n# experiment: gamma0 = %g, omega = %g, theta = 0 from the prepared state\n", o.gamma0, o.omega);
+    std::printf("phi,spin_damping,dt,steps_done,T_translational,T_rotational,max_overlap,status\n");
     for (const auto& [phi, s] : states) {
+      for (bool implicit : {false, true}) {
         for (double dt : o.dts) {
             WorldState st = s;
             st.engine.dt = dt;
+            st.engine.implicit_spin_damping = implicit;
             World w(st);
             Oscillation osc;
-            osc.gamma0 = 1e-3;
-            osc.omega = 1e-2;
+            osc.gamma0 = o.gamma0;
+            osc.omega = o.omega;
             osc.t_origin = w.time();
             w.setShear(osc);
             std::string status = "ok";
@@ -201,10 +257,12 @@ int main(int argc, char** argv) {
                     if (c == ',') c = ';';
             }
             const Measurements m = w.measure();
-            std::printf("%.4f,%.4f,%llu,%.3e,%.3e,%.3e,%s\n", phi, dt, static_cast<unsigned long long>(done),
-                        m.kinetic_temperature, rotationalTemperature(w), m.max_overlap_fraction, status.c_str());
+            std::printf("%.4f,%s,%.4f,%llu,%.3e,%.3e,%.3e,%s\n", phi, implicit ? "implicit" : "explicit", dt,
+                        static_cast<unsigned long long>(done), m.kinetic_temperature, rotationalTemperature(w),
+                        m.max_overlap_fraction, status.c_str());
             std::fflush(stdout);
         }
+      }
     }
     return 0;
 }
