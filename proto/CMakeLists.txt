@@ -5,7 +5,8 @@
 find_package(Protobuf REQUIRED)
 find_package(gRPC CONFIG REQUIRED)
 
-set(SHEARJAM_PROTO_FILES ${CMAKE_CURRENT_SOURCE_DIR}/shearjam/v1/shearjam.proto)
+set(SHEARJAM_PROTO_FILES ${CMAKE_CURRENT_SOURCE_DIR}/shearjam/v1/shearjam.proto
+                         ${CMAKE_CURRENT_SOURCE_DIR}/shearjam/v1/worker.proto)
 set(SHEARJAM_PROTO_ROOT ${CMAKE_CURRENT_SOURCE_DIR})
 set(SHEARJAM_PROTO_OUT ${CMAKE_CURRENT_BINARY_DIR}/gen)
 set(SHEARJAM_PYTHON_OUT ${CMAKE_BINARY_DIR}/python)

@@ -12,6 +12,8 @@ add_library(shearjam_server
   executor.cc
   service.cc
   server.cc
+  worker_service.cc
+  slurm_executor.cc
 )
 target_include_directories(shearjam_server PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(shearjam_server
@@ -24,3 +26,7 @@ target_compile_definitions(shearjam_server PRIVATE
 
 add_executable(shearjamd main.cc)
 target_link_libraries(shearjamd PRIVATE shearjam_server CLI11::CLI11)
+
+# shearjam-worker: the remote worker the Slurm executor starts (issue 8).
+add_executable(shearjam-worker worker/main.cc)
+target_link_libraries(shearjam-worker PRIVATE shearjam_server CLI11::CLI11)

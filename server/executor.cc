@@ -29,14 +29,6 @@ void ProgressBoard::erase(uint64_t id) {
 
 // ---------------------------------------------------------------- JobRunner
 
-namespace {
-
-struct SourceState {
-    dem::WorldState world;
-    uint64_t n = 0, seed = 0;
-    double mu = 0, phi = 0;
-};
-
 // The prepared (or imported) state an oscillation starts from, with the metadata of its results row.
 SourceState loadSource(Store& store, const v1::OscillationSpec& spec) {
     auto r = store.read();
@@ -101,7 +93,33 @@ void insertState(Connection& c, int origin, uint64_t job_id, double phi, const d
     q->bind(6, pressure).bind(7, z).bindBlob(8, data).bind(9, nowUnixMs()).exec();
 }
 
-}  // namespace
+void writeOscillationResult(Connection& c, uint64_t job_id, const SourceState& source, const dem::OscillationSpec& spec,
+                            const dem::OscillationResult& r, const dem::WorldState& final_state,
+                            const std::string& final_data, double final_pressure, double final_z) {
+    const dem::Measurements& a = r.after_switch;
+    auto q = c.prepare(
+        "INSERT OR REPLACE INTO results(job_id, n, seed, mu, phi, gamma0_initial, gamma0_probe, theta, omega, "
+        "storage_modulus, loss_modulus, viscosity, stress_anisotropy, fabric_anisotropy, z, z_nonrattler, "
+        "pressure, shear_stress, steps, dt) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)");
+    q->bind(1, job_id).bind(2, source.n).bind(3, source.seed).bind(4, source.mu).bind(5, source.phi);
+    q->bind(6, spec.gamma0_initial).bind(7, spec.gamma0_probe).bind(8, spec.theta).bind(9, spec.omega);
+    q->bind(10, r.storage_modulus).bind(11, r.loss_modulus).bind(12, r.viscosity);
+    q->bind(13, a.stress_anisotropy).bind(14, a.fabric_anisotropy).bind(15, a.z).bind(16, a.z_nonrattler);
+    q->bind(17, a.pressure).bind(18, a.shear_stress).bind(19, r.steps).bind(20, r.dt).exec();
+    // The per-cycle rows are rewritten from the result: identical to what on_cycle wrote,
+    // and complete even for cycles reported by an earlier attempt.
+    c.prepare("DELETE FROM cycle_moduli WHERE job_id = ?")->bind(1, job_id).exec();
+    for (const auto& m : r.cycles) {
+        auto qc = c.prepare(
+            "INSERT INTO cycle_moduli(job_id, cycle, probe, gamma0, storage_modulus, loss_modulus, viscosity) "
+            "VALUES (?, ?, ?, ?, ?, ?, ?)");
+        qc->bind(1, job_id).bind(2, m.cycle).bind(3, m.probe ? 1 : 0).bind(4, m.gamma0);
+        qc->bind(5, m.storage_modulus).bind(6, m.loss_modulus).bind(7, m.viscosity).exec();
+    }
+    insertState(c, 3, job_id, areaFraction(final_state), final_state, final_pressure, final_z, final_data);
+    c.prepare("DELETE FROM checkpoints WHERE job_id = ?")->bind(1, job_id).exec();
+    JobQueue::setTerminal(c, job_id, JobState::Succeeded, "");
+}
 
 JobRunner::JobRunner(JobQueue& queue, SampleHub& hub, ProgressBoard& progress, RunnerOptions options)
     : m_queue(queue), m_store(queue.store()), m_hub(hub), m_progress(progress), m_options(options) {}
@@ -299,32 +317,10 @@ void JobRunner::runOscillation(const JobRow& job, const v1::OscillationSpec& osp
         const dem::OscillationResult& r = run->result();
         dem::WorldState final_state = run->world().state();
         std::string final_data = dem::encodeState(final_state);
-        const dem::Measurements& a = r.after_switch;
+        const dem::Measurements fm = run->world().measure();
         m_store
             .write([&](Connection& c) {
-                auto q = c.prepare(
-                    "INSERT OR REPLACE INTO results(job_id, n, seed, mu, phi, gamma0_initial, gamma0_probe, theta, omega, "
-                    "storage_modulus, loss_modulus, viscosity, stress_anisotropy, fabric_anisotropy, z, z_nonrattler, "
-                    "pressure, shear_stress, steps, dt) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)");
-                q->bind(1, job.id).bind(2, source.n).bind(3, source.seed).bind(4, source.mu).bind(5, source.phi);
-                q->bind(6, spec.gamma0_initial).bind(7, spec.gamma0_probe).bind(8, spec.theta).bind(9, spec.omega);
-                q->bind(10, r.storage_modulus).bind(11, r.loss_modulus).bind(12, r.viscosity);
-                q->bind(13, a.stress_anisotropy).bind(14, a.fabric_anisotropy).bind(15, a.z).bind(16, a.z_nonrattler);
-                q->bind(17, a.pressure).bind(18, a.shear_stress).bind(19, r.steps).bind(20, r.dt).exec();
-                // The per-cycle rows are rewritten from the result: identical to what on_cycle wrote,
-                // and complete even for cycles reported by an earlier attempt.
-                c.prepare("DELETE FROM cycle_moduli WHERE job_id = ?")->bind(1, job.id).exec();
-                for (const auto& m : r.cycles) {
-                    auto qc = c.prepare(
-                        "INSERT INTO cycle_moduli(job_id, cycle, probe, gamma0, storage_modulus, loss_modulus, viscosity) "
-                        "VALUES (?, ?, ?, ?, ?, ?, ?)");
-                    qc->bind(1, job.id).bind(2, m.cycle).bind(3, m.probe ? 1 : 0).bind(4, m.gamma0);
-                    qc->bind(5, m.storage_modulus).bind(6, m.loss_modulus).bind(7, m.viscosity).exec();
-                }
-                const dem::Measurements fm = run->world().measure();
-                insertState(c, 3, job.id, areaFraction(final_state), final_state, fm.pressure, fm.z, final_data);
-                c.prepare("DELETE FROM checkpoints WHERE job_id = ?")->bind(1, job.id).exec();
-                JobQueue::setTerminal(c, job.id, JobState::Succeeded, "");
+                writeOscillationResult(c, job.id, source, spec, r, final_state, final_data, fm.pressure, fm.z);
             })
             .get();
         spdlog::info("job {}: oscillation finished, G' = {:.6g}, G'' = {:.6g}", job.id, r.storage_modulus, r.loss_modulus);

@@ -17,6 +17,7 @@
 #include <vector>
 
 #include "queue.h"
+#include "dem/protocols.h"
 #include "sample_log.h"
 #include "shearjam/v1/shearjam.pb.h"
 #include "store.h"
@@ -50,6 +51,25 @@ struct JobControl {
     std::atomic<bool> shutdown{false};  // the daemon stops: checkpoint and requeue
     bool stopRequested() const { return cancel.load(std::memory_order_relaxed) || shutdown.load(std::memory_order_relaxed); }
 };
+
+// The database side of a run, shared by the JobRunner and the remote workers' service (issue 8),
+// so that a remote run's rows are written exactly as a local run's.
+struct SourceState {
+    dem::WorldState world;
+    uint64_t n = 0, seed = 0;
+    double mu = 0, phi = 0;
+};
+// The prepared (or imported) state an oscillation starts from, with the metadata of its results row.
+SourceState loadSource(Store& store, const shearjam::v1::OscillationSpec& spec);
+std::optional<std::string> loadCheckpoint(Store& store, uint64_t job_id);
+void upsertCheckpoint(Connection& c, uint64_t job_id, const std::string& data, uint64_t next_seq);
+// origin: 1 prepared, 3 final (the states table).
+void insertState(Connection& c, int origin, uint64_t job_id, double phi, const dem::WorldState& st, double pressure,
+                 double z, const std::string& data);
+// The results row, the per-cycle rows, the final state; deletes the checkpoint; SUCCEEDED.
+void writeOscillationResult(Connection& c, uint64_t job_id, const SourceState& source, const dem::OscillationSpec& spec,
+                            const dem::OscillationResult& r, const dem::WorldState& final_state,
+                            const std::string& final_data, double final_pressure, double final_z);
 
 class JobRunner {
 public:

@@ -3,6 +3,7 @@
 #include <spdlog/spdlog.h>
 
 #include <csignal>
+#include <cstdio>
 #include <thread>
 
 #include "server.h"
@@ -27,8 +28,37 @@ int main(int argc, char** argv) {
         ->capture_default_str()->check(CLI::Range(0, 1000000));
     app.add_option("--max-message-bytes", o.limits.max_message_bytes, "gRPC message size limit")
         ->capture_default_str()->check(CLI::Range(1 << 16, 1 << 30));
+    // Slurm executor (issue 8): docs/DEPLOY.md "Slurm".
+    app.add_option("--executor", o.executor, "where jobs run: local (worker threads) or slurm (shearjam-worker jobs via sbatch)")
+        ->capture_default_str()->check(CLI::IsMember({"local", "slurm"}));
+    app.add_option("--slurm-server-address", o.slurm.server_address,
+                   "host:port the workers connect back to (default: --listen)");
+    app.add_option("--slurm-batch-script", o.slurm.batch_script, "the worker batch script (deploy/slurm/shearjam-worker.sbatch)")
+        ->check(CLI::ExistingFile);
+    app.add_option("--slurm-worker", o.slurm.worker, "path of shearjam-worker on the compute nodes (default: found in PATH there)");
+    app.add_option("--slurm-token-file", o.slurm.token_file, "token file the workers read (on the nodes)");
+    app.add_option("--slurm-partition", o.slurm.partition, "sbatch --partition (default: the cluster's default)");
+    app.add_option("--slurm-max-parallel", o.slurm.max_parallel, "K of --array=...%K: workers running at once per array")
+        ->capture_default_str()->check(CLI::Range(1, 100000));
+    app.add_option("--slurm-cpus-per-task", o.slurm.cpus_per_task, "sbatch --cpus-per-task (engine threads of each worker)")
+        ->capture_default_str()->check(CLI::Range(1, 1024));
+    app.add_option("--slurm-time", o.slurm.time_limit, "sbatch --time of each worker")->capture_default_str();
+    app.add_option("--slurm-extra-args", o.slurm.extra_args, "more sbatch arguments, split on whitespace (e.g. \"--account=x --qos=y\")");
+    app.add_option("--slurm-log-dir", o.slurm.log_dir, "directory for the workers' output files (default: sbatch's)");
+    int poll_s = 10;
+    app.add_option("--slurm-poll-s", poll_s, "seconds between squeue polls (one call for all our arrays)")
+        ->capture_default_str()->check(CLI::Range(1, 3600));
     app.add_option("--log-level", log_level, "trace, debug, info, warn, error")->capture_default_str();
     CLI11_PARSE(app, argc, argv);
+    o.slurm.poll_interval = std::chrono::seconds(poll_s);
+    if (o.executor == "slurm" && o.slurm.batch_script.empty()) {
+        std::fprintf(stderr, "--executor slurm needs --slurm-batch-script (deploy/slurm/shearjam-worker.sbatch)\n");
+        return 2;
+    }
+    if (o.executor == "slurm" && o.slurm.token_file.empty()) {
+        std::fprintf(stderr, "--executor slurm needs --slurm-token-file (the token file the workers read)\n");
+        return 2;
+    }
     spdlog::set_level(spdlog::level::from_str(log_level));
 
     // Signals are taken synchronously by one thread (sigwait), so the shutdown runs in normal

@@ -13,6 +13,7 @@
 #include "sample_log.h"
 #include "service.h"
 #include "store.h"
+#include "worker_service.h"
 
 namespace shearjam {
 
@@ -23,7 +24,8 @@ struct Server::Impl {
     SampleHub hub;
     ProgressBoard progress;
     std::unique_ptr<JobRunner> runner;
-    std::unique_ptr<LocalExecutor> executor;
+    std::unique_ptr<Executor> executor;
+    std::unique_ptr<WorkerService> worker_service;
     std::unique_ptr<ShearJamService> service;
     std::unique_ptr<grpc::Server> grpc_server;
     int port = 0;
@@ -53,7 +55,15 @@ void Server::start() {
     ro.threads_per_job = o.threads_per_job;
     ro.checkpoint_every_cycles = o.checkpoint_every_cycles;
     s.runner = std::make_unique<JobRunner>(*s.queue, s.hub, s.progress, ro);
-    s.executor = std::make_unique<LocalExecutor>(*s.queue, *s.runner, o.workers);
+    if (o.executor == "slurm") {
+        SlurmOptions so = o.slurm;
+        if (so.server_address.empty()) so.server_address = o.listen;
+        s.executor = std::make_unique<SlurmExecutor>(*s.queue, so);
+    } else if (o.executor == "local") {
+        s.executor = std::make_unique<LocalExecutor>(*s.queue, *s.runner, o.workers);
+    } else {
+        throw std::runtime_error("executor '" + o.executor + "' unknown; allowed: local, slurm");
+    }
     // We hold the database lock, so every local lease in it belongs to a dead daemon.
     int recovered = s.queue->recover("local/");
     if (recovered > 0) spdlog::info("requeued {} job(s) left running by a previous shearjamd", recovered);
@@ -68,6 +78,10 @@ void Server::start() {
     builder.SetMaxReceiveMessageSize(o.limits.max_message_bytes);
     builder.SetMaxSendMessageSize(o.limits.max_message_bytes);
     builder.RegisterService(s.service.get());
+    // Remote workers (issue 8) lease and report through shearjam.v1.Workers (token check: issue 7).
+    s.worker_service = std::make_unique<WorkerService>(*s.queue, s.hub, s.progress, ro, WorkerService::AuthCheck{},
+                                                       [this] { m_impl->executor->wake(); });
+    builder.RegisterService(s.worker_service.get());
     s.grpc_server = builder.BuildAndStart();
     if (!s.grpc_server || (!o.listen.empty() && s.port == 0))
         throw std::runtime_error("cannot listen on " + o.listen);
@@ -122,6 +136,7 @@ void Server::stop() {
     s.store->flush();
     s.grpc_server.reset();
     s.service.reset();
+    s.worker_service.reset();
     s.executor.reset();
     s.runner.reset();
     s.queue.reset();

@@ -8,6 +8,7 @@
 #include <string>
 
 #include "convert.h"
+#include "slurm_executor.h"
 
 namespace shearjam {
 
@@ -18,6 +19,8 @@ struct ServerOptions {
     int threads_per_job = 1;
     int checkpoint_every_cycles = 1; // 0: never (a restart then reruns a job from its start)
     Limits limits;
+    std::string executor = "local";  // "local" (worker threads) or "slurm" (shearjam-worker via sbatch, issue 8)
+    SlurmOptions slurm;              // --executor slurm; server_address empty: the bound listen address
 };
 
 class Server {

@@ -1,0 +1,370 @@
+// shearjam-worker: a remote worker of shearjamd (issue 8), normally started by the daemon's Slurm
+// executor through deploy/slurm/shearjam-worker.sbatch. It leases jobs over gRPC
+// (shearjam.v1.Workers), runs them with the same engine protocols as the daemon's own workers
+// (dem::prepare, dem::OscillationRun, with the daemon's checkpoint interval and the checkpoint it
+// got), and posts samples, per-cycle moduli, checkpoints and results back, in run order, each
+// call after the previous one's reply, so the daemon's writer commits them in that order.
+//
+// SIGUSR1 (Slurm's time-limit warning) or SIGTERM (scancel, preemption): the run stops at its next
+// stop poll, posts its checkpoint and releases the job (requeued, resumed from that checkpoint by
+// whoever leases it next), and the worker exits 0. A worker that dies without releasing leaves a
+// lease that expires; the daemon's reaper requeues the job.
+#include <CLI/CLI.hpp>
+#include <grpcpp/grpcpp.h>
+#include <spdlog/spdlog.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <csignal>
+#include <fstream>
+#include <sstream>
+#include <thread>
+
+#include "convert.h"
+#include "dem/codec.h"
+#include "dem/protocols.h"
+#include "shearjam/v1/shearjam.pb.h"
+#include "shearjam/v1/worker.grpc.pb.h"
+
+namespace v1 = shearjam::v1;
+
+namespace {
+
+std::atomic<bool> g_stop{false};
+volatile std::sig_atomic_t g_signal = 0;
+void onSignal(int sig) {
+    g_signal = sig;
+    g_stop.store(true, std::memory_order_relaxed);
+}
+
+struct LeaseLost : std::runtime_error {
+    using std::runtime_error::runtime_error;
+};
+
+class Worker {
+public:
+    Worker(std::shared_ptr<grpc::Channel> channel, std::string token, std::string owner, int threads)
+        : m_stub(v1::Workers::NewStub(channel)), m_token(std::move(token)), m_owner(std::move(owner)), m_threads(threads) {}
+
+    // Leases and runs jobs until none is runnable for idle_s, or a signal asked us to stop.
+    int loop(int idle_s) {
+        auto idle_since = std::chrono::steady_clock::now();
+        while (!g_stop) {
+            v1::WorkerLeaseRequest req;
+            req.set_owner(m_owner);
+            req.set_wait_ms(2000);
+            v1::WorkerLeaseReply lease;
+            grpc::Status st = call([&](grpc::ClientContext* c) { return m_stub->LeaseJob(c, req, &lease); });
+            if (!st.ok()) {
+                spdlog::error("LeaseJob: {} ({})", st.error_message(), static_cast<int>(st.error_code()));
+                if (st.error_code() == grpc::StatusCode::UNAUTHENTICATED || st.error_code() == grpc::StatusCode::INVALID_ARGUMENT)
+                    return 2;
+                if (std::chrono::steady_clock::now() - idle_since > std::chrono::seconds(idle_s)) return 1;
+                std::this_thread::sleep_for(std::chrono::seconds(1));
+                continue;
+            }
+            if (!lease.leased()) {
+                if (std::chrono::steady_clock::now() - idle_since > std::chrono::seconds(idle_s)) {
+                    spdlog::info("nothing runnable for {} s: exiting", idle_s);
+                    return 0;
+                }
+                continue;
+            }
+            runJob(lease);
+            idle_since = std::chrono::steady_clock::now();
+        }
+        spdlog::info("signal {}: exiting", static_cast<int>(g_signal));
+        return 0;
+    }
+
+private:
+    template <class F>
+    grpc::Status call(F&& f) {
+        grpc::ClientContext ctx;
+        if (!m_token.empty()) ctx.AddMetadata("authorization", "Bearer " + m_token);
+        ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(60));
+        return f(&ctx);
+    }
+    // A posting call: a lost lease ends the job here; any other error is retried a few times
+    // (the daemon may be restarting), then the job is abandoned to its lease expiry.
+    template <class F>
+    void post(const char* what, F&& f) {
+        for (int attempt = 0;; ++attempt) {
+            grpc::Status st = call(f);
+            if (st.ok()) return;
+            if (st.error_code() == grpc::StatusCode::FAILED_PRECONDITION) throw LeaseLost(st.error_message());
+            if (attempt >= 5) throw std::runtime_error(std::string(what) + ": " + st.error_message());
+            spdlog::warn("{}: {} (retrying)", what, st.error_message());
+            std::this_thread::sleep_for(std::chrono::seconds(1 << attempt));
+        }
+    }
+
+    v1::WorkerJobRef ref() const {
+        v1::WorkerJobRef r;
+        r.set_job_id(m_job);
+        r.set_owner(m_owner);
+        return r;
+    }
+
+    void heartbeat(const dem::Progress& p, bool force) {
+        auto now = std::chrono::steady_clock::now();
+        if (!force && now - m_last_heartbeat < m_heartbeat_interval) return;
+        m_last_heartbeat = now;
+        v1::Progress pp;
+        shearjam::toProto(p, &pp);
+        v1::WorkerHeartbeatRequest req;
+        *req.mutable_job() = ref();
+        req.set_progress(pp.SerializeAsString());
+        v1::WorkerHeartbeatReply reply;
+        post("Heartbeat", [&](grpc::ClientContext* c) { return m_stub->Heartbeat(c, req, &reply); });
+        if (reply.cancel_requested()) m_cancel = true;
+    }
+
+    void finish(v1::WorkerFinishRequest::Outcome outcome, v1::WorkerFinishRequest req = {}) {
+        *req.mutable_job() = ref();
+        req.set_outcome(outcome);
+        v1::WorkerAck ack;
+        post("FinishJob", [&](grpc::ClientContext* c) { return m_stub->FinishJob(c, req, &ack); });
+    }
+
+    void runJob(const v1::WorkerLeaseReply& lease) {
+        m_job = lease.job_id();
+        m_cancel = false;
+        m_heartbeat_interval = std::chrono::milliseconds(std::max<int64_t>(500, lease.heartbeat_interval_ms()));
+        m_last_heartbeat = std::chrono::steady_clock::now();
+        spdlog::info("job {}: leased (attempt {}){}", m_job, lease.attempt(), lease.checkpoint().empty() ? "" : ", resuming from its checkpoint");
+        try {
+            v1::JobSpec spec;
+            if (!spec.ParseFromString(lease.spec())) throw std::runtime_error("job spec does not parse");
+            dem::RunStatus status;
+            if (spec.has_preparation())
+                status = runPreparation(spec.preparation(), lease);
+            else if (spec.has_oscillation())
+                status = runOscillation(spec.oscillation(), lease);
+            else
+                throw std::runtime_error("job kind cannot run");
+            if (status == dem::RunStatus::Stopped) {
+                if (m_cancel) {
+                    finish(v1::WorkerFinishRequest::CANCELLED);
+                    spdlog::info("job {}: cancelled", m_job);
+                } else {
+                    finish(v1::WorkerFinishRequest::RELEASED);
+                    spdlog::info("job {}: checkpointed and released", m_job);
+                }
+            }
+        } catch (const LeaseLost& e) {
+            spdlog::warn("job {}: lease lost, dropping it: {}", m_job, e.what());
+        } catch (const dem::SimulationError& e) {
+            std::string msg = std::string("numerical failure at step ") + std::to_string(e.step) + ", t = " +
+                              std::to_string(e.time) + ", particle " + std::to_string(e.particle_id) + ": " + e.what();
+            failJob(msg);
+        } catch (const std::exception& e) {
+            failJob(e.what());
+        }
+        m_job = 0;
+    }
+
+    void failJob(const std::string& msg) {
+        spdlog::error("job {}: failed: {}", m_job, msg);
+        try {
+            v1::WorkerFinishRequest req;
+            req.set_error(msg);
+            finish(v1::WorkerFinishRequest::FAILED, req);
+        } catch (const std::exception& e) {
+            spdlog::error("job {}: cannot report the failure ({}); its lease will expire", m_job, e.what());
+        }
+    }
+
+    bool stopRequested() const { return g_stop.load(std::memory_order_relaxed) || m_cancel; }
+
+    dem::RunStatus runPreparation(const v1::PreparationSpec& pspec, const v1::WorkerLeaseReply& lease) {
+        dem::PreparationSpec spec = shearjam::toCore(pspec, m_threads);
+        dem::PreparationCheckpoint ck;
+        if (!lease.checkpoint().empty()) ck = dem::decodePreparationCheckpoint(lease.checkpoint());
+        double last_pressure = 0, last_z = 0;
+        dem::PreparationCallbacks cb;
+        cb.on_increment = [&](const dem::CompressionIncrement& inc) {
+            last_pressure = inc.pressure;
+            last_z = inc.z;
+        };
+        cb.on_prepared = [&](double phi, const dem::WorldState& st) {
+            v1::WorkerStateRequest req;
+            *req.mutable_job() = ref();
+            req.set_phi(phi);
+            req.set_state(dem::encodeState(st));
+            req.set_pressure(last_pressure);
+            req.set_z(last_z);
+            v1::WorkerAck ack;
+            post("PostState", [&](grpc::ClientContext* c) { return m_stub->PostState(c, req, &ack); });
+        };
+        cb.on_checkpoint = [&](const dem::PreparationCheckpoint& pos) {
+            v1::WorkerCheckpointRequest req;
+            *req.mutable_job() = ref();
+            req.set_data(dem::encodeCheckpoint(pos));
+            v1::WorkerAck ack;
+            post("PostCheckpoint", [&](grpc::ClientContext* c) { return m_stub->PostCheckpoint(c, req, &ack); });
+        };
+        cb.on_progress = [&](const dem::Progress& p) { heartbeat(p, false); };
+        cb.stop = [&] { return stopRequested(); };
+        dem::RunStatus status = dem::prepare(spec, cb, &ck);
+        if (status == dem::RunStatus::Finished) {
+            finish(v1::WorkerFinishRequest::SUCCEEDED);
+            spdlog::info("job {}: preparation finished", m_job);
+        }
+        return status;
+    }
+
+    dem::RunStatus runOscillation(const v1::OscillationSpec& ospec, const v1::WorkerLeaseReply& lease) {
+        dem::OscillationSpec spec = shearjam::toCore(ospec);
+        std::unique_ptr<dem::OscillationRun> run;
+        if (!lease.checkpoint().empty()) {
+            dem::OscillationCheckpoint ck = dem::decodeOscillationCheckpoint(lease.checkpoint());
+            spdlog::info("job {}: resuming oscillation at step {} (seq {})", m_job, ck.step_in_run, ck.next_seq);
+            run = std::make_unique<dem::OscillationRun>(spec, ck, m_threads);
+        } else {
+            run = std::make_unique<dem::OscillationRun>(spec, dem::decodeState(lease.source_state()), m_threads);
+        }
+        const std::size_t batch_max = lease.sample_batch() > 0 ? static_cast<std::size_t>(lease.sample_batch()) : 256;
+        v1::WorkerSamplesRequest batch;
+        auto flush = [&] {
+            if (batch.samples_size() == 0 && batch.cycles_size() == 0) return;
+            *batch.mutable_job() = ref();
+            v1::WorkerAck ack;
+            post("PostSamples", [&](grpc::ClientContext* c) { return m_stub->PostSamples(c, batch, &ack); });
+            batch.Clear();
+        };
+        dem::OscillationCallbacks cb;
+        cb.on_sample = [&](const dem::LoopSample& s) {
+            auto* w = batch.add_samples();
+            w->set_seq(s.seq);
+            w->set_cycle(s.cycle);
+            w->set_t(s.t);
+            w->set_gamma(s.gamma);
+            w->set_shear_stress(s.shear_stress);
+            w->set_pressure(s.pressure);
+            if (static_cast<std::size_t>(batch.samples_size()) >= batch_max) flush();
+        };
+        cb.on_cycle = [&](const dem::CycleModuli& m) {
+            auto* w = batch.add_cycles();
+            w->set_cycle(m.cycle);
+            w->set_probe(m.probe);
+            w->set_gamma0(m.gamma0);
+            w->set_storage_modulus(m.storage_modulus);
+            w->set_loss_modulus(m.loss_modulus);
+            w->set_viscosity(m.viscosity);
+            flush();
+        };
+        cb.on_checkpoint = [&](const dem::OscillationCheckpoint& ck) {
+            flush();  // the samples before a checkpoint are committed no later than it
+            v1::WorkerCheckpointRequest req;
+            *req.mutable_job() = ref();
+            req.set_data(dem::encodeCheckpoint(ck));
+            req.set_next_seq(ck.next_seq);
+            v1::WorkerAck ack;
+            post("PostCheckpoint", [&](grpc::ClientContext* c) { return m_stub->PostCheckpoint(c, req, &ack); });
+        };
+        cb.on_progress = [&](const dem::Progress& p) { heartbeat(p, false); };
+        cb.stop = [&] { return stopRequested(); };
+        cb.checkpoint_every_cycles = lease.checkpoint_every_cycles();
+        dem::RunStatus status = run->run(cb);
+        flush();
+        if (status == dem::RunStatus::Finished) {
+            // The end-of-run checkpoint carries the final world and the complete result (codec bytes:
+            // the daemon writes exactly the doubles computed here).
+            v1::WorkerFinishRequest req;
+            req.set_final_checkpoint(dem::encodeCheckpoint(run->checkpoint()));
+            const dem::Measurements fm = run->world().measure();
+            req.set_final_pressure(fm.pressure);
+            req.set_final_z(fm.z);
+            finish(v1::WorkerFinishRequest::SUCCEEDED, req);
+            spdlog::info("job {}: oscillation finished, G' = {:.6g}, G'' = {:.6g}", m_job, run->result().storage_modulus,
+                         run->result().loss_modulus);
+        }
+        return status;
+    }
+
+    std::unique_ptr<v1::Workers::Stub> m_stub;
+    std::string m_token, m_owner;
+    int m_threads;
+    uint64_t m_job = 0;
+    bool m_cancel = false;
+    std::chrono::milliseconds m_heartbeat_interval{5000};
+    std::chrono::steady_clock::time_point m_last_heartbeat;
+};
+
+std::string readFile(const std::string& path) {
+    std::ifstream in(path);
+    if (!in) throw std::runtime_error("cannot read token file '" + path + "'");
+    std::stringstream ss;
+    ss << in.rdbuf();
+    std::string t = ss.str();
+    auto b = t.find_first_not_of(" \t\r\n");
+    auto e = t.find_last_not_of(" \t\r\n");
+    if (b == std::string::npos) throw std::runtime_error("token file '" + path + "' is empty");
+    return t.substr(b, e - b + 1);
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+    std::string server, token_file, tls_ca, owner, log_level = "info";
+    int threads = 1, idle_s = 30;
+    CLI::App app{"shearjam-worker: leases jobs from shearjamd (shearjam.v1.Workers), runs them, posts the results back"};
+    app.add_option("--server", server, "host:port of shearjamd")->required();
+    app.add_option("--token-file", token_file, "file holding the daemon's bearer token (sent as authorization: Bearer)");
+    app.add_option("--tls-ca", tls_ca, "PEM CA of the daemon's certificate: connect with TLS")->check(CLI::ExistingFile);
+    app.add_option("--threads", threads, "engine threads per job (results do not depend on it)")
+        ->capture_default_str()->check(CLI::Range(1, 1024));
+    app.add_option("--idle-exit-s", idle_s, "exit after this long without a runnable job")
+        ->capture_default_str()->check(CLI::Range(0, 86400));
+    app.add_option("--owner", owner, "lease owner (default slurm/<SLURM_JOB_ID>_<SLURM_ARRAY_TASK_ID> or slurm/<host>/<pid>)");
+    app.add_option("--log-level", log_level, "trace, debug, info, warn, error")->capture_default_str();
+    CLI11_PARSE(app, argc, argv);
+    spdlog::set_level(spdlog::level::from_str(log_level));
+
+    struct sigaction sa {};
+    sa.sa_handler = onSignal;
+    sigemptyset(&sa.sa_mask);
+    sigaction(SIGUSR1, &sa, nullptr);
+    sigaction(SIGTERM, &sa, nullptr);
+    sigaction(SIGINT, &sa, nullptr);
+
+    std::string token;
+    try {
+        if (!token_file.empty()) token = readFile(token_file);
+    } catch (const std::exception& e) {
+        spdlog::critical("{}", e.what());
+        return 2;
+    }
+    if (owner.empty()) {
+        const char* jid = std::getenv("SLURM_ARRAY_JOB_ID");
+        const char* task = std::getenv("SLURM_ARRAY_TASK_ID");
+        const char* plain = std::getenv("SLURM_JOB_ID");
+        char host[256] = {0};
+        ::gethostname(host, sizeof host - 1);
+        if (jid && task)
+            owner = std::string("slurm/") + jid + "_" + task;
+        else if (plain)
+            owner = std::string("slurm/") + plain;
+        else
+            owner = std::string("slurm/") + host + "/" + std::to_string(::getpid());
+    }
+    std::shared_ptr<grpc::ChannelCredentials> creds = grpc::InsecureChannelCredentials();
+    if (!tls_ca.empty()) {
+        grpc::SslCredentialsOptions o;
+        try {
+            o.pem_root_certs = readFile(tls_ca);
+        } catch (const std::exception& e) {
+            spdlog::critical("{}", e.what());
+            return 2;
+        }
+        creds = grpc::SslCredentials(o);
+    }
+    grpc::ChannelArguments args;
+    args.SetMaxReceiveMessageSize(1 << 30);
+    args.SetMaxSendMessageSize(1 << 30);
+    auto channel = grpc::CreateCustomChannel(server, creds, args);
+    spdlog::info("shearjam-worker {} -> {} ({} thread(s))", owner, server, threads);
+    Worker w(channel, token, owner, threads);
+    return w.loop(idle_s);
+}
