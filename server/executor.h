@@ -1,7 +1,8 @@
 // Running jobs. An Executor leases runnable jobs from the JobQueue and runs them with a JobRunner:
-// the LocalExecutor with worker threads in this process. A Slurm executor (issue 8) will lease on
-// behalf of remote workers through the same queue calls (lease, heartbeat, setTerminal, requeue)
-// and the same checkpoint rows; the lease owner names who holds a job.
+// the LocalExecutor with worker threads in this process. The SlurmExecutor (slurm_executor.h)
+// starts remote workers whose calls (worker_service.h) go through the same queue calls (lease,
+// heartbeat, setTerminal, requeue) and the same row writers below; the lease owner names who
+// holds a job.
 #pragma once
 
 #include <atomic>

@@ -2,14 +2,17 @@
 # Slurm batch template for shearjam workers: each array task runs one worker that connects
 # back to shearjamd, leases jobs from it and runs them on the cores Slurm gave it.
 #
-# STATUS: the worker program `shearjam-worker` and the daemon's Slurm executor are PLANNED
-# (issue 8); this template fixes how they will be started. Until they exist it can be used
-# only with a stand-in program through SHEARJAM_WORKER (the test tests/slurm does that).
-#
-# Submit by hand (the planned `shearjamd --executor slurm` submits the same way):
+# `shearjamd --executor slurm` submits this script itself (see docs/DEPLOY.md, section 3):
+#   sbatch --parsable --job-name=shearjam-worker --array=0-<n-1>%<K> --cpus-per-task=<c> --time=<t> \
+#     [--partition=<p>] [--output=<log-dir>/shearjam-worker-%A_%a.out] \
+#     --export=ALL,SHEARJAM_SERVER=<addr>,SHEARJAM_TOKEN_FILE=<file>[,SHEARJAM_WORKER=<path>] \
+#     [--slurm-extra-args...] deploy/slurm/shearjam-worker.sbatch
+# It can also be submitted by hand, e.g. to add workers to a daemon:
 #   sbatch --array=0-31%8 \
 #     --export=ALL,SHEARJAM_SERVER=daemon-host:50051,SHEARJAM_TOKEN_FILE=$HOME/.shearjam/token \
 #     deploy/slurm/shearjam-worker.sbatch
+# Each worker leases jobs until none has been runnable for 30 s (shearjam-worker --idle-exit-s),
+# then exits 0.
 # Options given to sbatch override the #SBATCH lines below.
 #
 # Array with %K: N workers, at most K at once (K bounds the load on the daemon and the share
