@@ -16,7 +16,6 @@ option(SHEARJAM_BUILD_BENCH "Build the benchmarks" ON)
 # Engine version: part of the job deduplication key, so results of a changed engine are not reused.
 set(SHEARJAM_ENGINE_VERSION "${PROJECT_VERSION}")
 
-find_package(OpenMP REQUIRED)
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 
 # Deterministic floating point: no contraction into FMA, no fast-math (as Box2D does).

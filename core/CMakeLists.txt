@@ -6,7 +6,8 @@ add_library(dem_core
   src/measure.cc
 )
 target_include_directories(dem_core PUBLIC include)
-target_link_libraries(dem_core PUBLIC Eigen3::Eigen PRIVATE OpenMP::OpenMP_CXX)
+find_package(Threads REQUIRED)
+target_link_libraries(dem_core PUBLIC Eigen3::Eigen PRIVATE Threads::Threads)
 target_compile_options(dem_core PRIVATE -O3)
 if(SHEARJAM_NATIVE)
   target_compile_options(dem_core PRIVATE -march=native)

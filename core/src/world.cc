@@ -4,8 +4,6 @@
 // count. Pair forces are computed per pair (pass 1) and gathered per particle in the order of
 // the incidence lists (pass 2); stress sums go through fixed-size blocks. Hence the same state
 // steps to the same bits on 1 or 2 threads.
-#include <omp.h>
-
 #include <algorithm>
 #include <cmath>
 #include <cstring>
@@ -245,60 +243,59 @@ StressTensor World::Impl::advance() {
     // Spin self-damping per sticking contact, dt zeta_t (d_i/2)^2 / I_i (MODEL.md §4); 0 disables.
     const double self_damping = ep.implicit_spin_damping ? dt * cp.zeta_t * 0.25 : 0.0;
 
-    const int threads = ep.threads;
-#pragma omp parallel num_threads(threads) if (threads > 1)
-    {
-        // ---- pass 1: pair forces (MODEL.md §2) ----
-        auto pairForce = [&](std::size_t k, double* acc) {
-            NeighborPair& q = pr[k];
-            PairGeometry g;
-            const double sx = q.kx * L + q.ky * off;
-            g.dx = (x[q.i] - x[q.j]) - sx;
-            g.dy = (y[q.i] - y[q.j]) - q.ky * L;
-            g.r2 = g.dx * g.dx + g.dy * g.dy;
-            g.dij = 0.5 * (d[q.i] + d[q.j]);
-            if (g.r2 >= g.dij * g.dij) {  // apart: no force, history erased (MODEL.md §2)
-                fxp[k] = fyp[k] = ftp[k] = 0.0;
-                stp[k] = 0;
-                q.ut = 0.0;
-                return 0.0;
-            }
-            // Laboratory relative velocity: c_i - c_j + gdot dy e_x (MODEL.md §3).
-            const double dvx = p.cx[q.i] - p.cx[q.j] + gdot_half * g.dy;
-            const double dvy = p.cy[q.i] - p.cy[q.j];
-            const double spin = d[q.i] * p.w[q.i] + d[q.j] * p.w[q.j];
-            const ContactEval c = evalContact(cp, g, dvx, dvy, spin, q.ut);
-            if (!c.sliding) q.ut += c.vt * dt;  // du_t/dt = v_t while sticking, frozen while sliding
-            const double fx = c.fn * c.nx - c.ft * c.ny;
-            const double fy = c.fn * c.ny + c.ft * c.nx;
-            fxp[k] = fx;
-            fyp[k] = fy;
-            ftp[k] = c.ft;
-            stp[k] = !c.sliding;
-            if constexpr (kStress) {
-                acc[0] += g.dx * fx;
-                acc[1] += g.dx * fy;
-                acc[2] += g.dy * fx;
-                acc[3] += g.dy * fy;
-            }
-            return -c.un / g.dij;
-        };
+    // ---- pass 1: pair forces (MODEL.md §2) ----
+    auto pairForce = [&](std::size_t k, double* acc) {
+        NeighborPair& q = pr[k];
+        PairGeometry g;
+        const double sx = q.kx * L + q.ky * off;
+        g.dx = (x[q.i] - x[q.j]) - sx;
+        g.dy = (y[q.i] - y[q.j]) - q.ky * L;
+        g.r2 = g.dx * g.dx + g.dy * g.dy;
+        g.dij = 0.5 * (d[q.i] + d[q.j]);
+        if (g.r2 >= g.dij * g.dij) {  // apart: no force, history erased (MODEL.md §2)
+            fxp[k] = fyp[k] = ftp[k] = 0.0;
+            stp[k] = 0;
+            q.ut = 0.0;
+            return 0.0;
+        }
+        // Laboratory relative velocity: c_i - c_j + gdot dy e_x (MODEL.md §3).
+        const double dvx = p.cx[q.i] - p.cx[q.j] + gdot_half * g.dy;
+        const double dvy = p.cy[q.i] - p.cy[q.j];
+        const double spin = d[q.i] * p.w[q.i] + d[q.j] * p.w[q.j];
+        const ContactEval c = evalContact(cp, g, dvx, dvy, spin, q.ut);
+        if (!c.sliding) q.ut += c.vt * dt;  // du_t/dt = v_t while sticking, frozen while sliding
+        const double fx = c.fn * c.nx - c.ft * c.ny;
+        const double fy = c.fn * c.ny + c.ft * c.nx;
+        fxp[k] = fx;
+        fyp[k] = fy;
+        ftp[k] = c.ft;
+        stp[k] = !c.sliding;
         if constexpr (kStress) {
-#pragma omp for schedule(static) reduction(max : max_overlap)
-            for (std::size_t b = 0; b < nblocks; ++b) {
+            acc[0] += g.dx * fx;
+            acc[1] += g.dx * fy;
+            acc[2] += g.dy * fx;
+            acc[3] += g.dy * fy;
+        }
+        return -c.un / g.dij;
+    };
+    // Pass 1 over pairs [kb, ke) (kStress: over stress blocks [kb, ke)); returns the largest overlap.
+    auto pairPass = [&](std::size_t kb, std::size_t ke) {
+        double overlap = 0.0;
+        if constexpr (kStress) {
+            for (std::size_t b = kb; b < ke; ++b) {
                 double acc[4] = {0, 0, 0, 0};
                 const std::size_t end = std::min(np, (b + 1) * kStressBlock);
-                for (std::size_t k = b * kStressBlock; k < end; ++k) max_overlap = std::max(max_overlap, pairForce(k, acc));
+                for (std::size_t k = b * kStressBlock; k < end; ++k) overlap = std::max(overlap, pairForce(k, acc));
                 for (int c = 0; c < 4; ++c) block_sums[4 * b + c] = acc[c];
             }
         } else {
-#pragma omp for schedule(static) reduction(max : max_overlap)
-            for (std::size_t k = 0; k < np; ++k) max_overlap = std::max(max_overlap, pairForce(k, nullptr));
+            for (std::size_t k = kb; k < ke; ++k) overlap = std::max(overlap, pairForce(k, nullptr));
         }
-
-        // ---- pass 2: gather, kick, drift (MODEL.md §4) ----
-#pragma omp for schedule(static) reduction(| : bad_particle) reduction(max : max_disp2_new)
-        for (std::size_t i = 0; i < n; ++i) {
+        return overlap;
+    };
+    // ---- pass 2: gather, kick, drift (MODEL.md §4) over particles [ib, ie) ----
+    auto particlePass = [&](std::size_t ib, std::size_t ie, double& disp2, int& bad) {
+        for (std::size_t i = ib; i < ie; ++i) {
             double fx = 0.0, fy = 0.0, ft = 0.0;
             unsigned sticking = 0;
             for (uint32_t e = inc_start[i]; e < inc_start[i + 1]; ++e) {
@@ -326,10 +323,37 @@ StressTensor World::Impl::advance() {
             p.x[i] = xn;
             p.y[i] = yn;
             const double step2 = dt * dt * (cx * cx + cy * cy);
-            bad_particle |= !std::isfinite(xn + yn + cx + cy + w) || step2 > max_step2;
+            bad |= !std::isfinite(xn + yn + cx + cy + w) || step2 > max_step2;
             const double ux = xn - x_ref[i] - dgamma_ref * y_ref[i];  // non-affine, for the rebuild test
             const double uy = yn - y_ref[i];
-            max_disp2_new = std::max(max_disp2_new, ux * ux + uy * uy);
+            disp2 = std::max(disp2, ux * ux + uy * uy);
+        }
+    };
+
+    const std::size_t pass1_items = kStress ? nblocks : np;
+    const int threads = ep.threads;
+    if (threads == 1) {
+        // One thread: no team, no synchronization.
+        max_overlap = pairPass(0, pass1_items);
+        particlePass(0, n, max_disp2_new, bad_particle);
+    } else {
+        // Static contiguous chunks, one barrier between the passes. The chunking
+        // changes only who computes what, never the order of a sum: results match one thread.
+        constexpr int kMaxThreads = 256;
+        double overlap_of[kMaxThreads] = {}, disp2_of[kMaxThreads] = {};
+        int bad_of[kMaxThreads] = {};
+        if (!team || team->size() != threads) team = std::make_unique<ThreadTeam>(threads);
+        auto task = [&](int member, int members) {
+            const std::size_t t = static_cast<std::size_t>(member), nt = static_cast<std::size_t>(members);
+            overlap_of[t] = pairPass(pass1_items * t / nt, pass1_items * (t + 1) / nt);
+            team->barrier();
+            particlePass(n * t / nt, n * (t + 1) / nt, disp2_of[t], bad_of[t]);
+        };
+        team->run(task);
+        for (int t = 0; t < threads; ++t) {
+            max_overlap = std::max(max_overlap, overlap_of[t]);
+            max_disp2_new = std::max(max_disp2_new, disp2_of[t]);
+            bad_particle |= bad_of[t];
         }
     }
 

@@ -5,6 +5,7 @@
 #include <vector>
 
 #include "dem/world.h"
+#include "thread_team.h"
 
 namespace dem {
 
@@ -82,6 +83,7 @@ struct World::Impl {
     Particles scratch;
 
     WorldStats stats;
+    std::unique_ptr<ThreadTeam> team;  // created at the first step with engine.threads > 1
 
     double offset() const { return shear.strain(time) * L; }  // unwrapped image shift gamma L
     double maxDiameter() const;
