@@ -77,6 +77,14 @@ class Mode:
     nc_seeds: tuple = ()
     extra_thetas: tuple = ()       # main-sweep phases run only for extra_theta_seeds
     extra_theta_seeds: tuple = ()
+    # The fragile example of Figs. 3-5, 12-14: the paper's phi = 0.82 sits just below its
+    # phi_iso = 0.821; at small N phi_iso is lower (docs/VALIDATION.md), so the quick mode looks
+    # just below its own phi_iso. The theta scan (Fig. 4 inset) stays at (0.82, 0.12).
+    phi_f: float = 0.82
+    # Solid/liquid and DST thresholds: the paper's G_th = 1e-4, eta_th = 1e-3 lie below the noise
+    # of the probe at small N and fast omega (docs/VALIDATION.md); the quick mode uses larger ones.
+    g_th: float = G_TH
+    eta_th: float = ETA_TH
 
 
 def frange(a: float, b: float, step: float) -> tuple:
@@ -93,6 +101,7 @@ QUICK = Mode(
     theta_scan=tuple(k * PI / 4 for k in range(8)),
     mus=(0.0, 0.1, 0.5), mu_phis=frange(0.77, 0.86, 0.01), mu_gammas=(1e-3, 4.0),  # mu = 1: the main sweep
     mu_seeds=(1,), nc_seeds=(1,),  # what two shared cores allowed in this session
+    phi_f=0.80, g_th=5e-3, eta_th=0.1,
     nc_list=(1, 2), nc_phis=(0.80, 0.81, 0.82), nc_gammas=(0.03, 0.06, 0.1, 0.2, 0.5, 1.0),
 )
 
@@ -280,16 +289,17 @@ def seed_curves(ax, rows_by_seed, phi, theta, key, color, label, floor=None):
 def figures(client, mode: Mode, sweeps: list[Sweep], out: str) -> dict:
     os.makedirs(out, exist_ok=True)
     n = mode.n
+    phi_f, G_TH, ETA_TH = mode.phi_f, mode.g_th, mode.eta_th  # noqa: N806
     tag = f"N = {n}, ω = {mode.omega:g}, Nc = {mode.nc_i}+{mode.nc_f}"
     numbers: dict = {"mode": asdict(mode), "figures": []}
     main = {w.seed: w for w in sweeps if w.group == "main"}
     large = {w.seed: w for w in sweeps if w.group == "large"}
     rows = {s: client.results(sweep_id=w.job["id"]) for s, w in main.items()}
-    pds = {s: client.phase_diagram(w.job["id"]) for s, w in main.items()}
+    pds = {s: client.phase_diagram(w.job["id"], storage_modulus_threshold=mode.g_th, viscosity_threshold=mode.eta_th) for s, w in main.items()}
     for s, w in large.items():
         if s in rows:
             lrows = client.results(sweep_id=w.job["id"])
-            pds[s] = merge_large(pds[s], client.phase_diagram(w.job["id"]), lrows)
+            pds[s] = merge_large(pds[s], client.phase_diagram(w.job["id"], storage_modulus_threshold=mode.g_th, viscosity_threshold=mode.eta_th), lrows, G_TH, ETA_TH)
             rows[s] = rows[s] + lrows
     all_gammas = tuple(sorted(set(mode.gammas) | set(mode.large_gammas)))
     seeds = sorted(rows)
@@ -298,29 +308,29 @@ def figures(client, mode: Mode, sweeps: list[Sweep], out: str) -> dict:
 
     if rows:
         s1 = seeds[0]
-        # Fig. 3: force chains at PHI_F, theta = 0, gamma0_I = 0.1, 0.12, 1.0 (seed s1).
+        # Fig. 3: force chains at phi_f, theta = 0, gamma0_I = 0.1, 0.12, 1.0 (seed s1).
         for tagc, g in (("a", 0.1), ("b", 0.12), ("c", 1.0)):
-            r = one(rows[s1], phi=PHI_F, gamma=g, theta=0.0)
+            r = one(rows[s1], phi=phi_f, gamma=g, theta=0.0)
             if r is None:
                 continue
             fc = client.force_chains({"job_final": r["job_id"]})
             fig_path = os.path.join(out, f"fig03{tagc}_force_chains_g{g:g}.png")
             plot.plot_force_chains(fc["positions"], fc["diameters"], fc["box"], fig_path, contacts=fc["contacts"],
                                    gamma=fc["gamma"], n=n,
-                                   title=f"φ = {PHI_F}, θ = 0, γ0_I = {g:g}: G′ = {r['storage_modulus']:.2g}, "
-                                         f"{label_at(pds[s1], PHI_F, g)}")
+                                   title=f"φ = {phi_f}, θ = 0, γ0_I = {g:g}: G′ = {r['storage_modulus']:.2g}, "
+                                         f"{label_at(pds[s1], phi_f, g)}")
             _shrink(fig_path)
             written.append(fig_path)
 
-        # Fig. 4 and inset: G' vs gamma0_I at PHI_F for theta = 0, pi/2; G' vs theta at GAMMA_F.
+        # Fig. 4 and inset: G' vs gamma0_I at phi_f for theta = 0, pi/2; G' vs theta at GAMMA_F.
         fig = new_fig(9.5, 4.2)
         ax = fig.add_subplot(1, 2, 1)
-        shade_fragile(ax, [pds[s] for s in seeds], PHI_F, all_gammas)
-        seed_curves(ax, rows, PHI_F, 0.0, "storage_modulus", "k", "θ = 0", floor=FLOOR)
-        seed_curves(ax, rows, PHI_F, PI / 2, "storage_modulus", "tab:red", "θ = π/2", floor=FLOOR)
-        ax.axhline(G_TH, ls="--", color="0.4", lw=0.8, label="G_th")
+        shade_fragile(ax, [pds[s] for s in seeds], phi_f, all_gammas)
+        seed_curves(ax, rows, phi_f, 0.0, "storage_modulus", "k", "θ = 0", floor=FLOOR)
+        seed_curves(ax, rows, phi_f, PI / 2, "storage_modulus", "tab:red", "θ = π/2", floor=FLOOR)
+        ax.axhline(G_TH, ls="--", color="0.4", lw=0.8, label=f"G_th = {G_TH:g}")
         ax.set(xscale="log", yscale="log", xlabel="γ0_I", ylabel="G′ [k_n]",
-               title=f"Fig. 4: φ = {PHI_F} (shaded: F)")
+               title=f"Fig. 4: φ = {phi_f} (shaded: F)")
         ax.legend(fontsize="small")
         ax = fig.add_subplot(1, 2, 2)
         theta_rows = {w.seed: client.results(sweep_id=w.job["id"]) for w in sweeps if w.group == "theta"}
@@ -337,11 +347,11 @@ def figures(client, mode: Mode, sweeps: list[Sweep], out: str) -> dict:
         fig.suptitle(f"G′ against γ0_I and θ ({tag}; {len(seeds)} seeds; dots: seeds, line: mean)", fontsize=9)
         written.append(save(fig, out, "fig04_gp_vs_gamma_theta.png"))
 
-        # Fig. 5: the last initial cycle at (PHI_F, GAMMA_F), theta = 0 and pi/2.
+        # Fig. 5: the last initial cycle at (phi_f, GAMMA_F), theta = 0 and pi/2.
         fig = new_fig(9.5, 4.0)
         for k, th in enumerate((0.0, PI / 2)):
             ax = fig.add_subplot(1, 2, k + 1)
-            r = one(rows[s1], phi=PHI_F, gamma=GAMMA_F, theta=th)
+            r = one(rows[s1], phi=phi_f, gamma=GAMMA_F, theta=th)
             if r is None:
                 continue
             samples = fetch_loop(client, r["job_id"])
@@ -353,7 +363,7 @@ def figures(client, mode: Mode, sweeps: list[Sweep], out: str) -> dict:
                 ax.plot(loop["gamma"][probe][:1], loop["shear_stress"][probe][:1], "s", color="k", ms=7)
             ax.axhline(0, color="0.8", lw=0.8)
             ax.set(xlabel="γ", ylabel="σ [k_n]", title=f"θ = {theta_name(th)}: G′ = {r['storage_modulus']:.2g}")
-        fig.suptitle(f"Fig. 5: last initial cycle, φ = {PHI_F}, γ0_I = {GAMMA_F} ({tag}, seed {s1})", fontsize=9)
+        fig.suptitle(f"Fig. 5: last initial cycle, φ = {phi_f}, γ0_I = {GAMMA_F} ({tag}, seed {s1})", fontsize=9)
         written.append(save(fig, out, "fig05_loops_fragile.png"))
 
         # Figs. 6 and 7: G' and eta vs gamma0_I per phi at theta = 0, seed means.
@@ -366,12 +376,17 @@ def figures(client, mode: Mode, sweeps: list[Sweep], out: str) -> dict:
                     mean_rows.append({"phi": phi, "gamma0_initial": g, "theta": 0.0,
                                       "storage_modulus": float(np.mean([v["storage_modulus"] for v in vals])),
                                       "viscosity": float(np.mean([v["viscosity"] for v in vals]))})
-        p = plot.plot_moduli_vs_amplitude(mean_rows, os.path.join(out, "fig06_07_moduli_vs_gamma.png"), theta=0.0, n=n)
-        _shrink(p)
-        written.append(p)
+        if mean_rows:
+            p = plot.plot_moduli_vs_amplitude(mean_rows, os.path.join(out, "fig06_07_moduli_vs_gamma.png"),
+                                              theta=0.0, n=n, g_th=G_TH, eta_th=ETA_TH)
+            _shrink(p)
+            written.append(p)
 
         # Fig. 8: phase diagram with gamma_DST lines, per seed (the daemon's classification).
         for s in seeds:
+            if not pds[s]["labels"]:
+                log(f"fig08 seed {s}: no finished points yet")
+                continue
             p = plot.plot_phase_diagram(pds[s]["labels"], os.path.join(out, f"fig08_phase_seed{s}.png"),
                                         dst=pds[s]["dst"], n=n)
             _shrink(p)
@@ -397,12 +412,12 @@ def figures(client, mode: Mode, sweeps: list[Sweep], out: str) -> dict:
         written.append(save(fig, out, "fig09_phi_th.png"))
         numbers["main_phi_iso_sj"] = iso
 
-        # Fig. 12: the whole loop at (PHI_F, GAMMA_SJ), theta = 0.
-        r = one(rows[s1], phi=PHI_F, gamma=GAMMA_SJ, theta=0.0)
+        # Fig. 12: the whole loop at (phi_f, GAMMA_SJ), theta = 0.
+        r = one(rows[s1], phi=phi_f, gamma=GAMMA_SJ, theta=0.0)
         if r is not None:
             p = plot.plot_loop(fetch_loop(client, r["job_id"]),
                                os.path.join(out, "fig12_loop_sj.png"), n=n,
-                               title=f"Fig. 12: φ = {PHI_F}, γ0_I = {GAMMA_SJ}, θ = 0, all cycles; "
+                               title=f"Fig. 12: φ = {phi_f}, γ0_I = {GAMMA_SJ}, θ = 0, all cycles; "
                                      f"G′ = {r['storage_modulus']:.2g}")
             _shrink(p)
             written.append(p)
@@ -412,22 +427,23 @@ def figures(client, mode: Mode, sweeps: list[Sweep], out: str) -> dict:
                                    ("fig14_stress_anisotropy.png", "stress_anisotropy", "τ/P")):
             fig = new_fig()
             ax = fig.add_subplot(1, 1, 1)
-            shade_fragile(ax, [pds[s] for s in seeds], PHI_F, all_gammas)
-            seed_curves(ax, rows, PHI_F, 0.0, key, "k", "θ = 0")
-            seed_curves(ax, rows, PHI_F, PI / 2, key, "tab:red", "θ = π/2")
+            shade_fragile(ax, [pds[s] for s in seeds], phi_f, all_gammas)
+            seed_curves(ax, rows, phi_f, 0.0, key, "k", "θ = 0")
+            seed_curves(ax, rows, phi_f, PI / 2, key, "tab:red", "θ = π/2")
             ax.set(xscale="log", xlabel="γ0_I", ylabel=ylabel,
-                   title=f"{ylabel} at φ = {PHI_F} ({tag}; shaded: F)")
+                   title=f"{ylabel} at φ = {phi_f} ({tag}; shaded: F)")
             ax.legend(fontsize="small")
             written.append(save(fig, out, fname))
 
         numbers.update(main_numbers(mode, rows, pds, seeds, all_gammas))
+        numbers["thresholds"] = {"g_th": G_TH, "eta_th": ETA_TH, "phi_f": phi_f}
 
     # Fig. 10: phi_iso and phi_SJ against mu.
     mu_sweeps = [w for w in sweeps if w.group == "mu"]
     if mu_sweeps:
         by_mu: dict = {}
         for w in mu_sweeps:  # the small- and large-amplitude sweeps of one (mu, seed) share one entry
-            pd = client.phase_diagram(w.job["id"])
+            pd = client.phase_diagram(w.job["id"], storage_modulus_threshold=mode.g_th, viscosity_threshold=mode.eta_th)
             entry = dict(by_mu.setdefault(w.mu, {}).setdefault(w.seed, {"thresholds": []}))
             by_mu[w.mu][w.seed]["thresholds"] = entry["thresholds"] + pd["thresholds"]
         if rows and not any(close(mu, 1.0) for mu in by_mu):  # mu = 1 from the main (+ large) sweeps
@@ -467,7 +483,7 @@ def figures(client, mode: Mode, sweeps: list[Sweep], out: str) -> dict:
         for k in sorted(sets):
             ms, es = [], []
             for phi in mode.nc_phis:
-                vals = [gamma_min(rr, phi, mode.nc_thetas) for rr in sets[k].values()]
+                vals = [gamma_min(rr, phi, mode.nc_thetas, G_TH) for rr in sets[k].values()]
                 m, e, c = mean_std(vals)
                 ms.append(m)
                 es.append(e if np.isfinite(e) else 0)
@@ -480,13 +496,13 @@ def figures(client, mode: Mode, sweeps: list[Sweep], out: str) -> dict:
     return numbers
 
 
-def gamma_min(rows, phi, thetas):
+def gamma_min(rows, phi, thetas, g_th=G_TH):
     """The smallest gamma0_I above which G' > G_th for every theta (paper App. C); nan if none."""
     gs = sorted({r["gamma0_initial"] for r in pick(rows, phi=phi)})
     solid = []
     for g in gs:
         vals = [one(rows, phi=phi, gamma=g, theta=t) for t in thetas]
-        solid.append(all(v is not None and v["storage_modulus"] > G_TH for v in vals))
+        solid.append(all(v is not None and v["storage_modulus"] > g_th for v in vals))
     best = float("nan")
     for i in range(len(gs) - 1, -1, -1):
         if not solid[i]:
@@ -507,7 +523,7 @@ def phi_iso_sj(pds, seeds, gammas) -> dict:
             "gamma_large": g_large}
 
 
-def merge_large(pd: dict, pd_large: dict, rows_large: list) -> dict:
+def merge_large(pd: dict, pd_large: dict, rows_large: list, g_th: float = G_TH, eta_th: float = ETA_TH) -> dict:
     """The main sweep's phase diagram extended by the amplitudes run at a lower omega. The daemon
     classifies each sweep on its own, taking G'0 from the smallest amplitude present; for the
     large-amplitude sweep that is the wrong G'0, so J and SJ are re-decided with the main sweep's
@@ -518,7 +534,7 @@ def merge_large(pd: dict, pd_large: dict, rows_large: list) -> dict:
         l = dict(l)
         z = g0.get(round(l["phi"], 9))
         if z is not None and l["phase"] in ("J", "SJ"):
-            l["phase"] = "J" if z > G_TH else "SJ"
+            l["phase"] = "J" if z > g_th else "SJ"
             l["storage_modulus_zero"] = z
         labels.append(l)
     dst = []
@@ -526,7 +542,7 @@ def merge_large(pd: dict, pd_large: dict, rows_large: list) -> dict:
         d = dict(d)
         if d["gamma_dst"] is None:  # eta never exceeded eta_th below: does it at the large amplitudes?
             hits = sorted(r["gamma0_initial"] for r in rows_large
-                          if close(r["phi"], d["phi"]) and close(r["theta"], d["theta"]) and r["viscosity"] > ETA_TH)
+                          if close(r["phi"], d["phi"]) and close(r["theta"], d["theta"]) and r["viscosity"] > eta_th)
             d["gamma_dst"] = hits[0] if hits else None
         dst.append(d)
     return dict(pd, labels=labels, dst=dst, thresholds=pd["thresholds"] + pd_large["thresholds"])
@@ -535,25 +551,25 @@ def merge_large(pd: dict, pd_large: dict, rows_large: list) -> dict:
 def main_numbers(mode, rows, pds, seeds, all_gammas) -> dict:
     out: dict = {}
     gs = sorted(all_gammas)
-    # The fragile window at PHI_F and the onset of G' > G_th for theta = 0 and pi/2.
+    # The fragile window at mode.phi_f and the onset of G' > G_th for theta = 0 and pi/2.
     win = {}
     for s in seeds:
-        f = [g for g in gs if label_at(pds[s], PHI_F, g) == "F"]
+        f = [g for g in gs if label_at(pds[s], mode.phi_f, g) == "F"]
         onset = {}
         for th in (0.0, PI / 2):
-            sol = [g for g in gs if (r := one(rows[s], phi=PHI_F, gamma=g, theta=th)) and r["storage_modulus"] > G_TH]
+            sol = [g for g in gs if (r := one(rows[s], phi=mode.phi_f, gamma=g, theta=th)) and r["storage_modulus"] > mode.g_th]
             onset[theta_name(th)] = min(sol) if sol else None
-        win[s] = {"F": f, "labels": [label_at(pds[s], PHI_F, g) for g in gs], "onset": onset}
+        win[s] = {"F": f, "labels": [label_at(pds[s], mode.phi_f, g) for g in gs], "onset": onset}
     out["fragile_window"] = {"gammas": gs, "per_seed": win}
-    # gamma_DST at PHI_F and the eta jump there (theta = 0).
+    # gamma_DST at mode.phi_f and the eta jump there (theta = 0).
     dst = {}
     for s in seeds:
-        d = {theta_name(x["theta"]): x["gamma_dst"] for x in pds[s]["dst"] if close(x["phi"], PHI_F)}
+        d = {theta_name(x["theta"]): x["gamma_dst"] for x in pds[s]["dst"] if close(x["phi"], mode.phi_f)}
         jump = None
         g_dst = d.get("0")
         if g_dst is not None and g_dst > gs[0]:
-            before = one(rows[s], phi=PHI_F, gamma=gs[gs.index(min(gs, key=lambda g: abs(g - g_dst))) - 1], theta=0.0)
-            at = one(rows[s], phi=PHI_F, gamma=g_dst, theta=0.0)
+            before = one(rows[s], phi=mode.phi_f, gamma=gs[gs.index(min(gs, key=lambda g: abs(g - g_dst))) - 1], theta=0.0)
+            at = one(rows[s], phi=mode.phi_f, gamma=g_dst, theta=0.0)
             if before and at and before["viscosity"] > 0:
                 jump = at["viscosity"] / before["viscosity"]
             elif before and at:
@@ -577,7 +593,7 @@ def main_numbers(mode, rows, pds, seeds, all_gammas) -> dict:
         flags = []
         for s in seeds:
             rr = sorted(pick(rows[s], phi=phi, theta=0.0), key=lambda r: r["gamma0_initial"])
-            sol = [r["storage_modulus"] > G_TH for r in rr]
+            sol = [r["storage_modulus"] > mode.g_th for r in rr]
             seq = [x for i, x in enumerate(sol) if i == 0 or x != sol[i - 1]]
             flags.append(seq[:3] == [True, False, True])
         reent[f"{phi:g}"] = flags
@@ -611,7 +627,7 @@ def print_table(numbers: dict) -> None:
               f"phi_SJ {fmt_pm(*v['phi_sj'][:3])} {v['phi_sj'][3]}")
     fw = numbers.get("fragile_window")
     if fw:
-        print(f"fragile window at phi = {PHI_F}, gammas {fw['gammas']}:")
+        print(f"fragile window at phi = {numbers.get('thresholds', {}).get('phi_f')}, gammas {fw['gammas']}:")
         for s, v in fw["per_seed"].items():
             print(f"  seed {s}: labels {v['labels']}  onset of G' > G_th {v['onset']}")
     for s, v in numbers.get("theta_scan", {}).items():
@@ -619,7 +635,7 @@ def print_table(numbers: dict) -> None:
         gp = np.array([b for _, b in v])
         print(f"G'(theta) seed {s}: " + ", ".join(f"{theta_name(a)}: {b:.3g}" for a, b in zip(th, gp)))
     for s, v in numbers.get("dst_at_phi_f", {}).items():
-        print(f"gamma_DST at phi = {PHI_F}, seed {s}: {v['gamma_dst']}, eta jump (theta = 0) {v['eta_jump_theta0']}")
+        print(f"gamma_DST at phi_f, seed {s}: {v['gamma_dst']}, eta jump (theta = 0) {v['eta_jump_theta0']}")
     d = numbers.get("dense")
     if d:
         for s, v in d["per_seed"].items():
