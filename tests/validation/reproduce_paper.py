@@ -81,6 +81,9 @@ class Mode:
     # phi_iso = 0.821; at small N phi_iso is lower (docs/VALIDATION.md), so the quick mode looks
     # just below its own phi_iso. The theta scan (Fig. 4 inset) stays at (0.82, 0.12).
     phi_f: float = 0.82
+    gamma_f: float = GAMMA_F           # its fragile amplitude (Fig. 5)
+    gamma_sj: float = GAMMA_SJ         # its shear-jammed amplitude (Fig. 12)
+    chain_gammas: tuple = (0.1, 0.12, 1.0)  # Fig. 3: unjammed, fragile, shear jammed
     # Solid/liquid and DST thresholds: the paper's G_th = 1e-4, eta_th = 1e-3 lie below the noise
     # of the probe at small N and fast omega (docs/VALIDATION.md); the quick mode uses larger ones.
     g_th: float = G_TH
@@ -101,7 +104,7 @@ QUICK = Mode(
     theta_scan=tuple(k * PI / 4 for k in range(8)),
     mus=(0.0, 0.1, 0.5), mu_phis=frange(0.77, 0.86, 0.01), mu_gammas=(1e-3, 4.0),  # mu = 1: the main sweep
     mu_seeds=(1,), nc_seeds=(1,),  # what two shared cores allowed in this session
-    phi_f=0.80, g_th=5e-3, eta_th=0.1,
+    phi_f=0.80, gamma_f=0.2, gamma_sj=1.0, chain_gammas=(0.12, 0.2, 1.0), g_th=5e-3, eta_th=0.1,
     nc_list=(1, 2), nc_phis=(0.80, 0.81, 0.82), nc_gammas=(0.03, 0.06, 0.1, 0.2, 0.5, 1.0),
 )
 
@@ -309,7 +312,7 @@ def figures(client, mode: Mode, sweeps: list[Sweep], out: str) -> dict:
     if rows:
         s1 = seeds[0]
         # Fig. 3: force chains at phi_f, theta = 0, gamma0_I = 0.1, 0.12, 1.0 (seed s1).
-        for tagc, g in (("a", 0.1), ("b", 0.12), ("c", 1.0)):
+        for tagc, g in zip("abc", mode.chain_gammas):
             r = one(rows[s1], phi=phi_f, gamma=g, theta=0.0)
             if r is None:
                 continue
@@ -351,7 +354,7 @@ def figures(client, mode: Mode, sweeps: list[Sweep], out: str) -> dict:
         fig = new_fig(9.5, 4.0)
         for k, th in enumerate((0.0, PI / 2)):
             ax = fig.add_subplot(1, 2, k + 1)
-            r = one(rows[s1], phi=phi_f, gamma=GAMMA_F, theta=th)
+            r = one(rows[s1], phi=phi_f, gamma=mode.gamma_f, theta=th)
             if r is None:
                 continue
             samples = fetch_loop(client, r["job_id"])
@@ -363,7 +366,7 @@ def figures(client, mode: Mode, sweeps: list[Sweep], out: str) -> dict:
                 ax.plot(loop["gamma"][probe][:1], loop["shear_stress"][probe][:1], "s", color="k", ms=7)
             ax.axhline(0, color="0.8", lw=0.8)
             ax.set(xlabel="γ", ylabel="σ [k_n]", title=f"θ = {theta_name(th)}: G′ = {r['storage_modulus']:.2g}")
-        fig.suptitle(f"Fig. 5: last initial cycle, φ = {phi_f}, γ0_I = {GAMMA_F} ({tag}, seed {s1})", fontsize=9)
+        fig.suptitle(f"Fig. 5: last initial cycle, φ = {phi_f}, γ0_I = {mode.gamma_f} ({tag}, seed {s1})", fontsize=9)
         written.append(save(fig, out, "fig05_loops_fragile.png"))
 
         # Figs. 6 and 7: G' and eta vs gamma0_I per phi at theta = 0, seed means.
@@ -413,11 +416,11 @@ def figures(client, mode: Mode, sweeps: list[Sweep], out: str) -> dict:
         numbers["main_phi_iso_sj"] = iso
 
         # Fig. 12: the whole loop at (phi_f, GAMMA_SJ), theta = 0.
-        r = one(rows[s1], phi=phi_f, gamma=GAMMA_SJ, theta=0.0)
+        r = one(rows[s1], phi=phi_f, gamma=mode.gamma_sj, theta=0.0)
         if r is not None:
             p = plot.plot_loop(fetch_loop(client, r["job_id"]),
                                os.path.join(out, "fig12_loop_sj.png"), n=n,
-                               title=f"Fig. 12: φ = {phi_f}, γ0_I = {GAMMA_SJ}, θ = 0, all cycles; "
+                               title=f"Fig. 12: φ = {phi_f}, γ0_I = {mode.gamma_sj}, θ = 0, all cycles; "
                                      f"G′ = {r['storage_modulus']:.2g}")
             _shrink(p)
             written.append(p)
