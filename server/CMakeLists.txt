@@ -5,6 +5,7 @@ find_package(CLI11 CONFIG REQUIRED)
 find_package(gRPC CONFIG REQUIRED)
 
 add_library(shearjam_server
+  auth.cc
   convert.cc
   store.cc
   queue.cc

@@ -37,8 +37,12 @@ public:
         if (!ok) error(field, num(v), std::string(open_lo ? "(" : "[") + num(lo) + ", " + num(hi) + (open_hi ? ")" : "]"));
     }
     template <class T>
-    void integer(const std::string& field, T v, T lo, T hi) {
-        if (v < lo || v > hi) error(field, num(static_cast<int64_t>(v)), "[" + num(static_cast<int64_t>(lo)) + ", " + num(static_cast<int64_t>(hi)) + "]");
+    // `limit`: the daemon flag that sets hi, named in the message (a configured limit, not a model bound).
+    void integer(const std::string& field, T v, T lo, T hi, const char* limit = nullptr) {
+        if (v < lo || v > hi)
+            error(field, num(static_cast<int64_t>(v)),
+                  "[" + num(static_cast<int64_t>(lo)) + ", " + num(static_cast<int64_t>(hi)) + "]" +
+                      (limit ? std::string(" (upper bound: this daemon's ") + limit + ")" : std::string()));
     }
 
 private:
@@ -71,7 +75,7 @@ void canonicalizeOscillationParams(v1::OscillationParams& p, const Limits& limit
     c.real("omega", p.omega(), 0.0, 1.0, true);
     c.integer("cycles_initial", p.cycles_initial(), 0, 10000);
     c.integer("cycles_probe", p.cycles_probe(), 1, 10000);
-    c.integer("samples_per_cycle", p.samples_per_cycle(), 0, limits.max_samples_per_cycle);
+    c.integer("samples_per_cycle", p.samples_per_cycle(), 0, limits.max_samples_per_cycle, "--max-samples-per-cycle");
 }
 
 void canonicalizeOscillation(v1::OscillationSpec& p, const Limits& limits, std::vector<dem::FieldError>& errors,
@@ -121,7 +125,7 @@ void canonicalizePreparation(v1::PreparationSpec& p, const Limits& limits, std::
     if (!p.has_check_interval()) p.set_check_interval(d.check_interval);
     std::size_t before = errors.size();
     Check c(errors, path);
-    c.integer<uint64_t>("n", p.n(), 2, limits.max_n);
+    c.integer<uint64_t>("n", p.n(), 2, limits.max_n, "--max-n");
     // Not below 0.01: the engine's cell grid grows as N / phi_initial (a tiny phi_initial asked it for
     // tens of GB or overflowed its int cell count: tests/fuzz regressions/*spec/tiny_phi_initial).
     c.real("phi_initial", p.phi_initial(), 0.01, 0.9, false);

@@ -22,6 +22,7 @@ struct Limits {
     int max_samples_per_cycle = 4096;  // loop samples per cycle
     int max_message_bytes = 64 << 20;  // gRPC receive/send limit
     std::size_t max_list_size = 1000;  // entries of phi_targets / sweep lists
+    int max_streams = 256;             // WatchJob + StreamLoop calls open at once (each holds a gRPC thread)
 };
 
 // Fills every unset optional field of `spec` with the engine's default (the canonical form, whose

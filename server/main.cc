@@ -28,6 +28,18 @@ int main(int argc, char** argv) {
         ->capture_default_str()->check(CLI::Range(0, 1000000));
     app.add_option("--max-message-bytes", o.limits.max_message_bytes, "gRPC message size limit")
         ->capture_default_str()->check(CLI::Range(1 << 16, 1 << 30));
+    app.add_option("--max-streams", o.limits.max_streams, "most WatchJob/StreamLoop calls open at once")
+        ->capture_default_str()->check(CLI::Range(1, 100000));
+    app.add_option("--token-file", o.security.token_file,
+                   "file holding the bearer token every call must send (authorization: Bearer <token>)")
+        ->check(CLI::ExistingFile);
+    app.add_option("--tls-cert", o.security.tls_cert, "PEM server certificate chain (TLS; with --tls-key)")->check(CLI::ExistingFile);
+    app.add_option("--tls-key", o.security.tls_key, "PEM private key of --tls-cert")->check(CLI::ExistingFile);
+    app.add_option("--tls-client-ca", o.security.tls_client_ca,
+                   "PEM CA that signs client certificates: mutual TLS, every client must present one")
+        ->check(CLI::ExistingFile);
+    app.add_flag("--insecure", o.security.insecure,
+                 "allow a non-loopback --listen without token or client certificates (anyone who reaches it can submit)");
     // Slurm executor (issue 8): docs/DEPLOY.md "Slurm".
     app.add_option("--executor", o.executor, "where jobs run: local (worker threads) or slurm (shearjam-worker jobs via sbatch)")
         ->capture_default_str()->check(CLI::IsMember({"local", "slurm"}));
@@ -36,7 +48,7 @@ int main(int argc, char** argv) {
     app.add_option("--slurm-batch-script", o.slurm.batch_script, "the worker batch script (deploy/slurm/shearjam-worker.sbatch)")
         ->check(CLI::ExistingFile);
     app.add_option("--slurm-worker", o.slurm.worker, "path of shearjam-worker on the compute nodes (default: found in PATH there)");
-    app.add_option("--slurm-token-file", o.slurm.token_file, "token file the workers read (on the nodes)");
+    app.add_option("--slurm-token-file", o.slurm.token_file, "token file the workers read (on the nodes; default: --token-file)");
     app.add_option("--slurm-partition", o.slurm.partition, "sbatch --partition (default: the cluster's default)");
     app.add_option("--slurm-max-parallel", o.slurm.max_parallel, "K of --array=...%K: workers running at once per array")
         ->capture_default_str()->check(CLI::Range(1, 100000));
@@ -51,12 +63,13 @@ int main(int argc, char** argv) {
     app.add_option("--log-level", log_level, "trace, debug, info, warn, error")->capture_default_str();
     CLI11_PARSE(app, argc, argv);
     o.slurm.poll_interval = std::chrono::seconds(poll_s);
+    if (o.slurm.token_file.empty()) o.slurm.token_file = o.security.token_file;
     if (o.executor == "slurm" && o.slurm.batch_script.empty()) {
         std::fprintf(stderr, "--executor slurm needs --slurm-batch-script (deploy/slurm/shearjam-worker.sbatch)\n");
         return 2;
     }
     if (o.executor == "slurm" && o.slurm.token_file.empty()) {
-        std::fprintf(stderr, "--executor slurm needs --slurm-token-file (the token file the workers read)\n");
+        std::fprintf(stderr, "--executor slurm needs --slurm-token-file or --token-file (the token file the workers read)\n");
         return 2;
     }
     spdlog::set_level(spdlog::level::from_str(log_level));

@@ -49,6 +49,10 @@ int Server::port() const { return m_impl->port; }
 void Server::start() {
     Impl& s = *m_impl;
     const auto& o = s.options;
+    // Refuse an unauthenticated public bind (and read the token and PEM files) before touching the database.
+    checkSecurity(o.listen, o.security);
+    TokenCheck auth = o.security.token_file.empty() ? TokenCheck() : TokenCheck(readTokenFile(o.security.token_file));
+    auto credentials = serverCredentials(o.security);
     s.store = std::make_unique<Store>(o.db);
     s.queue = std::make_unique<JobQueue>(*s.store, SHEARJAM_ENGINE_VERSION, o.limits.max_queue);
     RunnerOptions ro;
@@ -68,19 +72,20 @@ void Server::start() {
     int recovered = s.queue->recover("local/");
     if (recovered > 0) spdlog::info("requeued {} job(s) left running by a previous shearjamd", recovered);
 
-    ServiceContext ctx{*s.store, *s.queue, *s.executor, s.hub, s.progress, o.limits, o.workers};
+    ServiceContext ctx{*s.store, *s.queue, *s.executor, s.hub, s.progress, o.limits, o.workers, auth};
     s.service = std::make_unique<ShearJamService>(ctx);
 
     grpc::EnableDefaultHealthCheckService(true);
     grpc::reflection::InitProtoReflectionServerBuilderPlugin();
     grpc::ServerBuilder builder;
-    if (!o.listen.empty()) builder.AddListeningPort(o.listen, grpc::InsecureServerCredentials(), &s.port);
+    if (!o.listen.empty()) builder.AddListeningPort(o.listen, credentials, &s.port);
     builder.SetMaxReceiveMessageSize(o.limits.max_message_bytes);
     builder.SetMaxSendMessageSize(o.limits.max_message_bytes);
     builder.RegisterService(s.service.get());
-    // Remote workers (issue 8) lease and report through shearjam.v1.Workers (token check: issue 7).
-    s.worker_service = std::make_unique<WorkerService>(*s.queue, s.hub, s.progress, ro, WorkerService::AuthCheck{},
-                                                       [this] { m_impl->executor->wake(); });
+    // Remote workers (issue 8) lease and report through shearjam.v1.Workers, with the same token.
+    s.worker_service = std::make_unique<WorkerService>(
+        *s.queue, s.hub, s.progress, ro, [auth](const grpc::ServerContext* ctx) { return auth.check(ctx); },
+        [this] { m_impl->executor->wake(); });
     builder.RegisterService(s.worker_service.get());
     s.grpc_server = builder.BuildAndStart();
     if (!s.grpc_server || (!o.listen.empty() && s.port == 0))
@@ -106,8 +111,10 @@ void Server::start() {
             lock.lock();
         }
     });
-    spdlog::info("shearjamd serving on {} (port {}), database {}, {} worker(s), engine {}",
-                 o.listen.empty() ? "(in-process only)" : o.listen, s.port, o.db, o.workers, SHEARJAM_ENGINE_VERSION);
+    spdlog::info("shearjamd serving on {} (port {}, {}{}{}), database {}, {} worker(s), engine {}",
+                 o.listen.empty() ? "(in-process only)" : o.listen, s.port,
+                 o.security.tls_cert.empty() ? "plaintext" : "TLS", o.security.tls_client_ca.empty() ? "" : ", client certificates required",
+                 auth.required() ? ", bearer token required" : "", o.db, o.workers, SHEARJAM_ENGINE_VERSION);
 }
 
 void Server::stop() {

@@ -7,6 +7,7 @@
 #include <memory>
 #include <string>
 
+#include "auth.h"
 #include "convert.h"
 #include "slurm_executor.h"
 
@@ -21,6 +22,7 @@ struct ServerOptions {
     Limits limits;
     std::string executor = "local";  // "local" (worker threads) or "slurm" (shearjam-worker via sbatch, issue 8)
     SlurmOptions slurm;              // --executor slurm; server_address empty: the bound listen address
+    SecurityOptions security;  // token, TLS; a non-loopback listen needs one of them or `insecure`
 };
 
 class Server {

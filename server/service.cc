@@ -24,9 +24,15 @@ Status invalid(const std::string& field, const std::string& value, const std::st
 }
 
 // Runs a handler body, mapping unexpected exceptions to INTERNAL with the message (logged).
+// Every shearjam.v1 call passes here first: the bearer token (auth.h) is checked before the body runs,
+// so a rejected call reads and stores nothing.
 template <class F>
-Status guarded(const char* rpc, F body) {
+Status guarded(const ServiceContext& c, const grpc::ServerContext* ctx, const char* rpc, F body) {
     try {
+        if (Status a = c.auth.check(ctx); !a.ok()) {
+            spdlog::warn("{} from {}: {}", rpc, ctx->peer(), a.error_message());
+            return a;
+        }
         return body();
     } catch (const SqliteError& e) {
         spdlog::error("{}: database error: {}", rpc, e.what());
@@ -204,7 +210,24 @@ bool ShearJamService::jobToProto(uint64_t id, v1::Job* out) {
     return true;
 }
 
-Status ShearJamService::GetServerInfo(grpc::ServerContext*, const v1::GetServerInfoRequest*, v1::GetServerInfoResponse* out) {
+ShearJamService::StreamSlot::StreamSlot(std::atomic<int>& n, int max) {
+    if (n.fetch_add(1) < max) {
+        open = &n;
+    } else {
+        n.fetch_sub(1);
+    }
+}
+ShearJamService::StreamSlot::~StreamSlot() {
+    if (open) open->fetch_sub(1);
+}
+Status ShearJamService::tooManyStreams() const {
+    return Status(StatusCode::RESOURCE_EXHAUSTED,
+                  "too many open streams: --max-streams = " + std::to_string(m_ctx.limits.max_streams) +
+                      " WatchJob/StreamLoop calls are open; close one or retry later");
+}
+
+Status ShearJamService::GetServerInfo(grpc::ServerContext* ctx, const v1::GetServerInfoRequest*, v1::GetServerInfoResponse* out) {
+    if (Status a = m_ctx.auth.check(ctx); !a.ok()) return a;
     out->set_version(SHEARJAM_VERSION);
     out->set_engine_version(m_ctx.queue.engineVersion());
     out->set_workers(m_ctx.workers);
@@ -215,8 +238,8 @@ Status ShearJamService::GetServerInfo(grpc::ServerContext*, const v1::GetServerI
     return Status::OK;
 }
 
-Status ShearJamService::SubmitJob(grpc::ServerContext*, const v1::SubmitJobRequest* req, v1::SubmitJobResponse* out) {
-    return guarded("SubmitJob", [&]() -> Status {
+Status ShearJamService::SubmitJob(grpc::ServerContext* ctx, const v1::SubmitJobRequest* req, v1::SubmitJobResponse* out) {
+    return guarded(m_ctx, ctx, "SubmitJob", [&]() -> Status {
         if (m_shutdown) return Status(StatusCode::UNAVAILABLE, "shearjamd is shutting down");
         v1::JobSpec spec = req->spec();
         auto errors = validatePriority(req->priority());
@@ -322,16 +345,16 @@ Status ShearJamService::SubmitJob(grpc::ServerContext*, const v1::SubmitJobReque
     });
 }
 
-Status ShearJamService::GetJob(grpc::ServerContext*, const v1::GetJobRequest* req, v1::Job* out) {
-    return guarded("GetJob", [&]() -> Status {
+Status ShearJamService::GetJob(grpc::ServerContext* ctx, const v1::GetJobRequest* req, v1::Job* out) {
+    return guarded(m_ctx, ctx, "GetJob", [&]() -> Status {
         if (!jobToProto(req->job_id(), out))
             return Status(StatusCode::NOT_FOUND, "job_id = " + std::to_string(req->job_id()) + " does not exist");
         return Status::OK;
     });
 }
 
-Status ShearJamService::ListJobs(grpc::ServerContext*, const v1::ListJobsRequest* req, v1::ListJobsResponse* out) {
-    return guarded("ListJobs", [&]() -> Status {
+Status ShearJamService::ListJobs(grpc::ServerContext* ctx, const v1::ListJobsRequest* req, v1::ListJobsResponse* out) {
+    return guarded(m_ctx, ctx, "ListJobs", [&]() -> Status {
         auto errors = validatePageSize(req->page_size(), 1000, "page_size");
         if (!errors.empty()) return invalid(errors);
         JobFilter f;
@@ -358,7 +381,7 @@ Status ShearJamService::ListJobs(grpc::ServerContext*, const v1::ListJobsRequest
 }
 
 Status ShearJamService::CancelJob(grpc::ServerContext* ctx, const v1::CancelJobRequest* req, v1::Job* out) {
-    return guarded("CancelJob", [&]() -> Status {
+    return guarded(m_ctx, ctx, "CancelJob", [&]() -> Status {
         if (!m_ctx.queue.get(req->job_id()))
             return Status(StatusCode::NOT_FOUND, "job_id = " + std::to_string(req->job_id()) + " does not exist");
         auto running = m_ctx.queue.cancel(req->job_id());
@@ -385,7 +408,9 @@ Status ShearJamService::CancelJob(grpc::ServerContext* ctx, const v1::CancelJobR
 }
 
 Status ShearJamService::WatchJob(grpc::ServerContext* ctx, const v1::WatchJobRequest* req, grpc::ServerWriter<v1::JobEvent>* writer) {
-    return guarded("WatchJob", [&]() -> Status {
+    return guarded(m_ctx, ctx, "WatchJob", [&]() -> Status {
+        StreamSlot slot(m_open_streams, m_ctx.limits.max_streams);
+        if (!slot) return tooManyStreams();
         v1::JobEvent ev;
         ev.set_type(v1::JobEvent::TYPE_SNAPSHOT);
         if (!jobToProto(req->job_id(), ev.mutable_job()))
@@ -422,7 +447,9 @@ Status ShearJamService::WatchJob(grpc::ServerContext* ctx, const v1::WatchJobReq
 
 Status ShearJamService::StreamLoop(grpc::ServerContext* ctx, const v1::StreamLoopRequest* req,
                                    grpc::ServerWriter<v1::LoopSample>* writer) {
-    return guarded("StreamLoop", [&]() -> Status {
+    return guarded(m_ctx, ctx, "StreamLoop", [&]() -> Status {
+        StreamSlot slot(m_open_streams, m_ctx.limits.max_streams);
+        if (!slot) return tooManyStreams();
         const uint64_t job_id = req->job_id();
         auto row = m_ctx.queue.get(job_id);
         if (!row) return Status(StatusCode::NOT_FOUND, "job_id = " + std::to_string(job_id) + " does not exist");
@@ -513,8 +540,8 @@ Status ShearJamService::StreamLoop(grpc::ServerContext* ctx, const v1::StreamLoo
 
 // ---------------------------------------------------------------- results
 
-Status ShearJamService::QueryResults(grpc::ServerContext*, const v1::QueryResultsRequest* req, v1::QueryResultsResponse* out) {
-    return guarded("QueryResults", [&]() -> Status {
+Status ShearJamService::QueryResults(grpc::ServerContext* ctx, const v1::QueryResultsRequest* req, v1::QueryResultsResponse* out) {
+    return guarded(m_ctx, ctx, "QueryResults", [&]() -> Status {
         std::vector<dem::FieldError> errors = validatePageSize(req->page_size(), 10000, "page_size");
         struct Col {
             const char* name;
@@ -610,8 +637,8 @@ Status ShearJamService::QueryResults(grpc::ServerContext*, const v1::QueryResult
 
 // ---------------------------------------------------------------- states
 
-Status ShearJamService::GetState(grpc::ServerContext*, const v1::GetStateRequest* req, v1::GetStateResponse* out) {
-    return guarded("GetState", [&]() -> Status {
+Status ShearJamService::GetState(grpc::ServerContext* ctx, const v1::GetStateRequest* req, v1::GetStateResponse* out) {
+    return guarded(m_ctx, ctx, "GetState", [&]() -> Status {
         if (req->format() < 0 || req->format() > v1::STATE_FORMAT_LAMMPS_DATA)
             return invalid("format", std::to_string(req->format()), "STATE_FORMAT_NATIVE or STATE_FORMAT_LAMMPS_DATA");
         StateRow s;
@@ -630,8 +657,8 @@ Status ShearJamService::GetState(grpc::ServerContext*, const v1::GetStateRequest
     });
 }
 
-Status ShearJamService::ListStates(grpc::ServerContext*, const v1::ListStatesRequest* req, v1::ListStatesResponse* out) {
-    return guarded("ListStates", [&]() -> Status {
+Status ShearJamService::ListStates(grpc::ServerContext* ctx, const v1::ListStatesRequest* req, v1::ListStatesResponse* out) {
+    return guarded(m_ctx, ctx, "ListStates", [&]() -> Status {
         auto errors = validatePageSize(req->page_size(), 1000, "page_size");
         if (!errors.empty()) return invalid(errors);
         uint64_t after = 0;
@@ -659,8 +686,8 @@ Status ShearJamService::ListStates(grpc::ServerContext*, const v1::ListStatesReq
     });
 }
 
-Status ShearJamService::GetForceChains(grpc::ServerContext*, const v1::GetForceChainsRequest* req, v1::GetForceChainsResponse* out) {
-    return guarded("GetForceChains", [&]() -> Status {
+Status ShearJamService::GetForceChains(grpc::ServerContext* ctx, const v1::GetForceChainsRequest* req, v1::GetForceChainsResponse* out) {
+    return guarded(m_ctx, ctx, "GetForceChains", [&]() -> Status {
         StateRow s;
         {
             auto r = m_ctx.store.read();
@@ -682,8 +709,8 @@ Status ShearJamService::GetForceChains(grpc::ServerContext*, const v1::GetForceC
     });
 }
 
-Status ShearJamService::ImportState(grpc::ServerContext*, const v1::ImportStateRequest* req_in, v1::ImportStateResponse* out) {
-    return guarded("ImportState", [&]() -> Status {
+Status ShearJamService::ImportState(grpc::ServerContext* ctx, const v1::ImportStateRequest* req_in, v1::ImportStateResponse* out) {
+    return guarded(m_ctx, ctx, "ImportState", [&]() -> Status {
         v1::ImportStateRequest req = *req_in;
         auto errors = validateImport(req);
         if (!errors.empty()) return invalid(errors);
@@ -720,8 +747,8 @@ Status ShearJamService::ImportState(grpc::ServerContext*, const v1::ImportStateR
 
 // ---------------------------------------------------------------- phase diagram
 
-Status ShearJamService::GetPhaseDiagram(grpc::ServerContext*, const v1::GetPhaseDiagramRequest* req_in, v1::GetPhaseDiagramResponse* out) {
-    return guarded("GetPhaseDiagram", [&]() -> Status {
+Status ShearJamService::GetPhaseDiagram(grpc::ServerContext* ctx, const v1::GetPhaseDiagramRequest* req_in, v1::GetPhaseDiagramResponse* out) {
+    return guarded(m_ctx, ctx, "GetPhaseDiagram", [&]() -> Status {
         v1::GetPhaseDiagramRequest req = *req_in;
         auto errors = validateThresholds(req);
         if (!errors.empty()) return invalid(errors);

@@ -5,6 +5,7 @@
 
 #include <atomic>
 
+#include "auth.h"
 #include "convert.h"
 #include "executor.h"
 #include "queue.h"
@@ -22,6 +23,7 @@ struct ServiceContext {
     ProgressBoard& progress;
     Limits limits;
     int workers = 1;
+    TokenCheck auth;  // checked first by every shearjam.v1 handler (not by grpc.health.v1)
 };
 
 class ShearJamService final : public v1::ShearJam::Service {
@@ -48,8 +50,20 @@ private:
     bool jobToProto(uint64_t id, v1::Job* out);
     void jobToProto(const JobRow& row, v1::Job* out);
 
+    // A slot of --max-streams, released when the stream ends; an empty slot: refused.
+    struct StreamSlot {
+        std::atomic<int>* open = nullptr;
+        StreamSlot(std::atomic<int>& n, int max);
+        ~StreamSlot();
+        StreamSlot(const StreamSlot&) = delete;
+        StreamSlot& operator=(const StreamSlot&) = delete;
+        explicit operator bool() const { return open != nullptr; }
+    };
+    grpc::Status tooManyStreams() const;
+
     ServiceContext m_ctx;
     std::atomic<bool> m_shutdown{false};
+    std::atomic<int> m_open_streams{0};
 };
 
 }  // namespace shearjam
