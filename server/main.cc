@@ -57,12 +57,16 @@ int main(int argc, char** argv) {
     app.add_option("--slurm-time", o.slurm.time_limit, "sbatch --time of each worker")->capture_default_str();
     app.add_option("--slurm-extra-args", o.slurm.extra_args, "more sbatch arguments, split on whitespace (e.g. \"--account=x --qos=y\")");
     app.add_option("--slurm-log-dir", o.slurm.log_dir, "directory for the workers' output files (default: sbatch's)");
-    int poll_s = 10;
+    int poll_s = 10, lease_ttl_s = 60;
+    app.add_option("--slurm-lease-ttl-s", lease_ttl_s,
+                   "lease of a worker's job: how long a dead worker's job waits before it is requeued")
+        ->capture_default_str()->check(CLI::Range(3, 86400));
     app.add_option("--slurm-poll-s", poll_s, "seconds between squeue polls (one call for all our arrays)")
         ->capture_default_str()->check(CLI::Range(1, 3600));
     app.add_option("--log-level", log_level, "trace, debug, info, warn, error")->capture_default_str();
     CLI11_PARSE(app, argc, argv);
     o.slurm.poll_interval = std::chrono::seconds(poll_s);
+    o.slurm.lease_ttl = std::chrono::seconds(lease_ttl_s);
     if (o.slurm.token_file.empty()) o.slurm.token_file = o.security.token_file;
     if (o.executor == "slurm" && o.slurm.batch_script.empty()) {
         std::fprintf(stderr, "--executor slurm needs --slurm-batch-script (deploy/slurm/shearjam-worker.sbatch)\n");

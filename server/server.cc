@@ -83,8 +83,13 @@ void Server::start() {
     builder.SetMaxSendMessageSize(o.limits.max_message_bytes);
     builder.RegisterService(s.service.get());
     // Remote workers (issue 8) lease and report through shearjam.v1.Workers, with the same token.
+    RunnerOptions wo = ro;
+    if (o.executor == "slurm") {
+        wo.lease_ttl = o.slurm.lease_ttl;
+        wo.heartbeat_interval = std::min(ro.heartbeat_interval, o.slurm.lease_ttl / 3);
+    }
     s.worker_service = std::make_unique<WorkerService>(
-        *s.queue, s.hub, s.progress, ro, [auth](const grpc::ServerContext* ctx) { return auth.check(ctx); },
+        *s.queue, s.hub, s.progress, wo, [auth](const grpc::ServerContext* ctx) { return auth.check(ctx); },
         [this] { m_impl->executor->wake(); });
     builder.RegisterService(s.worker_service.get());
     s.grpc_server = builder.BuildAndStart();

@@ -33,6 +33,9 @@ struct SlurmOptions {
     std::string extra_args;      // appended to sbatch, split on whitespace
     std::string log_dir;         // worker logs (--output); empty: the daemon's working directory
     std::chrono::milliseconds poll_interval{10'000};
+    // Lease of a worker's job: a worker that dies without releasing it (SIGKILL, node failure)
+    // holds it this long; heartbeats come every min(5 s, ttl / 3).
+    std::chrono::milliseconds lease_ttl{60'000};
 };
 
 class SlurmExecutor : public Executor {

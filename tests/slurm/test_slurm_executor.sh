@@ -5,7 +5,12 @@
 #      (CSV at full precision), the same sweep run by the local executor;
 #   2. a longer oscillation: its worker is killed mid-job with scancel (SIGTERM); the worker posts
 #      its checkpoint and releases the job, which is requeued, leased again (attempt 2), resumes
-#      from the checkpoint, and ends with results and loop samples identical to the local run's.
+#      from the checkpoint, and ends with results and loop samples identical to the local run's;
+#   3. another oscillation's worker is SIGKILLed (no release): its lease (6 s here) expires, the
+#      daemon's reaper requeues the job, which resumes from its checkpoint (attempt 2), results
+#      identical to the local run's;
+#   4. a running remote job cancelled with `shearjam cancel` ends CANCELLED (the worker learns it
+#      from its heartbeat's reply).
 # Exit 77 (ctest SKIP_RETURN_CODE) without the Slurm/munge binaries or root.
 #
 # Usage: test_slurm_executor.sh SOURCE_DIR SHEARJAMD SHEARJAM_WORKER SHEARJAM_CLI
@@ -93,8 +98,13 @@ start_daemon() {  # NAME ARGS...
 sj() { timeout 150 "$cli" --server "$addr" "${cli_auth[@]}" --no-embedded -q "$@"; }
 
 small=(--n 64 --phi 0.84,0.86 --gamma0 0.01,0.1 --theta 0 --omega 0.1 --dphi 1e-2 --cycles-initial 2 --cycles-probe 2 --samples-per-cycle 32)
-# ~8 s of stepping: long enough to kill its worker after a checkpoint and before the end.
-long=(--n 64 --phi 0.86 --gamma0 0.1 --theta 0 --omega 0.01 --dphi 1e-2 --cycles-initial 30 --cycles-probe 10 --samples-per-cycle 32)
+# a few seconds of stepping: long enough to kill its worker after a checkpoint and before the end.
+# osc_of DB SWEEP: the oscillation job of a one-point sweep
+osc_of() { sql "$1" "SELECT j.id FROM jobs j JOIN sweep_members m ON m.job_id = j.id WHERE m.sweep_id = $2 AND j.kind = 2"; }
+long=(--n 64 --phi 0.86 --gamma0 0.1 --theta 0 --omega 0.01 --dphi 1e-2 --cycles-initial 60 --cycles-probe 10 --samples-per-cycle 32)
+# The same preparation (deduplicated), other points: one for the SIGKILL, one (long) to cancel.
+long3=(--n 64 --phi 0.86 --gamma0 0.05 --theta 0 --omega 0.01 --dphi 1e-2 --cycles-initial 60 --cycles-probe 10 --samples-per-cycle 32)
+long4=(--n 64 --phi 0.86 --gamma0 0.02 --theta 0 --omega 0.01 --dphi 1e-2 --cycles-initial 200 --cycles-probe 10 --samples-per-cycle 32)
 
 # ---- reference: the local executor
 start_daemon local --db "$work/local.db" --workers 2
@@ -106,6 +116,8 @@ long_osc=$(sql "$work/local.db" "SELECT job_id FROM sweep_members WHERE sweep_id
   sql "$work/local.db" "SELECT id FROM jobs WHERE id = $j AND kind = 2"; done | head -n 1)
 [[ -n "$long_osc" ]] || fail "no oscillation job in local sweep $b"
 sj loop "$long_osc" >"$work/local_loop.csv" || fail "loop of local job $long_osc"
+c=$(sj submit sweep "${long3[@]}"); sj watch "$c" >/dev/null || fail "local sweep $c failed"
+sj results --sweep "$c" --cycles --csv >"$work/local_long3.csv"
 stop_daemon
 [[ $(wc -l <"$work/local_small.csv") -eq 17 ]] || fail "expected 4 points x 4 cycles + header: $(cat "$work/local_small.csv")"
 echo "local executor: sweeps $a, $b done ($(( $(date +%s) - t0 )) s)"
@@ -114,7 +126,7 @@ echo "local executor: sweeps $a, $b done ($(( $(date +%s) - t0 )) s)"
 start_daemon slurm --db "$work/slurm.db" --executor slurm \
   --slurm-batch-script "$src/deploy/slurm/shearjam-worker.sbatch" --slurm-worker "$worker" \
   --slurm-token-file "$work/token" --slurm-max-parallel 2 --slurm-poll-s 2 --slurm-time 10 \
-  --slurm-log-dir "$work"
+  --slurm-log-dir "$work" --slurm-lease-ttl-s 6
 a2=$(sj submit sweep "${small[@]}")
 [[ "$a2" == "$a" ]] || fail "sweep id $a2 on the slurm daemon, $a locally"
 sj watch "$a2" >/dev/null || fail "slurm sweep $a2 failed: $(sj show "$a2")"
@@ -129,10 +141,10 @@ echo "slurm executor: sweep $a2 identical to local (every result and per-cycle G
 # ---- kill the worker of a running oscillation mid-job
 b2=$(sj submit sweep "${long[@]}")
 [[ "$b2" == "$b" ]] || fail "sweep id $b2 on the slurm daemon, $b locally"
-has_checkpoint() {
-  [[ -n "$(sql "$work/slurm.db" "SELECT j.lease_owner FROM jobs j JOIN checkpoints c ON c.job_id = j.id WHERE j.id = $long_osc AND j.state = 2 AND c.next_seq >= 96")" ]]
+has_checkpoint() {  # JOB: running, with a checkpoint of >= 3 cycles (32 samples each)
+  [[ -n "$(sql "$work/slurm.db" "SELECT j.lease_owner FROM jobs j JOIN checkpoints c ON c.job_id = j.id WHERE j.id = $1 AND j.state = 2 AND c.next_seq >= 96")" ]]
 }
-wait_until 90 has_checkpoint || fail "job $long_osc not running with a checkpoint of >= 3 cycles within 90 s: $(sj show "$long_osc")"
+wait_until 90 has_checkpoint "$long_osc" || fail "job $long_osc not running with a checkpoint of >= 3 cycles within 90 s: $(sj show "$long_osc")"
 owner=$(sql "$work/slurm.db" "SELECT lease_owner FROM jobs WHERE id = $long_osc")
 slurm_id=${owner#slurm/}
 [[ "$owner" == slurm/* && -n "$slurm_id" ]] || fail "unexpected lease owner '$owner'"
@@ -148,6 +160,41 @@ diff "$work/local_long.csv" "$work/slurm_long.csv" >&2 || fail "resumed results 
 sj loop "$long_osc" >"$work/slurm_loop.csv" || fail "loop of slurm job $long_osc"
 cmp "$work/local_loop.csv" "$work/slurm_loop.csv" || fail "resumed loop samples differ from the local run's"
 echo "killed worker: job $long_osc requeued, resumed from its checkpoint (attempt 2), results and $(wc -l <"$work/slurm_loop.csv") loop lines identical ($(( $(date +%s) - t0 )) s)"
+
+# ---- SIGKILL a worker: nothing is released; the lease expires and the reaper requeues the job
+c2=$(sj submit sweep "${long3[@]}")
+[[ "$c2" == "$c" ]] || fail "sweep id $c2 on the slurm daemon, $c locally"
+osc3=$(osc_of "$work/slurm.db" "$c2")
+wait_until 90 has_checkpoint "$osc3" || fail "job $osc3 not running with a checkpoint within 90 s: $(sj show "$osc3")"
+owner3=$(sql "$work/slurm.db" "SELECT lease_owner FROM jobs WHERE id = $osc3")
+# Slurm turns `scancel --signal=KILL` into its usual SIGTERM-then-KILL termination, which the
+# worker handles gracefully; a node crash is a SIGKILL to the worker's own PIDs (this node).
+sid=$(squeue -h -j "${owner3#slurm/}" -o '%A')
+pids=$(scontrol listpids "$sid" | awk 'NR > 1 && $1 ~ /^[0-9]+$/ {print $1}')
+[[ -n "$pids" ]] || fail "no PIDs of Slurm job $sid (worker ${owner3#slurm/})"
+t_kill=$(date +%s)
+# shellcheck disable=SC2086
+kill -KILL $pids
+echo "kill -KILL $(echo $pids) (Slurm job $sid, worker of job $osc3)"
+sj watch "$c2" >/dev/null || fail "slurm sweep $c2 failed after the SIGKILL: $(sj show "$osc3")"
+attempts=$(sql "$work/slurm.db" "SELECT attempts FROM jobs WHERE id = $osc3")
+[[ "$attempts" -eq 2 ]] || fail "job $osc3: $attempts attempt(s), expected 2"
+! grep -q "job $osc3: released" "$work/slurm.log" || fail "a SIGKILLed worker cannot have released job $osc3"
+grep -hq "job $osc3: resuming oscillation" "$work"/shearjam-worker-*.out || fail "no worker resumed job $osc3 from its checkpoint"
+sj results --sweep "$c2" --cycles --csv >"$work/slurm_long3.csv"
+diff "$work/local_long3.csv" "$work/slurm_long3.csv" >&2 || fail "results after lease expiry differ from the local run's"
+echo "SIGKILLed worker: job $osc3 requeued by lease expiry, resumed (attempt 2), identical, $(( $(date +%s) - t_kill )) s after the kill"
+
+# ---- cancel a running remote job
+d=$(sj submit sweep "${long4[@]}")
+osc4=$(osc_of "$work/slurm.db" "$d")
+is_running_job() { [[ "$(sql "$work/slurm.db" "SELECT state FROM jobs WHERE id = $1")" == 2 ]]; }
+wait_until 60 is_running_job "$osc4" || fail "job $osc4 not running within 60 s: $(sj show "$osc4")"
+sj cancel "$osc4" >/dev/null || true
+is_cancelled() { [[ "$(sql "$work/slurm.db" "SELECT state FROM jobs WHERE id = $1")" == 5 ]]; }
+wait_until 20 is_cancelled "$osc4" || fail "job $osc4 not CANCELLED 20 s after the request: $(sj show "$osc4")"
+grep -hq "job $osc4: cancelled" "$work"/shearjam-worker-*.out || fail "the worker did not stop job $osc4 itself"
+echo "cancel: remote job $osc4 CANCELLED, stopped by its worker"
 
 stop_daemon
 echo PASS
