@@ -3,7 +3,10 @@
 #include <spdlog/spdlog.h>
 #include <unistd.h>
 
+#include <atomic>
 #include <cmath>
+#include <thread>
+#include <mutex>
 
 #include "convert.h"
 #include "dem/codec.h"
@@ -28,6 +31,34 @@ void ProgressBoard::erase(uint64_t id) {
 }
 
 // ---------------------------------------------------------------- JobRunner
+
+// The first failure of a posted (fire-and-forget) write of a run. A run must not go on, or succeed,
+// once one of its samples, moduli, states or checkpoints was lost (e.g. SQLITE_FULL, disk full): it
+// stops at its next stop check and fails with the database's message (tests/reliability/test_disk_full.py).
+// Shared: the writer thread may complete a posted write after the run has returned.
+struct PostedWriteFailure {
+    std::atomic<bool> failed{false};
+    std::mutex mutex;
+    std::string what;
+    void record(std::exception_ptr e) {
+        if (!e) return;
+        std::lock_guard lock(mutex);
+        if (failed) return;
+        try {
+            std::rethrow_exception(e);
+        } catch (const std::exception& x) {
+            what = x.what();
+        } catch (...) {
+            what = "unknown error";
+        }
+        failed = true;
+    }
+    void throwIfFailed() {
+        if (!failed) return;
+        std::lock_guard lock(mutex);
+        throw std::runtime_error("a database write of this run failed, the run was stopped: " + what);
+    }
+};
 
 // The prepared (or imported) state an oscillation starts from, with the metadata of its results row.
 SourceState loadSource(Store& store, const v1::OscillationSpec& spec) {
@@ -154,12 +185,22 @@ void JobRunner::run(const JobRow& job, JobControl& control, const std::string& o
     } catch (const std::exception& e) {
         spdlog::error("job {}: failed: {}", job.id, e.what());
         std::string msg = e.what();
-        try {
-            m_store.write([&](Connection& c) { JobQueue::setTerminal(c, job.id, JobState::Failed, msg); }).get();
-        } catch (const std::exception& e2) {
-            // The database itself failed (e.g. full): the job stays RUNNING in the record and is
-            // requeued at the next start; the daemon stays up.
-            spdlog::error("job {}: cannot record the failure: {}", job.id, e2.what());
+        // On a full disk the first try may fail too; the rolled-back batch's WAL space is reused by
+        // a later, small transaction, so a few retries usually record it.
+        for (int attempt = 1;; ++attempt) {
+            try {
+                m_store.write([&](Connection& c) { JobQueue::setTerminal(c, job.id, JobState::Failed, msg); }).get();
+                break;
+            } catch (const std::exception& e2) {
+                if (attempt < 20) {
+                    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+                    continue;
+                }
+                // The database itself keeps failing (e.g. full): the job stays RUNNING in the record
+                // and is requeued at the next start; the daemon stays up.
+                spdlog::error("job {}: cannot record the failure: {}", job.id, e2.what());
+                break;
+            }
         }
     }
     m_progress.erase(job.id);
@@ -177,6 +218,7 @@ void JobRunner::runPreparation(const JobRow& job, const v1::PreparationSpec& psp
     }
     auto last_heartbeat = std::chrono::steady_clock::now();
     double last_pressure = 0, last_z = 0;
+    auto wf = std::make_shared<PostedWriteFailure>();
     dem::PreparationCallbacks cb;
     cb.on_increment = [&](const dem::CompressionIncrement& inc) {
         last_pressure = inc.pressure;
@@ -186,20 +228,28 @@ void JobRunner::runPreparation(const JobRow& job, const v1::PreparationSpec& psp
         auto data = std::make_shared<std::string>(dem::encodeState(st));
         double p = last_pressure, z = last_z;
         auto copy = std::make_shared<dem::WorldState>(st);
-        m_store.post([=, id = job.id](Connection& c) { insertState(c, 1, id, phi, *copy, p, z, *data); });
+        m_store.post([=, id = job.id](Connection& c) { insertState(c, 1, id, phi, *copy, p, z, *data); },
+                     [wf](std::exception_ptr e) { wf->record(e); });
     };
     cb.on_checkpoint = [&](const dem::PreparationCheckpoint& pos) {
         auto data = std::make_shared<std::string>(dem::encodeCheckpoint(pos));
-        m_store.post([=, id = job.id](Connection& c) { upsertCheckpoint(c, id, *data, 0); });
+        m_store.post([=, id = job.id](Connection& c) { upsertCheckpoint(c, id, *data, 0); },
+                     [wf](std::exception_ptr e) { wf->record(e); });
     };
     cb.on_progress = [&](const dem::Progress& p) {
         v1::Progress pp;
         toProto(p, &pp);
         progress(job, owner, pp, last_heartbeat);
     };
-    cb.stop = [&] { return control.stopRequested(); };
+    cb.stop = [&] { return control.stopRequested() || wf->failed; };
 
     dem::RunStatus status = dem::prepare(spec, cb, &ck);
+    try {
+        m_store.flush();  // the posted states and checkpoints have completed (or failed)
+    } catch (...) {
+        wf->record(std::current_exception());
+    }
+    wf->throwIfFailed();
     if (status == dem::RunStatus::Finished) {
         m_store
             .write([&](Connection& c) {
@@ -247,6 +297,7 @@ void JobRunner::runOscillation(const JobRow& job, const v1::OscillationSpec& osp
         })
         .get();
 
+    auto wf = std::make_shared<PostedWriteFailure>();
     auto log = m_hub.open(job.id, first_seq);
     auto batch = std::make_shared<std::vector<dem::LoopSample>>();
     auto flushSamples = [&]() {
@@ -266,8 +317,9 @@ void JobRunner::runOscillation(const JobRow& job, const v1::OscillationSpec& osp
                     q->reset();
                 }
             },
-            [log, through](std::exception_ptr e) {
+            [log, through, wf](std::exception_ptr e) {
                 if (!e) log->markCommitted(through);
+                wf->record(e);
             });
     };
 
@@ -286,20 +338,21 @@ void JobRunner::runOscillation(const JobRow& job, const v1::OscillationSpec& osp
                 "VALUES (?, ?, ?, ?, ?, ?, ?)");
             q->bind(1, id).bind(2, m.cycle).bind(3, m.probe ? 1 : 0).bind(4, m.gamma0).bind(5, m.storage_modulus);
             q->bind(6, m.loss_modulus).bind(7, m.viscosity).exec();
-        });
+        }, [wf](std::exception_ptr e) { wf->record(e); });
     };
     cb.on_checkpoint = [&](const dem::OscillationCheckpoint& ck) {
         // Samples before the checkpoint are queued before it: they commit no later than it does.
         flushSamples();
         auto data = std::make_shared<std::string>(dem::encodeCheckpoint(ck));
-        m_store.post([=, id = job.id, next = ck.next_seq](Connection& c) { upsertCheckpoint(c, id, *data, next); });
+        m_store.post([=, id = job.id, next = ck.next_seq](Connection& c) { upsertCheckpoint(c, id, *data, next); },
+                     [wf](std::exception_ptr e) { wf->record(e); });
     };
     cb.on_progress = [&](const dem::Progress& p) {
         v1::Progress pp;
         toProto(p, &pp);
         progress(job, owner, pp, last_heartbeat);
     };
-    cb.stop = [&] { return control.stopRequested(); };
+    cb.stop = [&] { return control.stopRequested() || wf->failed; };
     cb.checkpoint_every_cycles = m_options.checkpoint_every_cycles;
 
     dem::RunStatus status;
@@ -311,6 +364,17 @@ void JobRunner::runOscillation(const JobRow& job, const v1::OscillationSpec& osp
         log->finish();
         m_hub.close(job.id, log);
         throw;
+    }
+    // The run's posted writes have all completed (or failed) before it is judged.
+    try {
+        m_store.flush();
+    } catch (...) {
+        wf->record(std::current_exception());
+    }
+    if (wf->failed) {
+        log->finish();
+        m_hub.close(job.id, log);
+        wf->throwIfFailed();
     }
 
     if (status == dem::RunStatus::Finished) {

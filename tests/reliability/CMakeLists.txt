@@ -12,3 +12,12 @@ add_test(NAME reliability.limits COMMAND /usr/bin/python3 ${REL}/test_limits.py 
 add_test(NAME reliability.garbage COMMAND /usr/bin/python3 ${REL}/test_garbage.py $<TARGET_FILE:shearjamd> ${PYGEN})
 set_tests_properties(reliability.security reliability.limits reliability.garbage
   PROPERTIES LABELS "reliability" TIMEOUT 180)
+
+# SQLITE_FULL on a 3 MiB tmpfs (needs root to mount; exit 77 = skipped).
+add_test(NAME reliability.disk_full COMMAND /usr/bin/python3 ${REL}/test_disk_full.py $<TARGET_FILE:shearjamd> ${PYGEN})
+set_tests_properties(reliability.disk_full PROPERTIES LABELS "reliability" TIMEOUT 120 SKIP_RETURN_CODE 77)
+
+# CI variant of the crash-safety script: 3 random SIGKILLs during a 4-point sweep (N = 64).
+add_test(NAME reliability.crash_kill
+  COMMAND /usr/bin/python3 ${REL}/crash_kill.py $<TARGET_FILE:shearjamd> ${PYGEN} --kills 3 --n 64 --cycles 12)
+set_tests_properties(reliability.crash_kill PROPERTIES LABELS "reliability" TIMEOUT 180)

@@ -26,7 +26,7 @@ class Daemon:
     def __init__(self, shearjamd, db, port, extra=(), log=None, listen_host="127.0.0.1", workers=1):
         self.port = port
         self.args = [shearjamd, "--listen", f"{listen_host}:{port}", "--db", db, "--workers", str(workers),
-                     "--log-level", "warn", *extra]
+                     "--log-level", "info" if "--verbose" in extra else "warn", *[e for e in extra if e != "--verbose"]]
         self.log = log or subprocess.DEVNULL
         self.p = subprocess.Popen(self.args, stdout=self.log, stderr=subprocess.STDOUT)
 
