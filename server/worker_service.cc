@@ -316,7 +316,14 @@ Status WorkerService::FinishJob(grpc::ServerContext* ctx, const v1::WorkerFinish
                                                             " not allowed; SUCCEEDED, FAILED, CANCELLED or RELEASED");
         }
     });
-    if (req->outcome() != v1::WorkerFinishRequest::OUTCOME_UNSPECIFIED) {
+    // A stale worker (its lease lost, the job perhaps leased again) must not close the live log
+    // or progress of the current attempt.
+    bool current = st.ok();
+    if (!current && st.error_code() == StatusCode::FAILED_PRECONDITION) {
+        auto row = m_queue.get(id);
+        current = !row || row->state != JobState::Running;
+    }
+    if (current && req->outcome() != v1::WorkerFinishRequest::OUTCOME_UNSPECIFIED) {
         closeLog(id);
         m_progress.erase(id);
         m_queue.notifyChanged();

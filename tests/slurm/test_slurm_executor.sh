@@ -97,6 +97,7 @@ start_daemon() {  # NAME ARGS...
 }
 sj() { timeout 150 "$cli" --server "$addr" "${cli_auth[@]}" --no-embedded -q "$@"; }
 
+# shellcheck disable=SC2054  # the commas are the CLI's list syntax
 small=(--n 64 --phi 0.84,0.86 --gamma0 0.01,0.1 --theta 0 --omega 0.1 --dphi 1e-2 --cycles-initial 2 --cycles-probe 2 --samples-per-cycle 32)
 # a few seconds of stepping: long enough to kill its worker after a checkpoint and before the end.
 # osc_of DB SWEEP: the oscillation job of a one-point sweep
@@ -175,7 +176,7 @@ pids=$(scontrol listpids "$sid" | awk 'NR > 1 && $1 ~ /^[0-9]+$/ {print $1}')
 t_kill=$(date +%s)
 # shellcheck disable=SC2086
 kill -KILL $pids
-echo "kill -KILL $(echo $pids) (Slurm job $sid, worker of job $osc3)"
+echo "kill -KILL ${pids//$'\n'/ } (Slurm job $sid, worker of job $osc3)"
 sj watch "$c2" >/dev/null || fail "slurm sweep $c2 failed after the SIGKILL: $(sj show "$osc3")"
 attempts=$(sql "$work/slurm.db" "SELECT attempts FROM jobs WHERE id = $osc3")
 [[ "$attempts" -eq 2 ]] || fail "job $osc3: $attempts attempt(s), expected 2"
