@@ -21,3 +21,8 @@ set_tests_properties(reliability.disk_full PROPERTIES LABELS "reliability" TIMEO
 add_test(NAME reliability.crash_kill
   COMMAND /usr/bin/python3 ${REL}/crash_kill.py $<TARGET_FILE:shearjamd> ${PYGEN} --kills 3 --n 64 --cycles 12)
 set_tests_properties(reliability.crash_kill PROPERTIES LABELS "reliability" TIMEOUT 180)
+
+# CI variant of the load test: 8 clients x 10 s, 8 stalled stream readers.
+add_test(NAME reliability.load
+  COMMAND /usr/bin/python3 ${REL}/load.py $<TARGET_FILE:shearjamd> ${PYGEN} --clients 8 --seconds 10 --stalled 8 --min-ratio 0.5)
+set_tests_properties(reliability.load PROPERTIES LABELS "reliability" TIMEOUT 120 RUN_SERIAL TRUE)

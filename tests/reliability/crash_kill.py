@@ -9,7 +9,7 @@ database) bit for bit.
 
 usage: crash_kill.py <shearjamd> <generated python dir> [--kills K] [--n N] [--cycles C] [--seed S]
   CI:   --kills 3  --n 64 --cycles 12   (ctest reliability.crash_kill)
-  long: --kills 25 --n 128 --cycles 60  (docs/RELIABILITY.md)
+  long: --kills 25 --n 128 --cycles 60 --max-interval 4  (docs/RELIABILITY.md)
 """
 import argparse, os, random, sqlite3, sys, tempfile, time
 
@@ -21,6 +21,7 @@ ap.add_argument("--n", type=int, default=64)
 ap.add_argument("--cycles", type=int, default=12)
 ap.add_argument("--seed", type=int, default=1)
 ap.add_argument("--workers", type=int, default=2)
+ap.add_argument("--max-interval", type=float, default=1.2, help="kills come 0.05..this many seconds apart")
 a = ap.parse_args()
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from rel_common import Daemon, check, free_port, setup  # noqa: E402
@@ -97,7 +98,7 @@ with tempfile.TemporaryDirectory() as tmp:
     kills = resumed_checks = 0
     extra_seed = 1000
     while kills < a.kills:
-        time.sleep(rng.uniform(0.05, 1.2))
+        time.sleep(rng.uniform(0.05, a.max_interval))
         # Acknowledged right before the kill: a small extra job, must survive it.
         extra_seed += 1
         j = stub.SubmitJob(pb.SubmitJobRequest(spec=pb.JobSpec(preparation=pb.PreparationSpec(
