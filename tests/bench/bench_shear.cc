@@ -114,14 +114,18 @@ const bench::Scene& sceneFor(std::size_t n) {
     }
 }
 
-void runShear(benchmark::State& st, std::size_t n, int threads, uint64_t steps, bool stress) {
+void runShear(benchmark::State& st, std::size_t n, int threads, uint64_t steps, bool stress,
+              bool explicit_spin = false) {
     const bench::Scene& scene = sceneFor(n);
+    dem::WorldState start = scene.state;
+    // The plain explicit spin kick, to price the default implicit spin damping (docs/STABILITY.md §2).
+    if (explicit_spin) start.engine.implicit_spin_damping = false;
     dem::WorldStats stats{};
     uint64_t rebuilds0 = 0;
     double seconds = 0;
     double z_end = 0;
     for (auto _ : st) {
-        dem::World w(scene.state, threads);
+        dem::World w(start, threads);
         w.setShear(bench::benchOscillation(scene.state));
         rebuilds0 = w.stats().rebuilds;
         const auto t0 = std::chrono::steady_clock::now();
@@ -159,12 +163,15 @@ int main(int argc, char** argv) {
     for (std::size_t n : o.sizes) {
         const uint64_t steps = std::max<uint64_t>(100, std::min(o.steps, o.max_particle_steps / n));
         const bool with_stress = std::find(o.stress_sizes.begin(), o.stress_sizes.end(), n) != o.stress_sizes.end();
-        for (int mode = 0; mode < (with_stress ? 2 : 1); ++mode)
+        // mode 0: plain stepping; 1: stress every step; 2: plain stepping with the explicit spin kick
+        for (int mode = 0; mode < (with_stress ? 3 : 1); ++mode)
             for (int t : o.threads) {
-                const bool stress = mode == 1;
-                const std::string name = std::string(stress ? "shear_stress" : "shear") + "/N:" + std::to_string(n) +
+                const bool stress = mode == 1, explicit_spin = mode == 2;
+                const char* kind = stress ? "shear_stress" : explicit_spin ? "shear_explicit_spin" : "shear";
+                const std::string name = std::string(kind) + "/N:" + std::to_string(n) +
                                          "/threads:" + std::to_string(t) + "/steps:" + std::to_string(steps);
-                benchmark::RegisterBenchmark(name.c_str(), [=](benchmark::State& st) { runShear(st, n, t, steps, stress); })
+                benchmark::RegisterBenchmark(name.c_str(),
+                                             [=](benchmark::State& st) { runShear(st, n, t, steps, stress, explicit_spin); })
                     ->UseManualTime()
                     ->MeasureProcessCPUTime()
                     ->Iterations(1)
