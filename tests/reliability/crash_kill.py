@@ -139,9 +139,10 @@ with tempfile.TemporaryDirectory() as tmp:
         time.sleep(0.2)
     s = stub.GetJob(pb.GetJobRequest(job_id=sweep.id), timeout=10)
     check(s.state == pb.JOB_STATE_SUCCEEDED, f"sweep {sweep.id} SUCCEEDED after {kills} kills")
-    got = results(stub, sweep.id)
-    attempts = {j: stub.GetJob(pb.GetJobRequest(job_id=j), timeout=10).attempts for j in s.children}
-    got_loops = loops(stub, list(got))
+    got_all = {sid: results(stub, sid) for sid in sweeps}  # every rerun computed the same sweep
+    got_all_loops = {sid: loops(stub, list(got_all[sid])) for sid in sweeps}
+    attempts = {j: stub.GetJob(pb.GetJobRequest(job_id=j), timeout=10).attempts
+                for sid in sweeps for j in stub.GetJob(pb.GetJobRequest(job_id=sid), timeout=10).children}
     ic, *_ = db_snapshot(db)
     d.stop(30)
     check(ic == "ok", "final integrity_check ok")
@@ -156,10 +157,13 @@ with tempfile.TemporaryDirectory() as tmp:
     want_loops = loops(stub, list(want))
     d.stop(30)
     by_point = lambda res, lp: {v[0]: (v[1], lp[j]) for j, v in res.items()}  # noqa: E731
-    g, w = by_point(got, got_loops), by_point(want, want_loops)
-    check(len(g) == 4 and g == w,
-          f"the killed sweep's {len(g)} results and {sum(len(x[1]) for x in g.values())} bytes of loop samples "
-          f"equal an uninterrupted run's bit for bit")
-    print(f"summary: kills={kills} resumed_from_checkpoint={resumed_checks} attempts={sorted(attempts.values())} "
+    w = by_point(want, want_loops)
+    for sid in sweeps:
+        g = by_point(got_all[sid], got_all_loops[sid])
+        check(len(g) == 4 and g == w,
+              f"sweep {sid} (killed): its {len(g)} results and {sum(len(x[1]) for x in g.values())} bytes of loop "
+              f"samples equal an uninterrupted run's bit for bit")
+    print(f"summary: kills={kills} sweeps={len(sweeps)} resumed_from_checkpoint={resumed_checks} "
+          f"max_attempts={max(attempts.values())} jobs_with_attempts>1={sum(v > 1 for v in attempts.values())}/{len(attempts)} "
           f"wall_killed={t_killed:.1f}s wall_reference={time.time() - t0:.1f}s N={a.n} cycles={a.cycles}")
 print("PASSED")

@@ -126,8 +126,10 @@ with tempfile.TemporaryDirectory() as tmp:
     j2 = submit_long()
     stalled = []
     for _ in range(a.stalled):
-        # Each on its own connection with a small window: the daemon's writes block once it is full.
-        ch = grpc.insecure_channel(addr, options=[("grpc.http2.lookahead_bytes", 1024)])
+        # Each on its own connection with a 1 KiB flow-control window and no BDP probing (which would
+        # grow the window while the client library buffers what the application never reads): the
+        # daemon's writes block once the window is full, as for a reader that has stopped reading.
+        ch = grpc.insecure_channel(addr, options=[("grpc.http2.lookahead_bytes", 1024), ("grpc.http2.bdp_probe", 0)])
         it = rpc.ShearJamStub(ch).StreamLoop(pb.StreamLoopRequest(job_id=j2.id))
         stalled.append((ch, it))
         try:
