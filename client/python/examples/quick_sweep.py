@@ -14,7 +14,7 @@ diagram with the paper's markers and γ_DST lines) and force_chains.png (the con
 the last state of the densest, largest-amplitude point at θ = 0).
 
 The defaults are the README's main command: N = 256, φ ∈ {0.80, 0.82, 0.84}, γ0_I ∈ {0.01, 0.05,
-0.2, 1}, θ ∈ {0, π/2}, ω = 0.02, Nc_I = 4, Nc_F = 2, Δφ = 1e-3. They are chosen to run in about
+0.2, 0.5}, θ ∈ {0, π/2}, ω = 0.02, Nc_I = 4, Nc_F = 2, Δφ = 1e-3. They are chosen to run in about
 a minute on two cores, not to reproduce the paper's numbers (N = 4000, ω = 1e-4, Δφ = 1e-4).
 """
 
@@ -59,7 +59,7 @@ def parse_args(argv=None):
     p.add_argument("--sweep", help="plot this sweep id (or 'last') instead of submitting one")
     p.add_argument("--n", type=int, default=256)
     p.add_argument("--phi", type=number_list, default=[0.80, 0.82, 0.84])
-    p.add_argument("--gamma0", type=number_list, default=[0.01, 0.05, 0.2, 1.0])
+    p.add_argument("--gamma0", type=number_list, default=[0.01, 0.05, 0.2, 0.5])
     p.add_argument("--theta", type=number_list, default=[0.0, math.pi / 2])
     p.add_argument("--omega", type=float, default=0.02)
     p.add_argument("--cycles-initial", type=int, default=4)
