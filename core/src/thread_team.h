@@ -45,7 +45,7 @@ public:
 
     // All members meet here (callable from inside a task).
     void barrier() {
-        const uint64_t gen = m_barrier_generation.load(std::memory_order_acquire);
+        const uint32_t gen = m_barrier_generation.load(std::memory_order_acquire);
         if (m_barrier_count.fetch_add(1, std::memory_order_acq_rel) + 1 == m_size) {
             m_barrier_count.store(0, std::memory_order_relaxed);
             m_barrier_generation.fetch_add(1, std::memory_order_acq_rel);
@@ -72,7 +72,7 @@ private:
     }
 
     void workerLoop(int t) {
-        uint64_t seen = 0;
+        uint32_t seen = 0;
         while (true) {
             waitWhile(m_generation, seen);
             seen = m_generation.load(std::memory_order_acquire);
@@ -86,11 +86,11 @@ private:
     std::vector<std::thread> m_workers;
     void (*m_fn)(void*, int, int) = nullptr;
     void* m_ctx = nullptr;
-    std::atomic<uint64_t> m_generation{0};
+    std::atomic<uint32_t> m_generation{0};  // 32-bit: wait/notify map straight onto a futex
     std::atomic<int> m_remaining{0};
     std::atomic<bool> m_stop{false};
     std::atomic<int> m_barrier_count{0};
-    std::atomic<uint64_t> m_barrier_generation{0};
+    std::atomic<uint32_t> m_barrier_generation{0};
 };
 
 }  // namespace dem

@@ -294,7 +294,11 @@ StressTensor World::Impl::advance() {
         return overlap;
     };
     // ---- pass 2: gather, kick, drift (MODEL.md §4) over particles [ib, ie) ----
-    auto particlePass = [&](std::size_t ib, std::size_t ie, double& disp2, int& bad) {
+    // Accumulates in locals and stores once: the per-thread result slots share a cache line, and
+    // writing them per particle made two threads 2.5x slower than one (false sharing).
+    auto particlePass = [&](std::size_t ib, std::size_t ie, double& disp2_out, int& bad_out) {
+        double disp2 = 0.0;
+        int bad = 0;
         for (std::size_t i = ib; i < ie; ++i) {
             double fx = 0.0, fy = 0.0, ft = 0.0;
             unsigned sticking = 0;
@@ -328,6 +332,8 @@ StressTensor World::Impl::advance() {
             const double uy = yn - y_ref[i];
             disp2 = std::max(disp2, ux * ux + uy * uy);
         }
+        disp2_out = std::max(disp2_out, disp2);
+        bad_out |= bad;
     };
 
     const std::size_t pass1_items = kStress ? nblocks : np;
