@@ -207,6 +207,23 @@ void JobRunner::run(const JobRow& job, JobControl& control, const std::string& o
     m_queue.notifyChanged();
 }
 
+// A run that stopped early: cancelled (terminal, its checkpoints dropped) or shut down (requeued;
+// on_checkpoint already queued the stop position, and the requeue commits after it).
+static void endStopped(Store& store, uint64_t job_id, const JobControl& control) {
+    if (control.cancel) {
+        store
+            .write([&](Connection& c) {
+                c.prepare("DELETE FROM checkpoints WHERE job_id = ?")->bind(1, job_id).exec();
+                JobQueue::setTerminal(c, job_id, JobState::Cancelled, "cancelled by request");
+            })
+            .get();
+        spdlog::info("job {}: cancelled", job_id);
+    } else {
+        store.write([&](Connection& c) { JobQueue::requeue(c, job_id); }).get();
+        spdlog::info("job {}: checkpointed and requeued", job_id);
+    }
+}
+
 void JobRunner::runPreparation(const JobRow& job, const v1::PreparationSpec& pspec, JobControl& control,
                                const std::string& owner) {
     dem::PreparationSpec spec = toCore(pspec, m_options.threads_per_job);
@@ -258,18 +275,8 @@ void JobRunner::runPreparation(const JobRow& job, const v1::PreparationSpec& psp
             })
             .get();
         spdlog::info("job {}: preparation finished", job.id);
-    } else if (control.cancel) {
-        m_store
-            .write([&](Connection& c) {
-                c.prepare("DELETE FROM checkpoints WHERE job_id = ?")->bind(1, job.id).exec();
-                JobQueue::setTerminal(c, job.id, JobState::Cancelled, "cancelled by request");
-            })
-            .get();
-        spdlog::info("job {}: cancelled", job.id);
     } else {
-        // on_checkpoint already queued the stop position; the requeue commits after it.
-        m_store.write([&](Connection& c) { JobQueue::requeue(c, job.id); }).get();
-        spdlog::info("job {}: checkpointed and requeued", job.id);
+        endStopped(m_store, job.id, control);
     }
 }
 
@@ -388,17 +395,8 @@ void JobRunner::runOscillation(const JobRow& job, const v1::OscillationSpec& osp
             })
             .get();
         spdlog::info("job {}: oscillation finished, G' = {:.6g}, G'' = {:.6g}", job.id, r.storage_modulus, r.loss_modulus);
-    } else if (control.cancel) {
-        m_store
-            .write([&](Connection& c) {
-                c.prepare("DELETE FROM checkpoints WHERE job_id = ?")->bind(1, job.id).exec();
-                JobQueue::setTerminal(c, job.id, JobState::Cancelled, "cancelled by request");
-            })
-            .get();
-        spdlog::info("job {}: cancelled", job.id);
     } else {
-        m_store.write([&](Connection& c) { JobQueue::requeue(c, job.id); }).get();
-        spdlog::info("job {}: checkpointed and requeued", job.id);
+        endStopped(m_store, job.id, control);
     }
     log->markCommitted(log->next());
     log->finish();

@@ -232,8 +232,6 @@ StressTensor World::Impl::advance() {
     int bad_particle = 0;  // any non-finite or over-fast particle (located after the loop)
 
     const ContactParams cp = this->cp;
-    const double* x = p.x.data();
-    const double* y = p.y.data();
     const double* d = p.d.data();
     NeighborPair* pr = pairs.data();
     double* fxp = pfx.data();
@@ -246,12 +244,7 @@ StressTensor World::Impl::advance() {
     // ---- pass 1: pair forces (MODEL.md §2) ----
     auto pairForce = [&](std::size_t k, double* acc) {
         NeighborPair& q = pr[k];
-        PairGeometry g;
-        const double sx = q.kx * L + q.ky * off;
-        g.dx = (x[q.i] - x[q.j]) - sx;
-        g.dy = (y[q.i] - y[q.j]) - q.ky * L;
-        g.r2 = g.dx * g.dx + g.dy * g.dy;
-        g.dij = 0.5 * (d[q.i] + d[q.j]);
+        const PairGeometry g = geometry(q, off);
         if (g.r2 >= g.dij * g.dij) {  // apart: no force, history erased (MODEL.md §2)
             fxp[k] = fyp[k] = ftp[k] = 0.0;
             stp[k] = 0;

@@ -79,7 +79,7 @@ struct World::Impl {
     std::vector<double> block_sums;
 
     // Cell list scratch (reused between rebuilds; never touched by the step loop).
-    std::vector<uint32_t> cell_start, cell_order, perm;
+    std::vector<uint32_t> cell_start, perm;
     Particles scratch;
 
     WorldStats stats;
