@@ -12,6 +12,7 @@ shearjam_add_test(test_world_physics test_world_physics.cc)
 shearjam_add_test(test_world_engine test_world_engine.cc)
 shearjam_add_test(test_classify test_classify.cc)
 shearjam_add_test(test_protocols test_protocols.cc)
+shearjam_add_test(test_mirror test_mirror.cc)
 
 # State codec (native blobs, LAMMPS data/dump): needs the dem_codec target.
 if(TARGET dem_codec)
