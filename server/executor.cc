@@ -181,27 +181,12 @@ void JobRunner::run(const JobRow& job, JobControl& control, const std::string& o
         std::string msg = std::string("numerical failure at step ") + std::to_string(e.step) + ", t = " +
                           std::to_string(e.time) + ", particle " + std::to_string(e.particle_id) + ": " + e.what();
         spdlog::error("job {}: {}", job.id, msg);
-        m_store.write([&](Connection& c) { JobQueue::setTerminal(c, job.id, JobState::Failed, msg); }).get();
+        m_queue.recordEnd(job.id, JobState::Failed, msg);
     } catch (const std::exception& e) {
         spdlog::error("job {}: failed: {}", job.id, e.what());
-        std::string msg = e.what();
-        // On a full disk the first try may fail too; the rolled-back batch's WAL space is reused by
-        // a later, small transaction, so a few retries usually record it.
-        for (int attempt = 1;; ++attempt) {
-            try {
-                m_store.write([&](Connection& c) { JobQueue::setTerminal(c, job.id, JobState::Failed, msg); }).get();
-                break;
-            } catch (const std::exception& e2) {
-                if (attempt < 20) {
-                    std::this_thread::sleep_for(std::chrono::milliseconds(100));
-                    continue;
-                }
-                // The database itself keeps failing (e.g. full): the job stays RUNNING in the record
-                // and is requeued at the next start; the daemon stays up.
-                spdlog::error("job {}: cannot record the failure: {}", job.id, e2.what());
-                break;
-            }
-        }
+        // An essential write: on a full disk it runs on the reserve the store freed, and if even
+        // that fails the end is kept in memory (GetJob shows it) and written when space returns.
+        m_queue.recordEnd(job.id, JobState::Failed, e.what());
     }
     m_progress.erase(job.id);
     m_queue.notifyChanged();
@@ -209,17 +194,12 @@ void JobRunner::run(const JobRow& job, JobControl& control, const std::string& o
 
 // A run that stopped early: cancelled (terminal, its checkpoints dropped) or shut down (requeued;
 // on_checkpoint already queued the stop position, and the requeue commits after it).
-static void endStopped(Store& store, uint64_t job_id, const JobControl& control) {
+static void endStopped(JobQueue& queue, uint64_t job_id, const JobControl& control) {
     if (control.cancel) {
-        store
-            .write([&](Connection& c) {
-                c.prepare("DELETE FROM checkpoints WHERE job_id = ?")->bind(1, job_id).exec();
-                JobQueue::setTerminal(c, job_id, JobState::Cancelled, "cancelled by request");
-            })
-            .get();
+        queue.recordEnd(job_id, JobState::Cancelled, "cancelled by request");
         spdlog::info("job {}: cancelled", job_id);
     } else {
-        store.write([&](Connection& c) { JobQueue::requeue(c, job_id); }).get();
+        queue.store().write([&](Connection& c) { JobQueue::requeue(c, job_id); }, WriteClass::Essential).get();
         spdlog::info("job {}: checkpointed and requeued", job_id);
     }
 }
@@ -276,7 +256,7 @@ void JobRunner::runPreparation(const JobRow& job, const v1::PreparationSpec& psp
             .get();
         spdlog::info("job {}: preparation finished", job.id);
     } else {
-        endStopped(m_store, job.id, control);
+        endStopped(m_queue, job.id, control);
     }
 }
 
@@ -396,7 +376,7 @@ void JobRunner::runOscillation(const JobRow& job, const v1::OscillationSpec& osp
             .get();
         spdlog::info("job {}: oscillation finished, G' = {:.6g}, G'' = {:.6g}", job.id, r.storage_modulus, r.loss_modulus);
     } else {
-        endStopped(m_store, job.id, control);
+        endStopped(m_queue, job.id, control);
     }
     log->markCommitted(log->next());
     log->finish();
@@ -461,7 +441,8 @@ void LocalExecutor::workerLoop(int index) {
         }
         std::optional<JobRow> job;
         try {
-            job = m_queue.lease(owner, std::chrono::milliseconds(60'000));
+            // A full disk takes no new runs: each would fail at its first write.
+            if (!m_queue.store().diskFull()) job = m_queue.lease(owner, std::chrono::milliseconds(60'000));
         } catch (const std::exception& e) {
             spdlog::error("worker {}: cannot lease a job: {}", index, e.what());
         }

@@ -30,6 +30,10 @@ int main(int argc, char** argv) {
         ->capture_default_str()->check(CLI::Range(1 << 16, 1 << 30));
     app.add_option("--max-streams", o.limits.max_streams, "most WatchJob/StreamLoop calls open at once")
         ->capture_default_str()->check(CLI::Range(1, 100000));
+    uint64_t reserve_kib = o.disk_reserve_bytes / 1024;
+    app.add_option("--disk-reserve-kib", reserve_kib,
+                   "space kept in <db>.reserve and freed when the disk fills, so that running jobs' ends are still written (0: none)")
+        ->capture_default_str()->check(CLI::Range(uint64_t{0}, uint64_t{1} << 30));
     app.add_option("--token-file", o.security.token_file,
                    "file holding the bearer token every call must send (authorization: Bearer <token>)")
         ->check(CLI::ExistingFile);
@@ -65,6 +69,7 @@ int main(int argc, char** argv) {
         ->capture_default_str()->check(CLI::Range(1, 3600));
     app.add_option("--log-level", log_level, "trace, debug, info, warn, error")->capture_default_str();
     CLI11_PARSE(app, argc, argv);
+    o.disk_reserve_bytes = reserve_kib * 1024;
     o.slurm.poll_interval = std::chrono::seconds(poll_s);
     o.slurm.lease_ttl = std::chrono::seconds(lease_ttl_s);
     if (o.slurm.token_file.empty()) o.slurm.token_file = o.security.token_file;

@@ -1,5 +1,7 @@
 #include "queue.h"
 
+#include <spdlog/spdlog.h>
+
 #include <algorithm>
 
 namespace shearjam {
@@ -265,6 +267,63 @@ void JobQueue::requeue(Connection& c, uint64_t id) {
     q->bind(1, id).exec();
 }
 
+namespace {
+void writeEnd(Connection& c, uint64_t id, JobState state, const std::string& error) {
+    if (state == JobState::Cancelled) c.prepare("DELETE FROM checkpoints WHERE job_id = ?")->bind(1, id).exec();
+    JobQueue::setTerminal(c, id, state, error);
+}
+}  // namespace
+
+void JobQueue::recordEnd(uint64_t id, JobState state, const std::string& error) {
+    try {
+        m_store.write([&](Connection& c) { writeEnd(c, id, state, error); }, WriteClass::Essential).get();
+    } catch (const std::exception& e) {
+        spdlog::error("job {}: its end ({}) cannot be written now: {}; it is kept in memory and written when the disk "
+                      "has space",
+                      id, state == JobState::Cancelled ? "CANCELLED" : "FAILED", e.what());
+        std::lock_guard lock(m_mutex);
+        m_pending_ends[id] = PendingEnd{state, error, nowUnixMs()};
+    }
+    notifyChanged();
+}
+
+void JobQueue::onSpaceBack() {
+    std::map<uint64_t, PendingEnd> ends;
+    {
+        std::lock_guard lock(m_mutex);
+        ends = m_pending_ends;
+    }
+    for (const auto& [id, end] : ends) {
+        m_store.post([id = id, end = end](Connection& c) { writeEnd(c, id, end.state, end.error); },
+                     [this, id = id](std::exception_ptr e) {
+                         if (e) return;  // still full: the next onSpaceBack tries again
+                         {
+                             std::lock_guard lock(m_mutex);
+                             m_pending_ends.erase(id);
+                         }
+                         spdlog::info("job {}: its end, kept in memory while the disk was full, is written", id);
+                         notifyChanged();
+                     },
+                     WriteClass::Essential);
+    }
+}
+
+std::size_t JobQueue::unwrittenEnds() const {
+    std::lock_guard lock(m_mutex);
+    return m_pending_ends.size();
+}
+
+void JobQueue::overlay(JobRow& row) const {
+    std::lock_guard lock(m_mutex);
+    auto it = m_pending_ends.find(row.id);
+    if (it == m_pending_ends.end() || isTerminal(row.state)) return;
+    row.state = it->second.state;
+    row.error = it->second.error;
+    row.finished_ms = it->second.finished_ms;
+    row.lease_owner.clear();
+    row.lease_expires_ms = 0;
+}
+
 std::vector<uint64_t> JobQueue::cancel(uint64_t id) {
     auto running = m_store
                        .write([id](Connection& c) {
@@ -303,7 +362,7 @@ std::vector<uint64_t> JobQueue::cancel(uint64_t id) {
                            };
                            cancelOne(id, true);
                            return running;
-                       })
+                       }, WriteClass::Essential)
                        .get();
     notifyChanged();
     return running;
@@ -329,7 +388,7 @@ int JobQueue::recover(const std::string& dead_owner_prefix) {
                         }
                     }
                     return static_cast<int>(jobs.size());
-                })
+                }, WriteClass::Essential)
                 .get();
     notifyChanged();
     return n;
@@ -356,7 +415,9 @@ int JobQueue::requeueExpired(const std::string& live_prefix) {
 
 std::optional<JobRow> JobQueue::get(uint64_t id) {
     auto r = m_store.read();
-    return getJob(*r, id);
+    auto row = getJob(*r, id);
+    if (row) overlay(*row);
+    return row;
 }
 
 std::vector<JobRow> JobQueue::list(const JobFilter& f) {
@@ -378,7 +439,15 @@ std::vector<JobRow> JobQueue::list(const JobFilter& f) {
         q->bind(1, f.after_id).bind(2, f.limit);
         while (q->step()) rows.push_back(readJobRow(*q));
     }
-    for (auto& row : rows) loadDeps(*r, row);
+    for (auto& row : rows) {
+        loadDeps(*r, row);
+        overlay(row);
+    }
+    // An end kept in memory may have moved a row out of the state filter.
+    if (!f.states.empty())
+        std::erase_if(rows, [&](const JobRow& row) {
+            return std::find(f.states.begin(), f.states.end(), row.state) == f.states.end();
+        });
     return rows;
 }
 

@@ -12,6 +12,7 @@
 #include <condition_variable>
 #include <cstdint>
 #include <functional>
+#include <map>
 #include <mutex>
 #include <optional>
 #include <string>
@@ -99,6 +100,16 @@ public:
 
     // Transitions, for composing with other writes in one writer transaction.
     static void setTerminal(Connection& c, uint64_t id, JobState state, const std::string& error);
+
+    // A run's end (FAILED or CANCELLED; a cancel also drops the checkpoint), written as an
+    // essential write (store.h). If even that cannot be written (the disk is full beyond the
+    // reserve), the end is kept in memory: get() and list() show it at once, and it is written when
+    // the store has space again (onSpaceBack). Never throws.
+    void recordEnd(uint64_t id, JobState state, const std::string& error);
+    // The store has space again: writes the ends kept in memory. Runs on the writer thread (it posts).
+    void onSpaceBack();
+    // Ends kept in memory, not yet written.
+    std::size_t unwrittenEnds() const;
     static void requeue(Connection& c, uint64_t id);
 
     // Cancels: QUEUED jobs at once; RUNNING ones get cancel_requested and are returned so that the
@@ -130,9 +141,17 @@ private:
     Store& m_store;
     std::string m_engine_version;
     uint32_t m_max_queue;
+    struct PendingEnd {
+        JobState state;
+        std::string error;
+        int64_t finished_ms;
+    };
+    void overlay(JobRow& row) const;
+
     mutable std::mutex m_mutex;
     mutable std::condition_variable m_cv;
     uint64_t m_version = 0;
+    std::map<uint64_t, PendingEnd> m_pending_ends;  // guarded by m_mutex
 };
 
 JobRow readJobRow(Statement& s);  // from a "SELECT <kJobColumns> FROM jobs" row

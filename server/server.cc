@@ -4,6 +4,7 @@
 #include <grpcpp/health_check_service_interface.h>
 #include <spdlog/spdlog.h>
 
+#include <atomic>
 #include <condition_variable>
 #include <mutex>
 #include <thread>
@@ -28,6 +29,7 @@ struct Server::Impl {
     std::unique_ptr<WorkerService> worker_service;
     std::unique_ptr<ShearJamService> service;
     std::unique_ptr<grpc::Server> grpc_server;
+    std::atomic<grpc::HealthCheckServiceInterface*> health{nullptr};
     int port = 0;
     bool started = false, stopped = false;
     std::mutex mutex;
@@ -53,7 +55,7 @@ void Server::start() {
     checkSecurity(o.listen, o.security);
     TokenCheck auth = o.security.token_file.empty() ? TokenCheck() : TokenCheck(readTokenFile(o.security.token_file));
     auto credentials = serverCredentials(o.security);
-    s.store = std::make_unique<Store>(o.db);
+    s.store = std::make_unique<Store>(o.db, o.disk_reserve_bytes);
     s.queue = std::make_unique<JobQueue>(*s.store, SHEARJAM_ENGINE_VERSION, o.limits.max_queue);
     RunnerOptions ro;
     ro.threads_per_job = o.threads_per_job;
@@ -68,6 +70,16 @@ void Server::start() {
     } else {
         throw std::runtime_error("executor '" + o.executor + "' unknown; allowed: local, slurm");
     }
+    // Before any write (the listener is read by the writer thread).
+    s.store->setDiskFullListener([this](bool full) {
+        Impl& s = *m_impl;
+        if (auto* h = s.health.load()) h->SetServingStatus("shearjam.v1.ShearJam", !full);
+        if (!full) {
+            s.queue->onSpaceBack();
+            s.executor->wake();
+        }
+        s.queue->notifyChanged();
+    });
     // We hold the database lock, so every local lease in it belongs to a dead daemon.
     int recovered = s.queue->recover("local/");
     if (recovered > 0) spdlog::info("requeued {} job(s) left running by a previous shearjamd", recovered);
@@ -97,7 +109,11 @@ void Server::start() {
         throw std::runtime_error("cannot listen on " + o.listen);
     auto* health = s.grpc_server->GetHealthCheckService();
     health->SetServingStatus(true);
-    health->SetServingStatus("shearjam.v1.ShearJam", true);
+    // The process is up ("" stays SERVING) but a full disk takes no work: the service says so.
+    health->SetServingStatus("shearjam.v1.ShearJam", !s.store->diskFull());
+    s.health = health;
+    // A transition between the two lines above: set it again.
+    health->SetServingStatus("shearjam.v1.ShearJam", !s.store->diskFull());
     s.executor->start();
     s.started = true;
     // Remote leases (Slurm workers, issue 8) that stop heartbeating go back to the queue.
@@ -131,6 +147,7 @@ void Server::stop() {
     }
     s.cv.notify_all();
     auto t0 = std::chrono::steady_clock::now();
+    s.health = nullptr;
     if (auto* health = s.grpc_server->GetHealthCheckService()) {
         health->SetServingStatus(false);
         health->SetServingStatus("shearjam.v1.ShearJam", false);

@@ -20,6 +20,7 @@ struct ServerOptions {
     int threads_per_job = 1;
     int checkpoint_every_cycles = 1; // 0: never (a restart then reruns a job from its start)
     Limits limits;
+    uint64_t disk_reserve_bytes = 1 << 20;  // <db>.reserve, freed when the disk fills (store.h)
     std::string executor = "local";  // "local" (worker threads) or "slurm" (shearjam-worker via sbatch, issue 8)
     SlurmOptions slurm;              // --executor slurm; server_address empty: the bound listen address
     SecurityOptions security;  // token, TLS; a non-loopback listen needs one of them or `insecure`

@@ -34,7 +34,10 @@ Status guarded(const ServiceContext& c, const grpc::ServerContext* ctx, const ch
             return a;
         }
         return body();
+    } catch (const DiskFull& e) {
+        return Status(StatusCode::RESOURCE_EXHAUSTED, e.what());
     } catch (const SqliteError& e) {
+        if ((e.code & 0xff) == SQLITE_FULL) return Status(StatusCode::RESOURCE_EXHAUSTED, c.store.diskFullMessage());
         spdlog::error("{}: database error: {}", rpc, e.what());
         return Status(StatusCode::UNAVAILABLE, std::string("database error: ") + e.what());
     } catch (const std::exception& e) {
@@ -235,12 +238,15 @@ Status ShearJamService::GetServerInfo(grpc::ServerContext* ctx, const v1::GetSer
     out->set_max_queue(m_ctx.limits.max_queue);
     out->set_max_samples_per_cycle(m_ctx.limits.max_samples_per_cycle);
     out->set_max_message_bytes(m_ctx.limits.max_message_bytes);
+    if (m_ctx.store.diskFull()) out->set_disk_full(m_ctx.store.diskFullMessage());
     return Status::OK;
 }
 
 Status ShearJamService::SubmitJob(grpc::ServerContext* ctx, const v1::SubmitJobRequest* req, v1::SubmitJobResponse* out) {
     return guarded(m_ctx, ctx, "SubmitJob", [&]() -> Status {
         if (m_shutdown) return Status(StatusCode::UNAVAILABLE, "shearjamd is shutting down");
+        // Refused before anything is stored: an acknowledged job must be in the database.
+        if (m_ctx.store.diskFull()) return Status(StatusCode::RESOURCE_EXHAUSTED, m_ctx.store.diskFullMessage());
         v1::JobSpec spec = req->spec();
         auto errors = validatePriority(req->priority());
         auto se = canonicalize(spec, m_ctx.limits);

@@ -1,11 +1,14 @@
 #include "store.h"
 
 #include <fcntl.h>
+#include <spdlog/spdlog.h>
 #include <sys/file.h>
+#include <sys/statvfs.h>
 #include <unistd.h>
 
 #include <chrono>
 #include <cstring>
+#include <filesystem>
 
 namespace shearjam {
 
@@ -112,6 +115,17 @@ CREATE TABLE loop_samples(
 };
 
 }  // namespace
+
+bool isDiskFullError(std::exception_ptr e) {
+    if (!e) return false;
+    try {
+        std::rethrow_exception(e);
+    } catch (const SqliteError& x) {
+        return (x.code & 0xff) == SQLITE_FULL || x.code == SQLITE_IOERR_SHMSIZE;
+    } catch (...) {
+        return false;
+    }
+}
 
 int64_t nowUnixMs() {
     using namespace std::chrono;
@@ -255,7 +269,7 @@ void Savepoint::release() {
 
 // ---------------------------------------------------------------- Store
 
-Store::Store(const std::string& path) : m_path(path) {
+Store::Store(const std::string& path, uint64_t reserve_bytes) : m_reserve_bytes(reserve_bytes), m_path(path) {
     // One daemon per database: the queue, the leases and the sample logs assume a single owner.
     std::string lock_path = path + ".lock";
     m_lock_fd = ::open(lock_path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
@@ -274,8 +288,89 @@ Store::Store(const std::string& path) : m_path(path) {
         m_lock_fd = -1;
         throw;
     }
+    if (m_reserve_bytes > 0) {
+        std::string reserve_path = path + ".reserve";
+        m_reserve_fd = ::open(reserve_path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+        if (m_reserve_fd < 0) {
+            spdlog::warn("cannot open the disk reserve {}: {}; a full disk may then lose a job's end", reserve_path,
+                         std::strerror(errno));
+        } else if (!allocateReserve()) {
+            // Already full: start in the condition; the writer leaves it once space appears.
+            m_full = true;
+            m_full_why = "no space for the " + std::to_string(m_reserve_bytes) + "-byte reserve " + reserve_path;
+            spdlog::error("the disk holding {} is full at start-up ({}); only essential writes run", path, m_full_why);
+        }
+    }
     m_thread = std::thread([this] { writerLoop(); });
 }
+
+bool Store::allocateReserve() {
+    // posix_fallocate charges the blocks to the file system (tmpfs included) without writing them.
+    int rc = ::posix_fallocate(m_reserve_fd, 0, static_cast<off_t>(m_reserve_bytes));
+    if (rc == EOPNOTSUPP || rc == EINVAL) {
+        // A file system without fallocate: write the zeros.
+        std::vector<char> zeros(64 * 1024, 0);
+        rc = 0;
+        for (uint64_t at = 0; at < m_reserve_bytes && rc == 0; at += zeros.size()) {
+            std::size_t n = static_cast<std::size_t>(std::min<uint64_t>(zeros.size(), m_reserve_bytes - at));
+            if (::pwrite(m_reserve_fd, zeros.data(), n, static_cast<off_t>(at)) != static_cast<ssize_t>(n)) rc = errno ? errno : ENOSPC;
+        }
+        if (rc == 0) rc = ::fsync(m_reserve_fd) == 0 ? 0 : errno;
+    }
+    if (rc != 0) {
+        if (::ftruncate(m_reserve_fd, 0) != 0) {
+        }
+        return false;
+    }
+    return true;
+}
+
+void Store::enterDiskFull(const std::string& why) {
+    {
+        std::lock_guard lock(m_mutex);
+        if (m_full) return;
+        m_full_why = why;
+        m_full = true;
+    }
+    // The reserve's blocks go back to the file system: the essential writes run on them.
+    if (m_reserve_fd >= 0 && ::ftruncate(m_reserve_fd, 0) != 0)
+        spdlog::error("cannot free the disk reserve of {}: {}", m_path, std::strerror(errno));
+    spdlog::error("the disk holding {} is full ({}): the {}-byte reserve was freed; only essential writes run "
+                  "(a job's end, cancel, requeue) until space returns",
+                  m_path, why, m_reserve_bytes);
+    if (m_full_listener) m_full_listener(true);
+}
+
+void Store::tryLeaveDiskFull() {
+    std::string dir = std::filesystem::path(m_path).parent_path().string();
+    if (dir.empty()) dir = ".";
+    struct statvfs fs {};
+    if (::statvfs(dir.c_str(), &fs) != 0) return;
+    uint64_t free_bytes = static_cast<uint64_t>(fs.f_bavail) * fs.f_frsize;
+    // Room for the reserve and as much again for the writes waiting: otherwise the next write
+    // would be full at once.
+    uint64_t want = 2 * std::max<uint64_t>(m_reserve_bytes, 64 * 1024);
+    if (free_bytes < want) return;
+    if (m_reserve_fd >= 0 && !allocateReserve()) return;
+    {
+        std::lock_guard lock(m_mutex);
+        m_full = false;
+        m_full_why.clear();
+    }
+    spdlog::info("the disk holding {} has space again ({} bytes free): writes resume", m_path, free_bytes);
+    if (m_full_listener) m_full_listener(false);
+}
+
+bool Store::diskFull() const { return m_full.load(); }
+
+std::string Store::diskFullMessage() const {
+    std::lock_guard lock(m_mutex);
+    std::string dir = std::filesystem::path(m_path).parent_path().string();
+    return "the disk holding the database " + m_path + " (file system of " + (dir.empty() ? "." : dir) +
+           ") is full (" + m_full_why + "); shearjamd refuses new work until space is freed there";
+}
+
+void Store::setDiskFullListener(std::function<void(bool)> listener) { m_full_listener = std::move(listener); }
 
 Store::~Store() {
     {
@@ -286,6 +381,7 @@ Store::~Store() {
     if (m_thread.joinable()) m_thread.join();
     m_pool.clear();
     m_writer.reset();
+    if (m_reserve_fd >= 0) ::close(m_reserve_fd);
     if (m_lock_fd >= 0) ::close(m_lock_fd);  // releases the flock
 }
 
@@ -322,9 +418,9 @@ void Store::enqueue(Op op) {
     m_cv.notify_all();
 }
 
-void Store::post(std::function<void(Connection&)> run, std::function<void(std::exception_ptr)> done) {
+void Store::post(std::function<void(Connection&)> run, std::function<void(std::exception_ptr)> done, WriteClass cls) {
     if (!done) done = [](std::exception_ptr) {};
-    enqueue(Op{std::move(run), std::move(done)});
+    enqueue(Op{std::move(run), std::move(done), cls == WriteClass::Essential});
 }
 
 void Store::flush() { write([](Connection&) {}).get(); }
@@ -334,38 +430,101 @@ std::size_t Store::pendingWrites() const {
     return m_ops.size() + (m_busy ? 1 : 0);
 }
 
+bool Store::runBatch(std::deque<Op>& batch, std::vector<std::exception_ptr>& errors) {
+    errors.assign(batch.size(), nullptr);
+    try {
+        Transaction tx(*m_writer);
+        for (std::size_t k = 0; k < batch.size(); ++k) {
+            try {
+                Savepoint sp(*m_writer);
+                batch[k].run(*m_writer);
+                sp.release();
+            } catch (...) {
+                errors[k] = std::current_exception();
+                // SQLITE_FULL may have rolled the whole transaction back already: nothing after
+                // it may run outside the transaction, and nothing before it was kept.
+                if (isDiskFullError(errors[k])) {
+                    for (auto& e : errors) e = errors[k];
+                    return true;
+                }
+            }
+        }
+        tx.commit();
+    } catch (...) {
+        auto e = std::current_exception();
+        for (auto& x : errors) x = e;
+        return isDiskFullError(e);
+    }
+    return false;
+}
+
 void Store::writerLoop() {
     for (;;) {
         std::deque<Op> batch;
         {
             std::unique_lock lock(m_mutex);
-            m_cv.wait(lock, [&] { return m_stop || !m_ops.empty(); });
+            if (m_full) {
+                // Once a second while full: has space come back?
+                if (!m_cv.wait_for(lock, std::chrono::seconds(1), [&] { return m_stop || !m_ops.empty(); })) {
+                    lock.unlock();
+                    tryLeaveDiskFull();
+                    continue;
+                }
+            } else {
+                m_cv.wait(lock, [&] { return m_stop || !m_ops.empty(); });
+            }
             if (m_ops.empty() && m_stop) return;
             batch.swap(m_ops);
             m_busy = true;
         }
+        if (m_full) {
+            tryLeaveDiskFull();
+        }
+        // While the disk is full, only the essential ops run; the others are refused at once.
+        std::deque<Op> refused;
+        if (m_full) {
+            std::deque<Op> keep;
+            for (auto& op : batch) (op.essential ? keep : refused).push_back(std::move(op));
+            batch.swap(keep);
+        }
         // Group commit: everything queued meanwhile goes into one short transaction. Each op in
         // its own savepoint, so a failing one (e.g. a constraint) does not undo the others.
-        std::vector<std::exception_ptr> errors(batch.size());
-        std::exception_ptr commit_error;
-        try {
-            Transaction tx(*m_writer);
+        std::vector<std::exception_ptr> errors;
+        if (!batch.empty() && runBatch(batch, errors)) {
+            // The first SQLITE_FULL: free the reserve, refuse the ordinary ops of this batch and
+            // run its essential ones again, on the reserve's space.
+            std::string why;
+            try {
+                std::rethrow_exception(errors[0]);
+            } catch (const std::exception& x) {
+                why = x.what();
+            }
+            bool was_full = m_full;
+            enterDiskFull(why);
+            std::deque<Op> essential;
+            std::vector<std::exception_ptr> refused_errors;
             for (std::size_t k = 0; k < batch.size(); ++k) {
-                try {
-                    Savepoint sp(*m_writer);
-                    batch[k].run(*m_writer);
-                    sp.release();
-                } catch (...) {
-                    errors[k] = std::current_exception();
+                if (batch[k].essential && !was_full)
+                    essential.push_back(std::move(batch[k]));
+                else {
+                    refused.push_back(std::move(batch[k]));
                 }
             }
-            tx.commit();
-        } catch (...) {
-            commit_error = std::current_exception();
+            batch.swap(essential);
+            if (!batch.empty()) runBatch(batch, errors);
+        }
+        if (!refused.empty()) {
+            auto e = std::make_exception_ptr(DiskFull(diskFullMessage()));
+            for (auto& op : refused) {
+                try {
+                    op.done(e);
+                } catch (...) {
+                }
+            }
         }
         for (std::size_t k = 0; k < batch.size(); ++k) {
             try {
-                batch[k].done(commit_error ? commit_error : errors[k]);
+                batch[k].done(errors[k]);
             } catch (...) {
                 // A completion handler must not take the writer down.
             }

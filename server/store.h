@@ -8,6 +8,7 @@
 
 #include <sqlite3.h>
 
+#include <atomic>
 #include <condition_variable>
 #include <cstdint>
 #include <deque>
@@ -30,6 +31,22 @@ public:
     SqliteError(int code, const std::string& what) : std::runtime_error(what), code(code) {}
     int code;
 };
+
+// The disk holding the database is full: the store refuses every write but the essential ones
+// (a job's end, a cancel, a requeue) until space returns. RPCs map it to RESOURCE_EXHAUSTED.
+class DiskFull : public SqliteError {
+public:
+    explicit DiskFull(const std::string& what) : SqliteError(SQLITE_FULL, what) {}
+};
+
+// True for SQLite's "database or disk is full" (SQLITE_FULL, and the shared-memory index that
+// cannot grow on a full tmpfs).
+bool isDiskFullError(std::exception_ptr e);
+
+// How much a write matters while the disk is full. Essential writes are small (a job's terminal
+// state, a cancel, a requeue) and run on the space of the reserve file that the store frees when
+// SQLITE_FULL first appears; every other write is refused with DiskFull until space returns.
+enum class WriteClass { Normal, Essential };
 
 // A prepared statement. Obtained from Connection::prepare(), which caches it; the Query handle
 // below resets it when it goes out of scope so that no read snapshot stays open.
@@ -132,9 +149,13 @@ class Store {
 public:
     static constexpr int kSchemaVersion = 1;
 
+    // Space kept in `<path>.reserve` (same file system) for the records a full disk must not lose.
+    static constexpr uint64_t kDefaultReserveBytes = 1 << 20;
+
     // Opens or creates `path`, applies migrations, takes an exclusive lock file `<path>.lock`
-    // (a second daemon on the same database is refused with a std::runtime_error).
-    explicit Store(const std::string& path);
+    // (a second daemon on the same database is refused with a std::runtime_error) and allocates
+    // the reserve file `<path>.reserve` of `reserve_bytes` (0: none).
+    explicit Store(const std::string& path, uint64_t reserve_bytes = kDefaultReserveBytes);
     ~Store();  // flushes pending writes, stops the writer
 
     const std::string& path() const { return m_path; }
@@ -143,7 +164,7 @@ public:
     // Operations queued while a batch runs are committed together in the next BEGIN IMMEDIATE
     // transaction (group commit); each runs in its own savepoint. The future is ready after COMMIT.
     template <class F>
-    auto write(F op) -> std::future<decltype(op(std::declval<Connection&>()))> {
+    auto write(F op, WriteClass cls = WriteClass::Normal) -> std::future<decltype(op(std::declval<Connection&>()))> {
         using R = decltype(op(std::declval<Connection&>()));
         auto promise = std::make_shared<std::promise<R>>();
         auto future = promise->get_future();
@@ -165,16 +186,28 @@ public:
                 } else {
                     promise->set_value(std::move(**result));
                 }
-            }});
+            },
+            cls == WriteClass::Essential});
         return future;
     }
     // Fire and forget (the run threads use this: they never wait for the database). `done` runs on
     // the writer thread after COMMIT (or with the error).
-    void post(std::function<void(Connection&)> op, std::function<void(std::exception_ptr)> done = {});
+    void post(std::function<void(Connection&)> op, std::function<void(std::exception_ptr)> done = {},
+              WriteClass cls = WriteClass::Normal);
     // Waits until everything queued so far is committed.
     void flush();
     // Number of operations waiting for the writer.
     std::size_t pendingWrites() const;
+
+    // ----- the disk-full condition -----
+    // True from the first SQLITE_FULL until the writer has seen free space again (it looks once a
+    // second: statvfs, then the reserve is allocated again).
+    bool diskFull() const;
+    // What the clients are told while diskFull(): names the file system and the database.
+    std::string diskFullMessage() const;
+    // Called on the writer thread when the condition starts (true) and ends (false). Set once, before
+    // the first write; it may post() but must not wait for a write.
+    void setDiskFullListener(std::function<void(bool full)> listener);
 
     // ----- reads: a connection from the pool, returned on destruction -----
     class Reader {
@@ -195,10 +228,23 @@ private:
     struct Op {
         std::function<void(Connection&)> run;
         std::function<void(std::exception_ptr)> done;
+        bool essential = false;
     };
     void enqueue(Op op);
     void writerLoop();
     void migrate(Connection& c);
+    // One transaction of `batch`, each op in its own savepoint; fills errors (per op). Returns true
+    // when SQLITE_FULL stopped it (everything rolled back).
+    bool runBatch(std::deque<Op>& batch, std::vector<std::exception_ptr>& errors);
+    bool allocateReserve();
+    void enterDiskFull(const std::string& why);
+    void tryLeaveDiskFull();
+
+    uint64_t m_reserve_bytes = 0;
+    int m_reserve_fd = -1;
+    std::atomic<bool> m_full{false};
+    std::string m_full_why;  // guarded by m_mutex
+    std::function<void(bool)> m_full_listener;
 
     std::string m_path;
     int m_lock_fd = -1;
