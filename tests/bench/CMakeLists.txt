@@ -6,13 +6,14 @@ endif()
 find_package(benchmark REQUIRED)
 
 add_library(bench_scene STATIC scene.cc)
-target_link_libraries(bench_scene PUBLIC dem_core)
+# The dense scene (scene.h) is made by dem::prepare and cached, encoded by dem_codec, in this build folder.
+target_link_libraries(bench_scene PUBLIC dem_core dem_protocols dem_codec)
 target_compile_options(bench_scene PRIVATE -O2)
+target_compile_definitions(bench_scene PRIVATE SHEARJAM_BENCH_CACHE_DIR="${CMAKE_CURRENT_BINARY_DIR}"
+                                               SHEARJAM_ENGINE_VERSION="${SHEARJAM_ENGINE_VERSION}")
 
 add_executable(bench_shear bench_shear.cc)
 target_link_libraries(bench_shear PRIVATE bench_scene dem_core benchmark::benchmark)
 
-if(TARGET dem_codec)
-  add_executable(export_scene export_scene.cc)
-  target_link_libraries(export_scene PRIVATE bench_scene dem_codec)
-endif()
+add_executable(export_scene export_scene.cc)
+target_link_libraries(export_scene PRIVATE bench_scene dem_codec)

@@ -10,6 +10,10 @@
 //   --stress_sizes=4000          sizes also timed with the stress measured every step, as the
 //                                oscillation protocol does (World::stepMeasuringStress); "none" for none
 //   --seed=1                     placement seed of the base packing
+//   --dense=step,stress,oscillation  runs on the dense jammed scene (scene.h, N = 4000, cached in
+//                                the build folder): World::step, World::stepMeasuringStress, and the
+//                                real OscillationRun (stress every step, 256 samples per cycle); "none"
+//   --dense_cache=FILE           where the dense scene is kept (default: the build folder)
 #include <benchmark/benchmark.h>
 
 #include <algorithm>
@@ -33,7 +37,24 @@ struct Options {
     uint64_t max_particle_steps = 512'000'000;
     std::vector<std::size_t> stress_sizes = {4000};
     uint64_t seed = 1;
+    std::vector<std::string> dense = {"step", "stress", "oscillation"};
+    std::string dense_cache;
 };
+
+std::vector<std::string> parseWords(const std::string& flag, const std::string& v, const std::vector<std::string>& allowed) {
+    std::vector<std::string> out;
+    if (v == "none") return out;
+    std::size_t pos = 0;
+    while (pos <= v.size()) {
+        const std::size_t comma = std::min(v.find(',', pos), v.size());
+        const std::string item = v.substr(pos, comma - pos);
+        if (std::find(allowed.begin(), allowed.end(), item) == allowed.end())
+            throw std::invalid_argument(flag + ": '" + item + "' is not one of step, stress, oscillation, none");
+        out.push_back(item);
+        pos = comma + 1;
+    }
+    return out;
+}
 
 std::vector<std::size_t> parseList(const std::string& flag, const std::string& v) {
     std::vector<std::size_t> out;
@@ -75,6 +96,10 @@ Options parseOptions(int& argc, char** argv) {
             o.stress_sizes = parseList("--stress_sizes", v);
         } else if (const char* v = value("seed")) {
             o.seed = parseList("--seed", v).at(0);
+        } else if (const char* v = value("dense")) {
+            o.dense = parseWords("--dense", v, {"step", "stress", "oscillation"});
+        } else if (const char* v = value("dense_cache")) {
+            o.dense_cache = v;
         } else {
             argv[out++] = argv[k];
         }
@@ -145,6 +170,72 @@ void runShear(benchmark::State& st, std::size_t n, int threads, uint64_t steps, 
     st.counters["Z_end"] = z_end;
 }
 
+std::unique_ptr<bench::Scene> g_dense;
+std::string g_dense_cache;
+
+const bench::Scene& denseScene() {
+    if (!g_dense) {
+        g_dense = std::make_unique<bench::Scene>(bench::denseScene(g_dense_cache, g_seed));
+        std::fprintf(stderr, "dense %s (cache %s)\n", bench::describe(g_dense->info).c_str(), g_dense_cache.c_str());
+    }
+    return *g_dense;
+}
+
+// World-level steps on the dense scene, with or without the stress of every step.
+void runDense(benchmark::State& st, int threads, uint64_t steps, bool stress) {
+    const bench::Scene& scene = denseScene();
+    const std::size_t n = scene.state.particles.size();
+    double seconds = 0;
+    dem::WorldStats stats{};
+    for (auto _ : st) {
+        dem::World w(scene.state, threads);
+        w.setShear(bench::benchOscillation(scene.state));
+        const auto t0 = std::chrono::steady_clock::now();
+        timedSteps(w, steps, stress);
+        seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+        st.SetIterationTime(seconds);
+        stats = w.stats();
+    }
+    const double ps = static_cast<double>(n) * static_cast<double>(steps);
+    st.counters["N"] = static_cast<double>(n);
+    st.counters["steps"] = static_cast<double>(steps);
+    st.counters["particle_steps_per_s"] = ps / seconds;
+    st.counters["ns_per_particle_step"] = 1e9 * seconds / ps;
+    st.counters["pairs_per_particle"] = static_cast<double>(stats.pairs) / static_cast<double>(n);
+}
+
+// The real workload: OscillationRun on the dense scene, samples and cycle moduli delivered to
+// callbacks as the job runner receives them.
+void runDenseOscillation(benchmark::State& st, int threads) {
+    const bench::Scene& scene = denseScene();
+    const std::size_t n = scene.state.particles.size();
+    const dem::OscillationSpec spec = bench::denseOscillation();
+    double seconds = 0, g_storage = 0, dt = 0;
+    uint64_t steps = 0, samples = 0;
+    for (auto _ : st) {
+        dem::OscillationRun run(spec, scene.state, threads);
+        dem::OscillationCallbacks cb;
+        samples = 0;
+        cb.on_sample = [&](const dem::LoopSample& s) { samples += 1; benchmark::DoNotOptimize(s); };
+        cb.on_cycle = [&](const dem::CycleModuli& c) { benchmark::DoNotOptimize(c); };
+        const auto t0 = std::chrono::steady_clock::now();
+        run.run(cb);
+        seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+        st.SetIterationTime(seconds);
+        steps = run.result().steps;
+        dt = run.result().dt;
+        g_storage = run.result().storage_modulus;
+    }
+    const double ps = static_cast<double>(n) * static_cast<double>(steps);
+    st.counters["N"] = static_cast<double>(n);
+    st.counters["steps"] = static_cast<double>(steps);
+    st.counters["dt"] = dt;
+    st.counters["samples"] = static_cast<double>(samples);
+    st.counters["G_storage"] = g_storage;
+    st.counters["particle_steps_per_s"] = ps / seconds;
+    st.counters["ns_per_particle_step"] = 1e9 * seconds / ps;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -160,6 +251,7 @@ int main(int argc, char** argv) {
         return 2;
     }
     g_seed = o.seed;
+    g_dense_cache = o.dense_cache.empty() ? bench::defaultDenseCache(o.seed) : o.dense_cache;
     for (std::size_t n : o.sizes) {
         const uint64_t steps = std::max<uint64_t>(100, std::min(o.steps, o.max_particle_steps / n));
         const bool with_stress = std::find(o.stress_sizes.begin(), o.stress_sizes.end(), n) != o.stress_sizes.end();
@@ -177,6 +269,29 @@ int main(int argc, char** argv) {
                     ->Iterations(1)
                     ->Unit(benchmark::kMillisecond);
             }
+    }
+    // Dense runs after the light ones; stress and plain steps interleaved per thread count.
+    const uint64_t dense_steps = std::max<uint64_t>(100, std::min(o.steps, o.max_particle_steps / bench::kDenseN));
+    auto wants = [&](const char* m) { return std::find(o.dense.begin(), o.dense.end(), m) != o.dense.end(); };
+    for (int t : o.threads) {
+        for (int stress = 0; stress < 2; ++stress) {
+            if (!wants(stress ? "stress" : "step")) continue;
+            const std::string name = std::string(stress ? "dense_stress" : "dense_step") + "/N:4000/threads:" +
+                                     std::to_string(t) + "/steps:" + std::to_string(dense_steps);
+            benchmark::RegisterBenchmark(name.c_str(), [=](benchmark::State& st) { runDense(st, t, dense_steps, stress == 1); })
+                ->UseManualTime()
+                ->MeasureProcessCPUTime()
+                ->Iterations(1)
+                ->Unit(benchmark::kMillisecond);
+        }
+        if (wants("oscillation")) {
+            const std::string name = "dense_oscillation/N:4000/threads:" + std::to_string(t);
+            benchmark::RegisterBenchmark(name.c_str(), [=](benchmark::State& st) { runDenseOscillation(st, t); })
+                ->UseManualTime()
+                ->MeasureProcessCPUTime()
+                ->Iterations(1)
+                ->Unit(benchmark::kMillisecond);
+        }
     }
     benchmark::Initialize(&argc, argv);
     if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;

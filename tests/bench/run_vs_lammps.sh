@@ -8,7 +8,15 @@
 # Each repetition runs ours (1 thread) then LAMMPS (1 rank) back to back, so that both see the
 # same machine load; medians are reported. Then ours on 2 threads (scaling) and, once, LAMMPS on
 # 2 ranks for context. With SHEARJAM_BENCH_ALL=1 it first runs bench_shear over all sizes
-# (N = 1e3 ... 1.024e6, 1 and 2 threads; about 2 more minutes). The last line is, exactly:
+# (N = 1e3 ... 1.024e6, 1 and 2 threads; about 2 more minutes).
+#
+# Then the real workload on the dense jammed scene (scene.h: N = 4000, phi = 0.84, made by
+# dem::prepare and cached in the build folder, P = 0.021, Z = 3.8): our OscillationRun (stress every
+# step, G' per cycle, 256 samples per cycle; one initial and one probe cycle of gamma0 = 0.01 at
+# omega = 0.01, 25,134 steps) against LAMMPS on its exported data file for as many steps of the same
+# dt, writing the virial pxy every 10 steps with fix ave/time. REPS repetitions, ours then LAMMPS.
+# The last two lines are, exactly:
+#   speedup vs LAMMPS (dense jammed, stress every step, 1 thread, N=4000): X.XX
 #   speedup vs LAMMPS (1 thread, N=4000): X.XX
 set -euo pipefail
 
@@ -40,10 +48,13 @@ echo "machine: $(nproc --all) cores, load average at start: $(cut -d' ' -f1-3 /p
 facts=$("$export_scene" --n=$n --out="$work/scene.data" 2>"$work/export.err") || { cat "$work/export.err" >&2; exit 1; }
 cat "$work/export.err"
 echo "ours:   $facts"
+dense_facts=$("$export_scene" --dense --out="$work/dense.data" 2>"$work/export.err") || { cat "$work/export.err" >&2; exit 1; }
+cat "$work/export.err"
+echo "ours (dense): $dense_facts"
 
 # Our engine: one run of bench_shear; prints "wall_s cpu_s".
 ours() {
-  "$bench" --sizes=$n --threads="$1" --stress_sizes=none --steps="$steps" --max_particle_steps=1000000000000 \
+  "$bench" --sizes=$n --threads="$1" --stress_sizes=none --dense=none --steps="$steps" --max_particle_steps=1000000000000 \
     --benchmark_format=json 2>"$work/bench.err" >"$work/bench.json" || { cat "$work/bench.err" >&2; exit 1; }
   "$py" -c '
 import json, sys
@@ -53,14 +64,28 @@ assert int(b["steps"]) == int(sys.argv[1]), "bench_shear ran %s steps" % b["step
 print(b["real_time"] * scale, b["cpu_time"] * scale)' "$steps" <"$work/bench.json"
 }
 
+# Our OscillationRun on the dense scene; prints "wall_s cpu_s steps dt".
+ours_dense() {
+  "$bench" --sizes=none --threads=1 --dense=oscillation --benchmark_format=json \
+    2>"$work/bench.err" >"$work/bench.json" || { cat "$work/bench.err" >&2; exit 1; }
+  "$py" -c '
+import json, sys
+b = json.load(sys.stdin)["benchmarks"][0]
+scale = {"ns": 1e-9, "us": 1e-6, "ms": 1e-3, "s": 1.0}[b["time_unit"]]
+assert b["name"].startswith("dense_oscillation/"), b["name"]
+print(b["real_time"] * scale, b["cpu_time"] * scale, int(b["steps"]), repr(b["dt"]))' <"$work/bench.json"
+}
+
 # LAMMPS: prints "loop_s cpu_s"; checks that it read the same scene (N, box, total mass, pressure at step 0).
+#   lammps RANKS [DATA FACTS STEPS EXTRA_LMP_ARGS...]  (default: the light scene)
 lammps() {
-  local ranks=$1 log=$work/lammps_$1.log
-  local cmd=(lmp -in "$here/shear.lmp" -var data "$work/scene.data" -var steps "$steps" -var g0 $g0 -var w $omega
+  local ranks=$1 log=$work/lammps_$1.log data=${2:-$work/scene.data} scene_facts=${3:-$facts} nsteps=${4:-$steps}
+  shift $(( $# < 4 ? $# : 4 ))
+  local cmd=(lmp -in "$here/shear.lmp" -var data "$data" -var steps "$nsteps" -var g0 $g0 -var w $omega "$@"
              -log "$log" -screen none)
   if [[ $ranks -gt 1 ]]; then cmd=(mpirun -np "$ranks" "${cmd[@]}"); fi
   "${cmd[@]}" >"$work/lammps.out" 2>&1 || { tail -20 "$work/lammps.out" "$log" >&2; exit 1; }
-  "$py" - "$log" "$facts" "$steps" <<'EOF'
+  "$py" - "$log" "$scene_facts" "$nsteps" <<'EOF'
 import re, sys
 log, facts, steps = open(sys.argv[1]).read(), sys.argv[2].split(), int(sys.argv[3])
 ours = dict(zip(facts[0::2], map(float, facts[1::2])))
@@ -121,4 +146,20 @@ awk -v a="$l2" -v b="$mo2" 'BEGIN {printf "speedup vs LAMMPS (2 threads vs 2 ran
 # On a busy machine wall times include waiting for a core; CPU times (ours: process CPU time of the
 # run, LAMMPS: its reported CPU share of the loop) show what each would take on a core of its own.
 awk -v a="$mlc1" -v b="$mc1" 'BEGIN {printf "speedup vs LAMMPS on CPU time (1 thread, N=4000): %.2f\n", a/b}'
+
+# The dense jammed scene, the real workload (stress every step on our side).
+od=(); ld=()
+for ((r = 1; r <= reps; ++r)); do
+  read -r wall cpu dsteps ddt < <(ours_dense)
+  read -r lw lc < <(lammps 1 "$work/dense.data" "$dense_facts" "$dsteps" -var dt "$ddt" -var pxy_every 10 -var pxy_file "$work/pxy.txt")
+  [[ $(grep -c '^[0-9]' "$work/pxy.txt") -gt $((dsteps / 10)) ]] || { echo "LAMMPS wrote no pxy every 10 steps" >&2; exit 1; }
+  od+=("$wall"); ld+=("$lw")
+  printf 'dense rep %d: ours OscillationRun 1 thread %.3f s (cpu %.3f s, %d steps of dt %s), LAMMPS 1 rank %.3f s (cpu %.3f s)\n' \
+    "$r" "$wall" "$cpu" "$dsteps" "$ddt" "$lw" "$lc"
+done
+mod=$(median "${od[@]}"); mld=$(median "${ld[@]}")
+echo "dense median wall times (s): ours 1 thread $mod, LAMMPS 1 rank $mld; particle-steps/s: ours" \
+  "$(awk -v t="$mod" -v s="$dsteps" 'BEGIN {printf "%.3g", 4000*s/t}'), LAMMPS $(awk -v t="$mld" -v s="$dsteps" 'BEGIN {printf "%.3g", 4000*s/t}')"
+echo "load average at end of the dense runs: $(cut -d' ' -f1-3 /proc/loadavg)"
+awk -v a="$mld" -v b="$mod" 'BEGIN {printf "speedup vs LAMMPS (dense jammed, stress every step, 1 thread, N=4000): %.2f\n", a/b}'
 awk -v a="$ml1" -v b="$mo1" 'BEGIN {printf "speedup vs LAMMPS (1 thread, N=4000): %.2f\n", a/b}'

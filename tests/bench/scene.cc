@@ -1,11 +1,16 @@
 #include "scene.h"
 
 #include <chrono>
+#include <fstream>
+#include <iterator>
 #include <cmath>
 #include <map>
 #include <mutex>
+#include <cstdio>
 #include <sstream>
 #include <stdexcept>
+
+#include "dem/codec.h"
 
 namespace bench {
 
@@ -128,10 +133,102 @@ dem::Oscillation benchOscillation(const dem::WorldState& scene) {
 std::string describe(const SceneInfo& info) {
     std::ostringstream s;
     s.precision(3);
-    s << "scene N=" << info.n << " (" << info.tiles_per_side << "x" << info.tiles_per_side << " tiles of " << kBaseN
-      << ", base relaxed " << info.relax_steps << " steps to T=" << info.temperature << "): P=" << info.pressure
-      << " Z=" << info.z << ", made in " << info.seconds << " s";
+    if (info.tiles_per_side == 0)  // the dense scene: one prepared packing
+        s << "scene N=" << info.n << " (dem::prepare, phi " << kDensePhiInitial << " -> " << kPhi << " in steps of "
+          << kDenseDphi << ", " << info.relax_steps << " relaxation steps" << (info.relax_steps ? "" : ": read from the cache")
+          << ", T=" << info.temperature << "): P=" << info.pressure << " Z=" << info.z << ", made in " << info.seconds << " s";
+    else
+        s << "scene N=" << info.n << " (" << info.tiles_per_side << "x" << info.tiles_per_side << " tiles of " << kBaseN
+          << ", base relaxed " << info.relax_steps << " steps to T=" << info.temperature << "): P=" << info.pressure
+          << " Z=" << info.z << ", made in " << info.seconds << " s";
     return s.str();
+}
+
+namespace {
+
+void fillInfo(const dem::WorldState& state, SceneInfo& info) {
+    const dem::World w(state);
+    const dem::Measurements m = w.measure();
+    info.n = state.particles.size();
+    info.tiles_per_side = 0;
+    info.pressure = m.pressure;
+    info.z = m.z;
+    info.temperature = m.kinetic_temperature;
+}
+
+void checkDense(const SceneInfo& info) {
+    // What makes it the dense scene of issue 12; a packing short of it would time the wrong thing.
+    if (!(info.pressure >= 1e-2 && info.z >= 3.5)) {
+        std::ostringstream s;
+        s << "dense scene: P = " << info.pressure << ", Z = " << info.z << " (need P >= 1e-2 and Z >= 3.5)";
+        throw std::runtime_error(s.str());
+    }
+}
+
+}  // namespace
+
+Scene makeDenseScene(uint64_t seed) {
+    const auto t0 = std::chrono::steady_clock::now();
+    dem::PreparationSpec spec;  // the paper's contact law (mu = 1) and the default engine
+    spec.n = kDenseN;
+    spec.seed = seed;
+    spec.phi_initial = kDensePhiInitial;
+    spec.dphi = kDenseDphi;
+    spec.phi_targets = {kPhi};
+    Scene scene;
+    uint64_t steps = 0;
+    dem::PreparationCallbacks cb;
+    cb.on_increment = [&](const dem::CompressionIncrement& c) { steps += c.relax_steps; };
+    cb.on_prepared = [&](double, const dem::WorldState& s) { scene.state = s; };
+    dem::PreparationCheckpoint checkpoint;
+    dem::prepare(spec, cb, &checkpoint);
+    fillInfo(scene.state, scene.info);
+    scene.info.relax_steps = steps;
+    scene.info.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    checkDense(scene.info);
+    return scene;
+}
+
+std::string defaultDenseCache(uint64_t seed) {
+    return std::string(SHEARJAM_BENCH_CACHE_DIR) + "/dense_scene_seed" + std::to_string(seed) + "_engine" +
+           SHEARJAM_ENGINE_VERSION + ".state";
+}
+
+Scene denseScene(const std::string& cache_file, uint64_t seed) {
+    const auto t0 = std::chrono::steady_clock::now();
+    if (std::ifstream in{cache_file, std::ios::binary}) {
+        const std::string bytes{std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+        Scene scene;
+        scene.state = dem::decodeState(bytes);
+        fillInfo(scene.state, scene.info);
+        scene.info.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+        if (scene.info.n != kDenseN) throw std::runtime_error("dense scene cache " + cache_file + " holds another N");
+        checkDense(scene.info);
+        return scene;
+    }
+    Scene scene = makeDenseScene(seed);
+    // Written aside and renamed, so that an interrupted run never leaves half a cache behind.
+    const std::string tmp = cache_file + ".tmp";
+    {
+        std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
+        out << dem::encodeState(scene.state);
+        if (!out) throw std::runtime_error("could not write the dense scene cache " + tmp);
+    }
+    if (std::rename(tmp.c_str(), cache_file.c_str()) != 0)
+        throw std::runtime_error("could not rename " + tmp + " to " + cache_file);
+    return scene;
+}
+
+dem::OscillationSpec denseOscillation() {
+    dem::OscillationSpec s;
+    s.gamma0_initial = 0.01;
+    s.gamma0_probe = 0.01;
+    s.omega = 0.01;
+    s.theta = 0.0;
+    s.cycles_initial = 1;
+    s.cycles_probe = 1;
+    s.samples_per_cycle = 256;
+    return s;
 }
 
 }  // namespace bench

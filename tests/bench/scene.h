@@ -7,6 +7,7 @@
 #include <cstdint>
 #include <string>
 
+#include "dem/protocols.h"
 #include "dem/world.h"
 
 namespace bench {
@@ -43,5 +44,24 @@ bool validSceneSize(std::size_t n);
 dem::Oscillation benchOscillation(const dem::WorldState& scene);
 
 std::string describe(const SceneInfo& info);
+
+// The dense scene (issue 12): a jammed frictional packing made by the project's own compression,
+// dem::prepare with the paper's contact law (mu = 1): N = 4000 disks placed at random at
+// phi_I = 0.82 (seed), relaxed to T < 1e-8, compressed in steps of 0.005 with a relaxation after
+// each, delivered at phi = 0.84 with its tangential histories (P about 0.02, Z about 3.8). Takes a
+// few seconds; denseScene() keeps it in cache_file (written with dem::encodeState) and reads it
+// back on later runs. Throws std::runtime_error if the packing misses P >= 1e-2 or Z >= 3.5.
+constexpr std::size_t kDenseN = 4000;
+constexpr double kDensePhiInitial = 0.82, kDenseDphi = 0.005;
+Scene makeDenseScene(uint64_t seed = 1);
+Scene denseScene(const std::string& cache_file, uint64_t seed = 1);
+// Default cache file: in the build folder (SHEARJAM_BENCH_CACHE_DIR), named after the seed and the
+// engine version, so that an engine whose results changed makes its own scene.
+std::string defaultDenseCache(uint64_t seed);
+
+// The real workload on the dense scene, as a user submits it: OscillationRun with stress every
+// step, gamma0_I = gamma0_F = 0.01, omega = 0.01, one initial and one probe cycle, 256 loop samples
+// per cycle (25,133 steps of dt = 0.0499995).
+dem::OscillationSpec denseOscillation();
 
 }  // namespace bench
