@@ -28,7 +28,7 @@ void forEachContact(const World::Impl& m, F&& visit) {
         const double dvx = p.cx[q.i] - p.cx[q.j] + gdot_half * g.dy;
         const double dvy = p.cy[q.i] - p.cy[q.j];
         const double spin = p.d[q.i] * p.w[q.i] + p.d[q.j] * p.w[q.j];
-        visit(q, g, evalContact(m.cp, g, dvx, dvy, spin, q.ut));
+        visit(q, g, evalContact(m.cp, g, dvx, dvy, spin, q.ut, m.ep.dt));
     }
 }
 
@@ -58,7 +58,7 @@ Measurements World::measure() const {
         rxx += c.nx * c.nx;
         rxy += c.nx * c.ny;
         ryy += c.ny * c.ny;
-        energy += 0.5 * m.cp.kn * c.un * c.un + 0.5 * m.cp.kt * q.ut * q.ut;
+        energy += 0.5 * m.cp.kn * c.un * c.un + 0.5 * m.cp.kt * c.ut * c.ut;
         max_ov = std::max(max_ov, -c.un / g.dij);
         ++contacts_of[q.i];
         ++contacts_of[q.j];

@@ -255,8 +255,8 @@ StressTensor World::Impl::advance() {
         const double dvx = p.cx[q.i] - p.cx[q.j] + gdot_half * g.dy;
         const double dvy = p.cy[q.i] - p.cy[q.j];
         const double spin = d[q.i] * p.w[q.i] + d[q.j] * p.w[q.j];
-        const ContactEval c = evalContact(cp, g, dvx, dvy, spin, q.ut);
-        if (!c.sliding) q.ut += c.vt * dt;  // du_t/dt = v_t while sticking, frozen while sliding
+        const ContactEval c = evalContact(cp, g, dvx, dvy, spin, q.ut, dt);
+        q.ut = c.ut;
         const double fx = c.fn * c.nx - c.ft * c.ny;
         const double fy = c.fn * c.ny + c.ft * c.nx;
         fxp[k] = fx;

@@ -25,11 +25,14 @@ struct ContactEval {
     double fn;      // total normal force (not clipped at zero: MODEL.md §2)
     double ft;      // tangential force, Coulomb-capped on fn_el
     double vt;      // tangential relative velocity at the contact
+    double ut;      // spring stretch after this evaluation: the one the force used, or frozen
     bool sliding;
 };
 
+// ut: the stretch of the previous evaluation, u_t^{n-1}. The spring is advanced before it acts,
+// u_t^n = u_t^{n-1} + dt v_t^{n-1/2}, so that it sits at the time level of the overlap (MODEL.md §4).
 inline ContactEval evalContact(const ContactParams& cp, const PairGeometry& g, double dvx, double dvy,
-                               double spin_sum /* d_i w_i + d_j w_j */, double ut) {
+                               double spin_sum /* d_i w_i + d_j w_j */, double ut, double dt) {
     ContactEval c;
     const double r = std::sqrt(g.r2);
     const double inv_r = 1.0 / r;
@@ -41,10 +44,12 @@ inline ContactEval evalContact(const ContactParams& cp, const PairGeometry& g, d
     c.un = r - g.dij;
     c.fn_el = -cp.kn * c.un;
     c.fn = c.fn_el - cp.zeta_n * vn;
-    const double ft_trial = -cp.kt * ut - cp.zeta_t * c.vt;
+    const double ut_trial = ut + c.vt * dt;  // du_t/dt = v_t while sticking (MODEL.md §2)
+    const double ft_trial = -cp.kt * ut_trial - cp.zeta_t * c.vt;
     const double cap = cp.mu * c.fn_el;
     c.sliding = !(std::fabs(ft_trial) < cap);
     c.ft = c.sliding ? std::copysign(cap, ft_trial) : ft_trial;
+    c.ut = c.sliding ? ut : ut_trial;  // frozen while sliding
     return c;
 }
 

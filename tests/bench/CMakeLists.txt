@@ -17,3 +17,6 @@ target_link_libraries(bench_shear PRIVATE bench_scene dem_core benchmark::benchm
 
 add_executable(export_scene export_scene.cc)
 target_link_libraries(export_scene PRIVATE bench_scene dem_codec)
+
+add_executable(moduli_dt moduli_dt.cc)
+target_link_libraries(moduli_dt PRIVATE bench_scene)

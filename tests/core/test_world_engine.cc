@@ -187,20 +187,25 @@ TEST(Determinism, RestoredStateContinuesBitForBit) {
 TEST(Determinism, HistorySurvivesRebuildsAndResorting) {
     World w = shearedRun(1);
     w.step(200);
-    // Map id pair -> u_t before and after a forced rebuild (scaleBox(1) re-sorts, re-wraps).
+    // Map id pair -> u_t. Histories below 1e-290 count as none: a contact that slid since its
+    // birth (u_t = 0) and sticks in a zero-length step gets u_t = vt * 1e-300 and nothing more.
     auto histories = [](const WorldState& s) {
         std::map<uint64_t, double> m;
         for (const auto& q : s.pairs)
-            if (q.ut != 0.0) m[key(s.particles.id[q.i], s.particles.id[q.j])] = q.ut;
+            if (std::fabs(q.ut) >= 1e-290) m[key(s.particles.id[q.i], s.particles.id[q.j])] = q.ut;
         return m;
     };
+    // A step that moves nothing: it evaluates the contacts at the present positions (pairs that
+    // separated in the last drift lose their history here) ...
+    w.setTimeStep(1e-300);
+    w.step();
     const auto before = histories(w.state());
     ASSERT_GT(before.size(), 50u);
+    // ... and another after a forced rebuild (scaleBox(1) re-sorts, re-wraps).
     w.scaleBox(1.0);
-    w.setTimeStep(1e-300);  // a step that moves nothing but triggers the rebuild
     w.step();
-    // After a zero-length step the sticking histories are unchanged (ut += vt * 1e-300 rounds
-    // away for any |ut| >> 1e-300), sliding ones are frozen by definition.
+    // Sticking histories are unchanged (ut += vt * 1e-300 rounds away for any |ut| >> 1e-300),
+    // sliding ones are frozen by definition.
     EXPECT_EQ(histories(w.state()), before);
 }
 
@@ -225,11 +230,11 @@ TEST(Determinism, StateTakenRightAfterCompressionKeepsHistories) {
 TEST(Determinism, GoldenHash) {
     World w = shearedRun(1);
     w.step(500);
-    EXPECT_EQ(stateHash(w.state()), 3384389466419430463ull) << "golden hash changed";
+    EXPECT_EQ(stateHash(w.state()), 17100330163620230483ull) << "golden hash changed";
     // The plain explicit spin kick (the paper's leapfrog, MODEL.md §4) has its own hash.
     World plain = shearedRun(1, false);
     plain.step(500);
-    EXPECT_EQ(stateHash(plain.state()), 6644282244051320808ull) << "golden hash (explicit spin damping) changed";
+    EXPECT_EQ(stateHash(plain.state()), 5471502289957039062ull) << "golden hash (explicit spin damping) changed";
 }
 
 TEST(Failure, RunawayOverlapStopsWithStepAndParticle) {
