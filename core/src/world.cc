@@ -5,6 +5,7 @@
 // the incidence lists (pass 2); stress sums go through fixed-size blocks. Hence the same state
 // steps to the same bits on 1 or 2 threads.
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <cstring>
 #include <numeric>
@@ -16,6 +17,10 @@ namespace dem {
 namespace {
 
 constexpr std::size_t kStressBlock = 2048;  // pairs per stress partial sum
+// Thread fallback (see advance): a probe of 2 x 32 steps every 4096 costs at most ~5 % when the
+// team is 8x slower than one thread, and notices a change of load within 4096 steps.
+constexpr uint64_t kAdaptPeriod = 4096, kAdaptProbe = 32;
+using Clock = std::chrono::steady_clock;
 
 std::string describePosition(const Particles& p, std::size_t k) {
     std::ostringstream s;
@@ -242,14 +247,19 @@ StressTensor World::Impl::advance() {
     const double self_damping = ep.implicit_spin_damping ? dt * cp.zeta_t * 0.25 : 0.0;
 
     // ---- pass 1: pair forces (MODEL.md §2) ----
-    auto pairForce = [&](std::size_t k, double* acc) {
+    // Returns the force on i and the pair's separation, so that the stress pass can sum r (x) F
+    // in registers; apart pairs give a zero force (and add exact zeros to those sums).
+    struct PairResult {
+        double fx, fy, dx, dy, overlap;
+    };
+    auto pairForce = [&](std::size_t k) __attribute__((always_inline)) {
         NeighborPair& q = pr[k];
         const PairGeometry g = geometry(q, off);
         if (g.r2 >= g.dij * g.dij) {  // apart: no force, history erased (MODEL.md §2)
             fxp[k] = fyp[k] = ftp[k] = 0.0;
             stp[k] = 0;
             q.ut = 0.0;
-            return 0.0;
+            return PairResult{0.0, 0.0, g.dx, g.dy, 0.0};
         }
         // Laboratory relative velocity: c_i - c_j + gdot dy e_x (MODEL.md §3).
         const double dvx = p.cx[q.i] - p.cx[q.j] + gdot_half * g.dy;
@@ -263,26 +273,32 @@ StressTensor World::Impl::advance() {
         fyp[k] = fy;
         ftp[k] = c.ft;
         stp[k] = !c.sliding;
-        if constexpr (kStress) {
-            acc[0] += g.dx * fx;
-            acc[1] += g.dx * fy;
-            acc[2] += g.dy * fx;
-            acc[3] += g.dy * fy;
-        }
-        return -c.un / g.dij;
+        return PairResult{fx, fy, g.dx, g.dy, -c.un / g.dij};
     };
     // Pass 1 over pairs [kb, ke) (kStress: over stress blocks [kb, ke)); returns the largest overlap.
+    // The stress is summed per block of kStressBlock pairs and the blocks in order afterwards, so
+    // the sum does not depend on how the blocks are shared among threads.
     auto pairPass = [&](std::size_t kb, std::size_t ke) {
         double overlap = 0.0;
         if constexpr (kStress) {
             for (std::size_t b = kb; b < ke; ++b) {
-                double acc[4] = {0, 0, 0, 0};
+                double sxx = 0.0, sxy = 0.0, syx = 0.0, syy = 0.0;
                 const std::size_t end = std::min(np, (b + 1) * kStressBlock);
-                for (std::size_t k = b * kStressBlock; k < end; ++k) overlap = std::max(overlap, pairForce(k, acc));
-                for (int c = 0; c < 4; ++c) block_sums[4 * b + c] = acc[c];
+                for (std::size_t k = b * kStressBlock; k < end; ++k) {
+                    const PairResult r = pairForce(k);
+                    overlap = std::max(overlap, r.overlap);
+                    sxx += r.dx * r.fx;
+                    sxy += r.dx * r.fy;
+                    syx += r.dy * r.fx;
+                    syy += r.dy * r.fy;
+                }
+                block_sums[4 * b + 0] = sxx;
+                block_sums[4 * b + 1] = sxy;
+                block_sums[4 * b + 2] = syx;
+                block_sums[4 * b + 3] = syy;
             }
         } else {
-            for (std::size_t k = kb; k < ke; ++k) overlap = std::max(overlap, pairForce(k, nullptr));
+            for (std::size_t k = kb; k < ke; ++k) overlap = std::max(overlap, pairForce(k).overlap);
         }
         return overlap;
     };
@@ -331,10 +347,30 @@ StressTensor World::Impl::advance() {
 
     const std::size_t pass1_items = kStress ? nblocks : np;
     const int threads = ep.threads;
-    if (threads == 1) {
+    // Thread fallback: with engine.threads > 1, every period of kAdaptPeriod steps starts by timing
+    // kAdaptProbe steps on the team and kAdaptProbe on one thread, and runs the rest of the period
+    // on whichever was faster. When another process holds a core, the team waits for it at every
+    // step and one thread is faster. The choice never changes results (same bits on any count).
+    bool single = threads == 1;
+    bool timed = false;
+    Clock::time_point t0{};
+    if (threads > 1 && adaptive_threads) {
+        const uint64_t phase = adapt_step % kAdaptPeriod;
+        if (phase == 0) adapt_team_s = adapt_single_s = 0.0;
+        if (phase < 2 * kAdaptProbe) {
+            single = phase >= kAdaptProbe;
+            timed = true;
+            t0 = Clock::now();
+        } else {
+            single = adapt_single_s < adapt_team_s;
+        }
+        ++adapt_step;
+    }
+    if (single) {
         // One thread: no team, no synchronization.
         max_overlap = pairPass(0, pass1_items);
         particlePass(0, n, max_disp2_new, bad_particle);
+        if (threads > 1) ++stats.single_thread_steps;
     } else {
         // Static contiguous chunks, one barrier between the passes. The chunking
         // changes only who computes what, never the order of a sum: results match one thread.
@@ -355,6 +391,7 @@ StressTensor World::Impl::advance() {
             bad_particle |= bad_of[t];
         }
     }
+    if (timed) (single ? adapt_single_s : adapt_team_s) += std::chrono::duration<double>(Clock::now() - t0).count();
 
     StressTensor s;
     if constexpr (kStress) {
@@ -587,5 +624,6 @@ const Particles& World::particles() const { return m_impl->p; }
 const ContactParams& World::contactParams() const { return m_impl->cp; }
 const EngineParams& World::engineParams() const { return m_impl->ep; }
 WorldStats World::stats() const { return m_impl->stats; }
+void World::setAdaptiveThreads(bool on) { m_impl->adaptive_threads = on; }
 
 }  // namespace dem

@@ -89,6 +89,10 @@ struct World::Impl {
 
     WorldStats stats;
     std::unique_ptr<ThreadTeam> team;  // created at the first step with engine.threads > 1
+    // Thread fallback (advance() in world.cc): not part of the state, never changes results.
+    bool adaptive_threads = true;
+    uint64_t adapt_step = 0;                       // steps since the first, on engine.threads > 1
+    double adapt_team_s = 0, adapt_single_s = 0;   // time of this period's probes
 
     double offset() const { return shear.strain(time) * L; }  // unwrapped image shift gamma L
     double maxDiameter() const;

@@ -14,6 +14,8 @@
 //                                the build folder): World::step, World::stepMeasuringStress, and the
 //                                real OscillationRun (stress every step, 256 samples per cycle); "none"
 //   --dense_cache=FILE           where the dense scene is kept (default: the build folder)
+//   --fixed=0                    1: threads > 1 always run the team (World::setAdaptiveThreads(false));
+//                                "both": each multi-thread run twice, adaptive and fixed ("/fixed" rows)
 #include <benchmark/benchmark.h>
 
 #include <algorithm>
@@ -39,6 +41,7 @@ struct Options {
     uint64_t seed = 1;
     std::vector<std::string> dense = {"step", "stress", "oscillation"};
     std::string dense_cache;
+    std::vector<bool> fixed = {false};
 };
 
 std::vector<std::string> parseWords(const std::string& flag, const std::string& v, const std::vector<std::string>& allowed) {
@@ -100,6 +103,12 @@ Options parseOptions(int& argc, char** argv) {
             o.dense = parseWords("--dense", v, {"step", "stress", "oscillation"});
         } else if (const char* v = value("dense_cache")) {
             o.dense_cache = v;
+        } else if (const char* v = value("fixed")) {
+            const std::string f = v;
+            if (f == "0") o.fixed = {false};
+            else if (f == "1") o.fixed = {true};
+            else if (f == "both") o.fixed = {false, true};
+            else throw std::invalid_argument("--fixed: '" + f + "' is not 0, 1 or both");
         } else {
             argv[out++] = argv[k];
         }
@@ -140,7 +149,7 @@ const bench::Scene& sceneFor(std::size_t n) {
 }
 
 void runShear(benchmark::State& st, std::size_t n, int threads, uint64_t steps, bool stress,
-              bool explicit_spin = false) {
+              bool explicit_spin = false, bool fixed = false) {
     const bench::Scene& scene = sceneFor(n);
     dem::WorldState start = scene.state;
     // The plain explicit spin kick, to price the default implicit spin damping (docs/STABILITY.md §2).
@@ -151,6 +160,7 @@ void runShear(benchmark::State& st, std::size_t n, int threads, uint64_t steps, 
     double z_end = 0;
     for (auto _ : st) {
         dem::World w(start, threads);
+        w.setAdaptiveThreads(!fixed);
         w.setShear(bench::benchOscillation(scene.state));
         rebuilds0 = w.stats().rebuilds;
         const auto t0 = std::chrono::steady_clock::now();
@@ -168,6 +178,7 @@ void runShear(benchmark::State& st, std::size_t n, int threads, uint64_t steps, 
     st.counters["rebuilds"] = static_cast<double>(stats.rebuilds - rebuilds0);
     st.counters["pairs_per_particle"] = static_cast<double>(stats.pairs) / static_cast<double>(n);
     st.counters["Z_end"] = z_end;
+    st.counters["single_thread_steps"] = static_cast<double>(stats.single_thread_steps);
 }
 
 std::unique_ptr<bench::Scene> g_dense;
@@ -182,13 +193,14 @@ const bench::Scene& denseScene() {
 }
 
 // World-level steps on the dense scene, with or without the stress of every step.
-void runDense(benchmark::State& st, int threads, uint64_t steps, bool stress) {
+void runDense(benchmark::State& st, int threads, uint64_t steps, bool stress, bool fixed) {
     const bench::Scene& scene = denseScene();
     const std::size_t n = scene.state.particles.size();
     double seconds = 0;
     dem::WorldStats stats{};
     for (auto _ : st) {
         dem::World w(scene.state, threads);
+        w.setAdaptiveThreads(!fixed);
         w.setShear(bench::benchOscillation(scene.state));
         const auto t0 = std::chrono::steady_clock::now();
         timedSteps(w, steps, stress);
@@ -202,6 +214,7 @@ void runDense(benchmark::State& st, int threads, uint64_t steps, bool stress) {
     st.counters["particle_steps_per_s"] = ps / seconds;
     st.counters["ns_per_particle_step"] = 1e9 * seconds / ps;
     st.counters["pairs_per_particle"] = static_cast<double>(stats.pairs) / static_cast<double>(n);
+    st.counters["single_thread_steps"] = static_cast<double>(stats.single_thread_steps);
 }
 
 // The real workload: OscillationRun on the dense scene, samples and cycle moduli delivered to
@@ -257,13 +270,16 @@ int main(int argc, char** argv) {
         const bool with_stress = std::find(o.stress_sizes.begin(), o.stress_sizes.end(), n) != o.stress_sizes.end();
         // mode 0: plain stepping; 1: stress every step; 2: plain stepping with the explicit spin kick
         for (int mode = 0; mode < (with_stress ? 3 : 1); ++mode)
-            for (int t : o.threads) {
+            for (int t : o.threads)
+              for (bool fixed : o.fixed) {
+                if (fixed && t == 1 && o.fixed.size() > 1) continue;  // one thread has nothing to fix
                 const bool stress = mode == 1, explicit_spin = mode == 2;
                 const char* kind = stress ? "shear_stress" : explicit_spin ? "shear_explicit_spin" : "shear";
                 const std::string name = std::string(kind) + "/N:" + std::to_string(n) +
-                                         "/threads:" + std::to_string(t) + "/steps:" + std::to_string(steps);
+                                         "/threads:" + std::to_string(t) + "/steps:" + std::to_string(steps) +
+                                         (fixed && t > 1 ? "/fixed" : "");
                 benchmark::RegisterBenchmark(name.c_str(),
-                                             [=](benchmark::State& st) { runShear(st, n, t, steps, stress, explicit_spin); })
+                                             [=](benchmark::State& st) { runShear(st, n, t, steps, stress, explicit_spin, fixed); })
                     ->UseManualTime()
                     ->MeasureProcessCPUTime()
                     ->Iterations(1)
@@ -274,11 +290,14 @@ int main(int argc, char** argv) {
     const uint64_t dense_steps = std::max<uint64_t>(100, std::min(o.steps, o.max_particle_steps / bench::kDenseN));
     auto wants = [&](const char* m) { return std::find(o.dense.begin(), o.dense.end(), m) != o.dense.end(); };
     for (int t : o.threads) {
-        for (int stress = 0; stress < 2; ++stress) {
+        for (int stress = 0; stress < 2; ++stress)
+          for (bool fixed : o.fixed) {
             if (!wants(stress ? "stress" : "step")) continue;
+            if (fixed && t == 1 && o.fixed.size() > 1) continue;
             const std::string name = std::string(stress ? "dense_stress" : "dense_step") + "/N:4000/threads:" +
-                                     std::to_string(t) + "/steps:" + std::to_string(dense_steps);
-            benchmark::RegisterBenchmark(name.c_str(), [=](benchmark::State& st) { runDense(st, t, dense_steps, stress == 1); })
+                                     std::to_string(t) + "/steps:" + std::to_string(dense_steps) +
+                                     (fixed && t > 1 ? "/fixed" : "");
+            benchmark::RegisterBenchmark(name.c_str(), [=](benchmark::State& st) { runDense(st, t, dense_steps, stress == 1, fixed); })
                 ->UseManualTime()
                 ->MeasureProcessCPUTime()
                 ->Iterations(1)

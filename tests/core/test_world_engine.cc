@@ -172,6 +172,24 @@ TEST(Determinism, SameBitsOnOneAndTwoThreads) {
     EXPECT_GT(a.stats().rebuilds, 2u);
 }
 
+// With two threads the step loop may fall back to one thread for a while (when the team is the
+// slower, e.g. on a busy machine). Whatever it chose, the bits are those of one thread, over more
+// than one probe period (4096 steps) and several rebuilds.
+TEST(Determinism, ThreadFallbackKeepsTheBits) {
+    World one = shearedRun(1), fixed = shearedRun(2), adaptive = shearedRun(2);  // 300 steps each
+    fixed.setAdaptiveThreads(false);
+    const uint64_t before = adaptive.stats().single_thread_steps, fixed_before = fixed.stats().single_thread_steps;
+    for (World* w : {&one, &fixed, &adaptive}) w->step(4300);
+    EXPECT_EQ(stateHash(fixed.state()), stateHash(one.state()));
+    EXPECT_EQ(stateHash(adaptive.state()), stateHash(one.state()));
+    EXPECT_EQ(fixed.stats().single_thread_steps, fixed_before);
+    EXPECT_EQ(one.stats().single_thread_steps, 0u);
+    // Steps 300 ... 4600 hold the one-thread probe of the period starting at step 4096 (32 steps).
+    const uint64_t single = adaptive.stats().single_thread_steps - before;
+    EXPECT_GE(single, 32u);
+    EXPECT_LE(single, 4300u);
+}
+
 TEST(Determinism, RestoredStateContinuesBitForBit) {
     World straight = shearedRun(1);
     straight.step(900);

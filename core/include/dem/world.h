@@ -93,6 +93,7 @@ public:
 struct WorldStats {
     uint64_t rebuilds = 0;
     std::size_t pairs = 0;  // current Verlet list length
+    uint64_t single_thread_steps = 0;  // steps that engine.threads > 1 ran on one thread (fallback)
 };
 
 // Everything a World needs to be well defined: valid parameters, a finite box larger than two
@@ -140,6 +141,11 @@ public:
     const ContactParams& contactParams() const;
     const EngineParams& engineParams() const;
     WorldStats stats() const;
+
+    // With engine.threads > 1 the step loop times the team against one thread now and then and
+    // runs on the faster (on a shared machine a busy core makes the team slower than one thread).
+    // Off: always the team. Results are the same bits either way; this only affects speed.
+    void setAdaptiveThreads(bool on);
 
     // Measurements of the current configuration (MODEL.md §6). They evaluate the contact law
     // on r^n and c^{n-1/2} without changing any state.
