@@ -27,11 +27,15 @@ namespace {
 constexpr double kPi = M_PI;
 
 // A frictional (mu = 1) packing near the fragile window of small systems, so that contacts
-// slide and histories matter; 96 disks keep the test near a second.
+// slide and histories matter; 96 disks keep the test near a second. The comparison needs a
+// trajectory along which rounding does not grow: in some packings a contact switches between
+// sticking and sliding right at a rounding-sensitive step, and then the translation control
+// deviates as much as the mirror (seed 11 under engine 0.2.0: both 2.1e-3 at theta = pi/2). The
+// seed is chosen for a packing where both stay at rounding (seed 3: mirror 2.9e-11, control 6.2e-11).
 WorldState packing() {
     PreparationSpec s;
     s.n = 96;
-    s.seed = 11;
+    s.seed = 3;
     s.dphi = 0.01;
     s.phi_targets = {0.83};
     s.contact.mu = 1.0;
