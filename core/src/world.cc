@@ -282,20 +282,22 @@ StressTensor World::Impl::advance() {
         double overlap = 0.0;
         if constexpr (kStress) {
             for (std::size_t b = kb; b < ke; ++b) {
-                double sxx = 0.0, sxy = 0.0, syx = 0.0, syy = 0.0;
+                // Two lanes (F_x, F_y) per row of r (x) F: the same multiplications and sums as
+                // four scalars, lane by lane, in half the instructions.
+                typedef double Lanes __attribute__((vector_size(16)));
+                Lanes sx = {0.0, 0.0}, sy = {0.0, 0.0};  // (sxx, sxy), (syx, syy)
                 const std::size_t end = std::min(np, (b + 1) * kStressBlock);
                 for (std::size_t k = b * kStressBlock; k < end; ++k) {
                     const PairResult r = pairForce(k);
                     overlap = std::max(overlap, r.overlap);
-                    sxx += r.dx * r.fx;
-                    sxy += r.dx * r.fy;
-                    syx += r.dy * r.fx;
-                    syy += r.dy * r.fy;
+                    const Lanes f = {r.fx, r.fy};
+                    sx += r.dx * f;
+                    sy += r.dy * f;
                 }
-                block_sums[4 * b + 0] = sxx;
-                block_sums[4 * b + 1] = sxy;
-                block_sums[4 * b + 2] = syx;
-                block_sums[4 * b + 3] = syy;
+                block_sums[4 * b + 0] = sx[0];
+                block_sums[4 * b + 1] = sx[1];
+                block_sums[4 * b + 2] = sy[0];
+                block_sums[4 * b + 3] = sy[1];
             }
         } else {
             for (std::size_t k = kb; k < ke; ++k) overlap = std::max(overlap, pairForce(k).overlap);
