@@ -148,12 +148,12 @@ awk -v a="$l2" -v b="$mo2" 'BEGIN {printf "speedup vs LAMMPS (2 threads vs 2 ran
 awk -v a="$mlc1" -v b="$mc1" 'BEGIN {printf "speedup vs LAMMPS on CPU time (1 thread, N=4000): %.2f\n", a/b}'
 
 # The dense jammed scene, the real workload (stress every step on our side).
-od=(); ld=()
+od=(); ld=(); odc=(); ldc=()
 for ((r = 1; r <= reps; ++r)); do
   read -r wall cpu dsteps ddt < <(ours_dense)
   read -r lw lc < <(lammps 1 "$work/dense.data" "$dense_facts" "$dsteps" -var dt "$ddt" -var pxy_every 10 -var pxy_file "$work/pxy.txt")
   [[ $(grep -c '^[0-9]' "$work/pxy.txt") -gt $((dsteps / 10)) ]] || { echo "LAMMPS wrote no pxy every 10 steps" >&2; exit 1; }
-  od+=("$wall"); ld+=("$lw")
+  od+=("$wall"); ld+=("$lw"); odc+=("$cpu"); ldc+=("$lc")
   printf 'dense rep %d: ours OscillationRun 1 thread %.3f s (cpu %.3f s, %d steps of dt %s), LAMMPS 1 rank %.3f s (cpu %.3f s)\n' \
     "$r" "$wall" "$cpu" "$dsteps" "$ddt" "$lw" "$lc"
 done
@@ -161,5 +161,7 @@ mod=$(median "${od[@]}"); mld=$(median "${ld[@]}")
 echo "dense median wall times (s): ours 1 thread $mod, LAMMPS 1 rank $mld; particle-steps/s: ours" \
   "$(awk -v t="$mod" -v s="$dsteps" 'BEGIN {printf "%.3g", 4000*s/t}'), LAMMPS $(awk -v t="$mld" -v s="$dsteps" 'BEGIN {printf "%.3g", 4000*s/t}')"
 echo "load average at end of the dense runs: $(cut -d' ' -f1-3 /proc/loadavg)"
+awk -v a="$(median "${ldc[@]}")" -v b="$(median "${odc[@]}")" \
+  'BEGIN {printf "speedup vs LAMMPS on CPU time (dense jammed, stress every step, 1 thread, N=4000): %.2f\n", a/b}'
 awk -v a="$mld" -v b="$mod" 'BEGIN {printf "speedup vs LAMMPS (dense jammed, stress every step, 1 thread, N=4000): %.2f\n", a/b}'
 awk -v a="$ml1" -v b="$mo1" 'BEGIN {printf "speedup vs LAMMPS (1 thread, N=4000): %.2f\n", a/b}'
