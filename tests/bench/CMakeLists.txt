@@ -20,3 +20,6 @@ target_link_libraries(export_scene PRIVATE bench_scene dem_codec)
 
 add_executable(moduli_dt moduli_dt.cc)
 target_link_libraries(moduli_dt PRIVATE bench_scene)
+
+add_executable(stress_every_k stress_every_k.cc)
+target_link_libraries(stress_every_k PRIVATE dem_protocols)
