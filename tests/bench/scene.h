@@ -56,7 +56,8 @@ constexpr double kDensePhiInitial = 0.82, kDenseDphi = 0.005;
 Scene makeDenseScene(uint64_t seed = 1);
 Scene denseScene(const std::string& cache_file, uint64_t seed = 1);
 // Default cache file: in the build folder (SHEARJAM_BENCH_CACHE_DIR), named after the seed and the
-// engine version, so that an engine whose results changed makes its own scene.
+// engine version, so that an engine whose results changed makes its own scene. A change to
+// dem::prepare within one engine version is not seen: delete the file (or the build folder) then.
 std::string defaultDenseCache(uint64_t seed);
 
 // The real workload on the dense scene, as a user submits it: OscillationRun with stress every
