@@ -138,13 +138,31 @@ SubmitOutcome JobQueue::submit(const SubmitPlan& plan) {
                 std::snprintf(buf, sizeof buf, "%016llx", static_cast<unsigned long long>(h));
                 return std::string(buf);
             }();
+            // The dependencies belong to the dedup key: the same spec after other jobs is another
+            // job (docs/CLIENTS.md "Deduplication").
+            std::vector<uint64_t> deps = nj.depends_on;
+            for (int p : nj.depends_on_plan) deps.push_back(o.ids[static_cast<std::size_t>(p)]);
+            std::sort(deps.begin(), deps.end());
+            deps.erase(std::unique(deps.begin(), deps.end()), deps.end());
             uint64_t existing = 0;
             if (!plan.force_rerun) {
-                auto q = c.prepare(
-                    "SELECT id FROM jobs WHERE spec_hash = ? AND engine_version = ? AND spec = ? AND kind = ? "
-                    "AND state NOT IN (4, 5) ORDER BY id DESC LIMIT 1");
-                q->bind(1, hash).bind(2, m_engine_version).bindBlob(3, spec).bind(4, static_cast<int>(nj.kind));
-                if (q->step()) existing = static_cast<uint64_t>(q->getInt(0));
+                std::vector<uint64_t> candidates;
+                {
+                    auto q = c.prepare(
+                        "SELECT id FROM jobs WHERE spec_hash = ? AND engine_version = ? AND spec = ? AND kind = ? "
+                        "AND state NOT IN (4, 5) ORDER BY id DESC");
+                    q->bind(1, hash).bind(2, m_engine_version).bindBlob(3, spec).bind(4, static_cast<int>(nj.kind));
+                    while (q->step()) candidates.push_back(static_cast<uint64_t>(q->getInt(0)));
+                }
+                for (uint64_t cand : candidates) {
+                    JobRow r;
+                    r.id = cand;
+                    loadDeps(c, r);
+                    if (r.depends_on == deps) {
+                        existing = cand;
+                        break;
+                    }
+                }
             }
             if (existing != 0) {
                 o.ids.push_back(existing);
@@ -168,14 +186,28 @@ SubmitOutcome JobQueue::submit(const SubmitPlan& plan) {
                 o.ids.push_back(id);
                 o.deduplicated.push_back(false);
                 if (nj.kind != JobKind::Sweep) ++inserted_runnable;
-                std::vector<uint64_t> deps = nj.depends_on;
-                for (int p : nj.depends_on_plan) deps.push_back(o.ids[static_cast<std::size_t>(p)]);
-                std::sort(deps.begin(), deps.end());
-                deps.erase(std::unique(deps.begin(), deps.end()), deps.end());
                 for (uint64_t d : deps) {
                     auto qd = c.prepare("INSERT OR IGNORE INTO job_deps(job_id, depends_on) VALUES (?, ?)");
                     qd->bind(1, id).bind(2, d).exec();
                 }
+                // A dependency that already failed or was cancelled can never succeed: the job
+                // fails at once, naming it (setTerminal does the same for dependencies that end later).
+                std::optional<std::pair<uint64_t, JobState>> dead;
+                for (uint64_t d : deps) {
+                    auto qs = c.prepare("SELECT state FROM jobs WHERE id = ?");
+                    qs->bind(1, d);
+                    if (qs->step()) {
+                        auto st = static_cast<JobState>(qs->getInt(0));
+                        if (st == JobState::Failed || st == JobState::Cancelled) {
+                            dead = std::make_pair(d, st);
+                            break;
+                        }
+                    }
+                }
+                if (dead && nj.kind != JobKind::Sweep)
+                    setTerminal(c, id, JobState::Failed,
+                                "dependency job " + std::to_string(dead->first) + " " +
+                                    (dead->second == JobState::Cancelled ? "was cancelled" : "failed"));
             }
             if (nj.parent >= 0) {
                 auto qm = c.prepare("INSERT OR IGNORE INTO sweep_members(sweep_id, job_id) VALUES (?, ?)");

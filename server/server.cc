@@ -4,7 +4,14 @@
 #include <grpcpp/health_check_service_interface.h>
 #include <spdlog/spdlog.h>
 
+#include <netdb.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
+#include <algorithm>
 #include <atomic>
+#include <cctype>
+#include <cstring>
 #include <condition_variable>
 #include <mutex>
 #include <thread>
@@ -17,6 +24,48 @@
 #include "worker_service.h"
 
 namespace shearjam {
+
+namespace {
+
+// The TCP port of a gRPC listen address ("host:port", "[v6]:port", "ipv4:host:port"), or -1 for
+// one without (unix sockets). Throws naming the address when the port is not 0..65535: gRPC would
+// otherwise parse 99999 modulo 65536 or pick a random port.
+int listenPort(const std::string& listen) {
+    if (listen.rfind("unix:", 0) == 0 || listen.rfind("unix-abstract:", 0) == 0) return -1;
+    auto colon = listen.rfind(':');
+    std::string port = colon == std::string::npos ? std::string() : listen.substr(colon + 1);
+    bool digits = !port.empty() && port.size() <= 5 &&
+                  std::all_of(port.begin(), port.end(), [](unsigned char ch) { return std::isdigit(ch) != 0; });
+    if (!digits || std::stoi(port) > 65535)
+        throw std::runtime_error("--listen " + listen + ": the port '" + port + "' is not a number in 0..65535 (HOST:PORT)");
+    return std::stoi(port);
+}
+
+// Why the port cannot be bound, for the start-up error (gRPC only says that it failed).
+std::string bindProblem(const std::string& listen, int port) {
+    std::string host = listen.substr(0, listen.rfind(':'));
+    if (host.rfind("ipv4:", 0) == 0 || host.rfind("ipv6:", 0) == 0) host = host.substr(5);
+    if (host.size() >= 2 && host.front() == '[' && host.back() == ']') host = host.substr(1, host.size() - 2);
+    addrinfo hints{}, *res = nullptr;
+    hints.ai_socktype = SOCK_STREAM;
+    hints.ai_flags = AI_PASSIVE;
+    if (::getaddrinfo(host.empty() ? nullptr : host.c_str(), std::to_string(port).c_str(), &hints, &res) != 0 || !res)
+        return "the host '" + host + "' does not resolve";
+    std::string why;
+    for (addrinfo* a = res; a && why.empty(); a = a->ai_next) {
+        int fd = ::socket(a->ai_family, a->ai_socktype | SOCK_CLOEXEC, a->ai_protocol);
+        if (fd < 0) continue;
+        if (::bind(fd, a->ai_addr, a->ai_addrlen) != 0)
+            why = errno == EADDRINUSE ? "address in use: port " + std::to_string(port) +
+                                             " is taken by another process (another shearjamd?); pick another --listen port"
+                                      : std::string(std::strerror(errno));
+        ::close(fd);
+    }
+    ::freeaddrinfo(res);
+    return why;
+}
+
+}  // namespace
 
 struct Server::Impl {
     ServerOptions options;
@@ -51,7 +100,9 @@ int Server::port() const { return m_impl->port; }
 void Server::start() {
     Impl& s = *m_impl;
     const auto& o = s.options;
-    // Refuse an unauthenticated public bind (and read the token and PEM files) before touching the database.
+    // Refuse an unauthenticated public bind, a bad port (and read the token and PEM files) before
+    // touching the database.
+    const int port = o.listen.empty() ? -1 : listenPort(o.listen);
     checkSecurity(o.listen, o.security);
     TokenCheck auth = o.security.token_file.empty() ? TokenCheck() : TokenCheck(readTokenFile(o.security.token_file));
     auto credentials = serverCredentials(o.security);
@@ -90,6 +141,9 @@ void Server::start() {
     grpc::EnableDefaultHealthCheckService(true);
     grpc::reflection::InitProtoReflectionServerBuilderPlugin();
     grpc::ServerBuilder builder;
+    // One daemon per port: gRPC sets SO_REUSEPORT by default, and a second daemon on the same port
+    // then starts and takes half of the connections (and another user's submissions).
+    builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
     if (!o.listen.empty()) builder.AddListeningPort(o.listen, credentials, &s.port);
     builder.SetMaxReceiveMessageSize(o.limits.max_message_bytes);
     builder.SetMaxSendMessageSize(o.limits.max_message_bytes);
@@ -100,13 +154,28 @@ void Server::start() {
         wo.lease_ttl = o.slurm.lease_ttl;
         wo.heartbeat_interval = std::min(ro.heartbeat_interval, o.slurm.lease_ttl / 3);
     }
-    s.worker_service = std::make_unique<WorkerService>(
-        *s.queue, s.hub, s.progress, wo, [auth](const grpc::ServerContext* ctx) { return auth.check(ctx); },
-        [this] { m_impl->executor->wake(); });
+    // Only this daemon's own workers may lease: with --executor slurm, those that send the token of
+    // --slurm-token-file (the file the executor hands to the workers it starts), even on loopback;
+    // with --executor local there are no remote workers, and every Workers call is refused.
+    WorkerService::AuthCheck worker_auth;
+    if (o.executor == "slurm") {
+        TokenCheck worker_token(readTokenFile(o.slurm.token_file));
+        worker_auth = [worker_token](const grpc::ServerContext* ctx) { return worker_token.check(ctx); };
+    } else {
+        worker_auth = [](const grpc::ServerContext*) {
+            return grpc::Status(grpc::StatusCode::PERMISSION_DENIED,
+                                "shearjam.v1.Workers: this shearjamd runs --executor local and takes no remote workers");
+        };
+    }
+    s.worker_service = std::make_unique<WorkerService>(*s.queue, s.hub, s.progress, wo, std::move(worker_auth),
+                                                       [this] { m_impl->executor->wake(); });
     builder.RegisterService(s.worker_service.get());
     s.grpc_server = builder.BuildAndStart();
-    if (!s.grpc_server || (!o.listen.empty() && s.port == 0))
-        throw std::runtime_error("cannot listen on " + o.listen);
+    if (!s.grpc_server || (!o.listen.empty() && s.port == 0)) {
+        std::string why = port > 0 ? bindProblem(o.listen, port) : std::string();
+        s.grpc_server.reset();
+        throw std::runtime_error("cannot listen on " + o.listen + (why.empty() ? "" : ": " + why));
+    }
     auto* health = s.grpc_server->GetHealthCheckService();
     health->SetServingStatus(true);
     // The process is up ("" stays SERVING) but a full disk takes no work: the service says so.

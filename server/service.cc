@@ -298,6 +298,7 @@ Status ShearJamService::SubmitJob(grpc::ServerContext* ctx, const v1::SubmitJobR
             auto sweep = std::make_shared<v1::JobSpec>(spec);
             NewJob root;
             root.kind = JobKind::Sweep;
+            root.depends_on = deps;  // part of the sweep's dedup key, as for any job
             root.spec = [sweep](const std::vector<uint64_t>&) { return canonicalBytes(*sweep); };
             plan.jobs.push_back(root);
             NewJob prep;

@@ -10,7 +10,9 @@ add_test(NAME reliability.security
           ${PYGEN} ${PYCLIENT} ${CMAKE_SOURCE_DIR}/tests/client/make_certs.sh)
 add_test(NAME reliability.limits COMMAND /usr/bin/python3 ${REL}/test_limits.py $<TARGET_FILE:shearjamd> ${PYGEN})
 add_test(NAME reliability.garbage COMMAND /usr/bin/python3 ${REL}/test_garbage.py $<TARGET_FILE:shearjamd> ${PYGEN})
-set_tests_properties(reliability.security reliability.limits reliability.garbage
+# One daemon per port; --listen ports outside 0..65535; Workers only for the daemon's own workers.
+add_test(NAME reliability.port COMMAND /usr/bin/python3 ${REL}/test_port.py $<TARGET_FILE:shearjamd> ${PYGEN})
+set_tests_properties(reliability.security reliability.limits reliability.garbage reliability.port
   PROPERTIES LABELS "reliability" TIMEOUT 180)
 
 # SQLITE_FULL on a 3 MiB tmpfs (needs root to mount; exit 77 = skipped).

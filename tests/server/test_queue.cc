@@ -164,3 +164,44 @@ TEST_F(QueueTest, SweepStateFollowsItsMembers) {
     EXPECT_TRUE(again.deduplicated[0]);
     EXPECT_EQ(again.ids[0], sweep);
 }
+
+// issue 11.3: a job submitted after a dependency that already failed (or was cancelled) can never
+// run: it fails at once, naming that dependency, and so does the chain behind it.
+TEST_F(QueueTest, DependingOnAFailedOrCancelledJobFailsAtOnceNamingIt) {
+    uint64_t bad = submitOne(queue, "bad");
+    finish(store, bad, JobState::Failed, "boom");
+    uint64_t late = submitOne(queue, "late", 0, {bad});
+    auto row = queue.get(late);
+    EXPECT_EQ(row->state, JobState::Failed);
+    EXPECT_EQ(row->error, "dependency job " + std::to_string(bad) + " failed");
+    uint64_t chained = submitOne(queue, "chained", 0, {late});
+    EXPECT_EQ(queue.get(chained)->state, JobState::Failed);
+
+    uint64_t gone = submitOne(queue, "gone");
+    queue.cancel(gone);
+    uint64_t after = submitOne(queue, "after", 0, {gone});
+    row = queue.get(after);
+    EXPECT_EQ(row->state, JobState::Failed);
+    EXPECT_EQ(row->error, "dependency job " + std::to_string(gone) + " was cancelled");
+    EXPECT_FALSE(queue.lease("w", 1000ms));  // nothing runnable was left behind
+}
+
+// issue 11.3: the dependencies belong to the dedup key. The same spec after another dependency is
+// another job (so a resubmission never returns a job stuck behind a dead dependency); the same
+// spec with the same dependencies, in any order, is the same job.
+TEST_F(QueueTest, DependenciesArePartOfTheDedupKey) {
+    uint64_t a = submitOne(queue, "a"), b = submitOne(queue, "b");
+    bool dedup = true;
+    uint64_t x = submitOne(queue, "x", 0, {a, b}, false, &dedup);
+    EXPECT_FALSE(dedup);
+    EXPECT_EQ(submitOne(queue, "x", 0, {b, a}, false, &dedup), x);
+    EXPECT_TRUE(dedup);
+    uint64_t y = submitOne(queue, "x", 0, {a}, false, &dedup);
+    EXPECT_FALSE(dedup);
+    EXPECT_NE(y, x);
+    uint64_t z = submitOne(queue, "x", 0, {}, false, &dedup);
+    EXPECT_FALSE(dedup);
+    EXPECT_NE(z, y);
+    EXPECT_EQ(submitOne(queue, "x", 0, {}, false, &dedup), z);
+    EXPECT_TRUE(dedup);
+}
