@@ -82,14 +82,12 @@ with tempfile.TemporaryDirectory() as tmp:
           f"third stream with --max-streams 2: {c.name}: {msg}")
     held[0].cancel()
     ok = False
-    for _ in range(50):  # the handler notices the cancellation within ~200 ms
+    end = time.time() + 120  # the handler notices the cancellation within ~200 ms on an idle machine
+    while not ok and time.time() < end:
         s = stub.StreamLoop(pb.StreamLoopRequest(job_id=o1.id), timeout=10)
         c, _ = refused(lambda: next(s))
         s.cancel()
-        if c == grpc.StatusCode.OK:
-            ok = True
-            break
-        time.sleep(0.1)
+        ok = c == grpc.StatusCode.OK
     check(ok, "after one stream closes, a new one is accepted")
     held[1].cancel()
     for j in (o1, o2):

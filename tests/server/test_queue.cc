@@ -123,8 +123,8 @@ TEST_F(QueueTest, RecoverRequeuesJobsOfADeadDaemon) {
 
 TEST_F(QueueTest, ExpiredRemoteLeaseIsRequeued) {
     uint64_t a = submitOne(queue, "a");
-    queue.lease("slurm/7", 1ms);
-    std::this_thread::sleep_for(5ms);
+    // A lease that expired a second ago (negative ttl): no waiting, no clock race.
+    queue.lease("slurm/7", -1000ms);
     EXPECT_EQ(queue.requeueExpired("local/me/"), 1);
     EXPECT_EQ(queue.get(a)->state, JobState::Queued);
 }

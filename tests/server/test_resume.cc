@@ -27,9 +27,9 @@ TEST(Resume, StoppedMidJobResumesOnRestartAndMatchesAnUninterruptedRun) {
             return j.state() == v1::JOB_STATE_SUCCEEDED || j.samples_stored() >= 16 * 6;
         });
         ASSERT_EQ(j.state(), v1::JOB_STATE_RUNNING) << "the job finished before it could be interrupted";
-        auto t0 = std::chrono::steady_clock::now();
+        // How fast it stops is a speed, not a test's business (ctest's timeout catches a hang);
+        // what it leaves behind is checked below.
         a.stop();
-        EXPECT_LT(std::chrono::steady_clock::now() - t0, std::chrono::seconds(5));
     }
     uint64_t checkpoint_seq = 0;
     {

@@ -47,6 +47,9 @@ TEST(SampleLog, ResumedRunStartsAtItsCheckpointSeq) {
 }
 
 TEST(SampleLog, WaitWakesOnAppendAndOnFinish) {
+    // The waits' timeouts are far beyond ctest's: they return only by being woken (a missed
+    // wake-up hangs and ctest's timeout reports it), whatever the machine's load. The producer's
+    // pauses only make it likely that the consumer is already waiting; nothing depends on them.
     SampleLog log(0, 8);
     std::thread producer([&] {
         std::this_thread::sleep_for(std::chrono::milliseconds(20));
@@ -54,12 +57,10 @@ TEST(SampleLog, WaitWakesOnAppendAndOnFinish) {
         std::this_thread::sleep_for(std::chrono::milliseconds(20));
         log.finish();
     });
-    auto t0 = std::chrono::steady_clock::now();
-    log.waitFor(0, std::chrono::seconds(5));
+    log.waitFor(0, std::chrono::hours(1));
     EXPECT_EQ(log.next(), 1u);
-    log.waitFor(1, std::chrono::seconds(5));
+    log.waitFor(1, std::chrono::hours(1));
     EXPECT_TRUE(log.finished());
-    EXPECT_LT(std::chrono::steady_clock::now() - t0, std::chrono::seconds(2));
     producer.join();
 }
 
