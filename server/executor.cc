@@ -166,6 +166,16 @@ void JobRunner::progress(const JobRow& job, const std::string& owner, const v1::
     }
 }
 
+std::string JobRunner::finalProgress(uint64_t job_id, bool whole_cycles) const {
+    // The protocols report once more at their end (every step done, fraction 1): that report, not
+    // the last throttled heartbeat, is what a finished job shows ("100 %, step 900/900").
+    v1::Progress p = m_progress.get(job_id).value_or(v1::Progress());
+    p.set_fraction(1.0);
+    p.set_eta_seconds(0);
+    if (whole_cycles) p.set_cycle(p.cycles_total());  // cycles are 0-based while running: all of them are done
+    return p.SerializeAsString();
+}
+
 void JobRunner::run(const JobRow& job, JobControl& control, const std::string& owner) {
     v1::JobSpec spec;
     try {
@@ -248,9 +258,11 @@ void JobRunner::runPreparation(const JobRow& job, const v1::PreparationSpec& psp
     }
     wf->throwIfFailed();
     if (status == dem::RunStatus::Finished) {
+        const std::string final_progress = finalProgress(job.id, false);
         m_store
             .write([&](Connection& c) {
                 c.prepare("DELETE FROM checkpoints WHERE job_id = ?")->bind(1, job.id).exec();
+                c.prepare("UPDATE jobs SET progress = ? WHERE id = ?")->bindBlob(1, final_progress).bind(2, job.id).exec();
                 JobQueue::setTerminal(c, job.id, JobState::Succeeded, "");
             })
             .get();
@@ -369,8 +381,10 @@ void JobRunner::runOscillation(const JobRow& job, const v1::OscillationSpec& osp
         dem::WorldState final_state = run->world().state();
         std::string final_data = dem::encodeState(final_state);
         const dem::Measurements fm = run->world().measure();
+        const std::string final_progress = finalProgress(job.id, true);
         m_store
             .write([&](Connection& c) {
+                c.prepare("UPDATE jobs SET progress = ? WHERE id = ?")->bindBlob(1, final_progress).bind(2, job.id).exec();
                 writeOscillationResult(c, job.id, source, spec, r, final_state, final_data, fm.pressure, fm.z);
             })
             .get();

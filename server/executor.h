@@ -86,6 +86,8 @@ private:
                         const std::string& owner);
     void progress(const JobRow& job, const std::string& owner, const shearjam::v1::Progress& p,
                   std::chrono::steady_clock::time_point& last_heartbeat);
+    // The serialized Progress a finished job keeps.
+    std::string finalProgress(uint64_t job_id, bool whole_cycles) const;
 
     JobQueue& m_queue;
     Store& m_store;

@@ -67,8 +67,16 @@ int main(int argc, char** argv) {
         ->capture_default_str()->check(CLI::Range(3, 86400));
     app.add_option("--slurm-poll-s", poll_s, "seconds between squeue polls (one call for all our arrays)")
         ->capture_default_str()->check(CLI::Range(1, 3600));
-    app.add_option("--log-level", log_level, "trace, debug, info, warn, error")->capture_default_str();
-    CLI11_PARSE(app, argc, argv);
+    app.add_option("--log-level", log_level, "trace, debug, info, warn, error")
+        ->capture_default_str()
+        ->check(CLI::IsMember({"trace", "debug", "info", "warn", "error", "critical", "off"}));
+    app.set_version_flag("--version", std::string("shearjamd ") + SHEARJAM_VERSION + " (engine " + SHEARJAM_ENGINE_VERSION + ")");
+    try {
+        app.parse(argc, argv);
+    } catch (const CLI::ParseError& e) {
+        // --help / --version exit 0; a bad flag or value exits 2 (as the CLI's usage errors).
+        return app.exit(e) == 0 ? 0 : 2;
+    }
     o.disk_reserve_bytes = reserve_kib * 1024;
     o.slurm.poll_interval = std::chrono::seconds(poll_s);
     o.slurm.lease_ttl = std::chrono::seconds(lease_ttl_s);

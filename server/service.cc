@@ -564,6 +564,13 @@ Status ShearJamService::QueryResults(grpc::ServerContext* ctx, const v1::QueryRe
         uint64_t after = 0;
         Status st;
         if (!parseToken(req->page_token(), after, "page_token", st)) return st;
+        if (req->sweep_id()) {
+            // An unknown sweep is NOT_FOUND, not an empty table that reads "no results yet".
+            auto sweep = m_ctx.queue.get(req->sweep_id());
+            if (!sweep) return Status(StatusCode::NOT_FOUND, "sweep_id = " + std::to_string(req->sweep_id()) + " does not exist");
+            if (sweep->kind != JobKind::Sweep)
+                return invalid("sweep_id", std::to_string(req->sweep_id()), "the id of a sweep job");
+        }
 
         std::string sql =
             "SELECT r.job_id, j.parent_id, r.n, r.seed, r.mu, r.phi, r.gamma0_initial, r.gamma0_probe, r.theta, r.omega, "
@@ -673,7 +680,7 @@ Status ShearJamService::ListStates(grpc::ServerContext* ctx, const v1::ListState
         if (!parseToken(req->page_token(), after, "page_token", st)) return st;
         int limit = pageSize(req->page_size(), 100);
         auto r = m_ctx.store.read();
-        std::string sql = std::string("SELECT ") + kStateColumns + " FROM states WHERE id > ?" +
+        std::string sql = std::string("SELECT ") + kStateColumns + ", data FROM states WHERE id > ?" +
                           (req->job_id() ? " AND job_id = ?" : "") + " ORDER BY id LIMIT ?";
         auto q = r->prepare(sql);
         int k = 1;
@@ -686,8 +693,11 @@ Status ShearJamService::ListStates(grpc::ServerContext* ctx, const v1::ListState
                 out->set_next_page_token(std::to_string(out->states(out->states_size() - 1).state_id()));
                 break;
             }
-            // The list gives the indexed fields only; GetState decodes the state for the rest.
-            stateInfo(readStateRow(*q, false), nullptr, out->add_states());
+            // Every field, as GetState gives it (box side, strain, contact and engine parameters
+            // live in the encoded state): a list that showed zeros there would mislead.
+            StateRow row = readStateRow(*q, true);
+            dem::WorldState w = dem::decodeState(row.data);
+            stateInfo(row, &w, out->add_states());
         }
         return Status::OK;
     });
@@ -760,8 +770,8 @@ Status ShearJamService::GetPhaseDiagram(grpc::ServerContext* ctx, const v1::GetP
         auto errors = validateThresholds(req);
         if (!errors.empty()) return invalid(errors);
         auto sweep = m_ctx.queue.get(req.sweep_id());
-        if (!sweep || sweep->kind != JobKind::Sweep)
-            return invalid("sweep_id", std::to_string(req.sweep_id()), "the id of a sweep job");
+        if (!sweep) return Status(StatusCode::NOT_FOUND, "sweep_id = " + std::to_string(req.sweep_id()) + " does not exist");
+        if (sweep->kind != JobKind::Sweep) return invalid("sweep_id", std::to_string(req.sweep_id()), "the id of a sweep job");
         std::vector<dem::ModulusPoint> points;
         uint32_t total = 0;
         {

@@ -4,7 +4,10 @@
 
 #include <algorithm>
 #include <atomic>
+#include <cerrno>
 #include <csignal>
+#include <cstring>
+#include <optional>
 #include <fstream>
 #include <iostream>
 #include <map>
@@ -273,7 +276,8 @@ std::string readText(const std::string& path, const std::string& what) {
 void writeOut(const std::string& path, const std::string& bytes) {
     std::ofstream out(path, std::ios::binary | std::ios::trunc);
     if (!out || !out.write(bytes.data(), static_cast<std::streamsize>(bytes.size())) || !out.flush())
-        throw CliError(kUsage, "-o " + path + ": cannot write the file", "check the directory and its permissions");
+        throw CliError(kUsage, "-o " + path + ": cannot write the file" + (errno ? std::string(": ") + std::strerror(errno) : std::string()),
+                       "check the directory, its free space and its permissions");
 }
 
 }  // namespace
@@ -326,7 +330,8 @@ void addContactEngineFlags(CLI::App* app, SpecFlags& f) {
                            if (v != "implicit" && v != "explicit")
                                throw CliError(kUsage, "--spin-damping = '" + v + "' is not one of: implicit, explicit");
                            engineOf(s)->set_implicit_spin_damping(v == "implicit");
-                       });
+                       })
+        ->type_name("implicit|explicit");
 }
 
 namespace {
@@ -364,14 +369,18 @@ void addCommonOscFlags(CLI::App* app, SpecFlags& f, bool sweep) {
 
 void addOscillationFlags(CLI::App* app, SpecFlags& f) {
     using S = pb::JobSpec;
-    f.add<uint64_t>(app, "--state", "start from this stored state id (see `shearjam state --list`)",
-                    [](S& s, const uint64_t& v) { s.mutable_oscillation()->set_state_id(v); });
-    f.add<uint64_t>(app, "--from-prep", "start from the state this preparation job produces at --phi",
-                    [](S& s, const uint64_t& v) { s.mutable_oscillation()->mutable_preparation()->set_job_id(v); });
-    f.add<std::string>(app, "--phi", "with --from-prep: which of its target area fractions",
-                       [](S& s, const std::string& v) {
-                           s.mutable_oscillation()->mutable_preparation()->set_phi(parseNumber(v, "--phi"));
-                       });
+    auto* state = f.add<uint64_t>(app, "--state", "start from this stored state id (see `shearjam state --list`)",
+                                  [](S& s, const uint64_t& v) { s.mutable_oscillation()->set_state_id(v); });
+    auto* from_prep = f.add<uint64_t>(app, "--from-prep", "start from the state this preparation job produces at --phi",
+                                      [](S& s, const uint64_t& v) { s.mutable_oscillation()->mutable_preparation()->set_job_id(v); });
+    auto* phi = f.add<std::string>(app, "--phi", "with --from-prep: which of its target area fractions",
+                                   [](S& s, const std::string& v) {
+                                       s.mutable_oscillation()->mutable_preparation()->set_phi(parseNumber(v, "--phi"));
+                                   });
+    // One source: a stored state, or a preparation's state at --phi. Both at once is refused, not
+    // resolved silently in favour of one.
+    state->excludes(from_prep);
+    state->excludes(phi);
     f.add<std::string>(app, "--gamma0", "initial amplitude gamma0_I (default 0.1)",
                        [](S& s, const std::string& v) { s.mutable_oscillation()->set_gamma0_initial(parseNumber(v, "--gamma0")); });
     f.add<std::string>(app, "--theta", "phase theta in [0, 2pi), e.g. pi/2 (default 0)",
@@ -585,6 +594,14 @@ int cmdWatch(Session& s, uint64_t id, bool quiet) {
     return reportOutcome(j);
 }
 
+void checkWritten(const std::string& what) {
+    std::cout.flush();
+    if (std::cout) return;
+    const int err = errno;
+    throw CliError(kUsage, what + ": cannot write the output to stdout" + (err ? std::string(": ") + std::strerror(err) : std::string()),
+                   "free space on the device stdout goes to, or redirect it elsewhere");
+}
+
 int cmdLoop(Session& s, const LoopOptions& o) {
     auto& c = s.connection();
     auto ctx = c.context(true);
@@ -606,10 +623,17 @@ int cmdLoop(Session& s, const LoopOptions& o) {
         if (tty) std::cout << "\033[H\033[2J" << os.str() << std::flush;
         else if (final) std::cout << os.str() << std::flush;
     };
-    if (!o.view && !o.no_header) std::cout << "seq,cycle,t,gamma,shear_stress,pressure\n";
+    // The header comes with the first sample (or with a stream that ended well and empty): an
+    // unknown job gives the error alone, not a CSV that looks started.
+    bool header_due = !o.view && !o.no_header;
+    auto header = [&] {
+        if (header_due) std::cout << "seq,cycle,t,gamma,shear_stress,pressure\n";
+        header_due = false;
+    };
     uint64_t count = 0;
     while (reader->Read(&smp)) {
         ++count;
+        header();
         if (o.view) {
             view.add(smp);
             const auto now = std::chrono::steady_clock::now();
@@ -622,12 +646,18 @@ int cmdLoop(Session& s, const LoopOptions& o) {
                       << fmtExact(smp.shear_stress()) << ',' << fmtExact(smp.pressure()) << '\n';
             if (tty || count % 64 == 0) std::cout.flush();  // live: a reader downstream sees samples as they come
         }
+        if (!std::cout) {
+            ctx->TryCancel();  // nobody can read what follows: stop the stream
+            reader->Finish();
+            checkWritten("loop of job " + std::to_string(o.job));
+        }
     }
     const grpc::Status st = reader->Finish();
     if (o.view) draw(true);
-    std::cout.flush();
     throwIfInterrupted();
     c.check(st, "loop of job " + std::to_string(o.job));
+    header();
+    checkWritten("loop of job " + std::to_string(o.job));
     if (count == 0 && !s.options.quiet)
         std::cerr << "shearjam: job " << o.job << " has no loop samples from seq " << o.from_seq
                   << (o.replay_only ? " stored" : "") << "\n";
@@ -783,9 +813,36 @@ int cmdPhase(Session& s, const PhaseOptions& o) {
     return kOk;
 }
 
+// The offset of the first byte that no text file holds (a control character other than tab,
+// CR, LF, FF, or invalid UTF-8), if any.
+std::optional<std::size_t> firstNonText(const std::string& d) {
+    for (std::size_t k = 0; k < d.size();) {
+        const auto ch = static_cast<unsigned char>(d[k]);
+        if (ch < 0x80) {
+            if (ch < 0x20 && ch != '\t' && ch != '\n' && ch != '\r' && ch != '\f') return k;
+            if (ch == 0x7f) return k;
+            ++k;
+            continue;
+        }
+        int len = ch >= 0xf0 && ch < 0xf5 ? 4 : ch >= 0xe0 ? 3 : ch >= 0xc2 && ch < 0xe0 ? 2 : 0;
+        if (len == 0 || k + len > d.size()) return k;
+        for (int j = 1; j < len; ++j)
+            if ((static_cast<unsigned char>(d[k + j]) & 0xc0) != 0x80) return k;
+        k += len;
+    }
+    return std::nullopt;
+}
+
 int cmdImport(Session& s, const ImportOptions& o) {
     pb::ImportStateRequest req;
-    req.set_lammps_data(readText(o.file, "import"));
+    std::string data = readText(o.file, "import");
+    // The field is a protobuf string (UTF-8): binary junk would fail to serialize with a bare
+    // libprotobuf log line. A data file is plain text; say so, naming the file and the byte.
+    if (auto bad = firstNonText(data))
+        throw CliError(kUsage, "import: " + o.file + " is not a LAMMPS data file (not text: byte " + std::to_string(*bad) +
+                                   " is binary)",
+                       "give a LAMMPS data file (atom_style sphere, 2D), e.g. one written by `shearjam state --lammps`");
+    req.set_lammps_data(std::move(data));
     std::string name = o.name;
     if (name.empty()) name = o.file.substr(o.file.find_last_of('/') == std::string::npos ? 0 : o.file.find_last_of('/') + 1);
     req.set_name(name);

@@ -103,6 +103,10 @@ struct ImportOptions {
     bool quiet = false;
 };
 
+// Throws CliError(kUsage) naming `what` if stdout could not take what was written (a full
+// device, a closed pipe): output that was lost is an error, never exit 0.
+void checkWritten(const std::string& what);
+
 int cmdInfo(Session& s);
 int cmdSubmit(Session& s, const SubmitOptions& o);
 int cmdList(Session& s, const ListOptions& o);

@@ -9,6 +9,7 @@
 
 #include "commands.h"
 #include "exit_codes.h"
+#include "values.h"
 
 using namespace shearjam::cli;
 
@@ -156,6 +157,7 @@ int main(int argc, char** argv) {
     import->add_option("--shear-rate", io.shear_rate, "the file's velocities are lab velocities at this shear rate");
     addContactEngineFlags(import, io.params);
 
+    strictIntegers(&app);
     try {
         app.parse(argc, argv);
     } catch (const CLI::ParseError& e) {
@@ -164,6 +166,7 @@ int main(int argc, char** argv) {
     }
 
     try {
+        const int rc = [&]() -> int {
         if (app.got_subcommand(info)) return cmdInfo(session);
         if (app.got_subcommand(submit)) {
             so.quiet = co.quiet;
@@ -186,6 +189,9 @@ int main(int argc, char** argv) {
         }
         std::cerr << app.help();
         return kUsage;
+        }();
+        checkWritten("output");
+        return rc;
     } catch (const CliError& e) {
         std::cerr << "shearjam: error: " << e.what() << "\n";
         if (!e.hint().empty()) std::cerr << "  what to do: " << e.hint() << "\n";

@@ -1,6 +1,8 @@
 #include "values.h"
 
+#include <charconv>
 #include <cmath>
+#include <limits>
 #include <cstdio>
 #include <cstdlib>
 #include <numbers>
@@ -116,6 +118,34 @@ std::pair<std::optional<double>, std::optional<double>> parseRange(const std::st
     if (!b.empty()) hi = parseNumber(b, flag);
     if (lo && hi && *lo > *hi) throw bad(flag, raw, "a range with MIN <= MAX");
     return {lo, hi};
+}
+
+std::string checkInteger(const std::string& text, bool is_signed) {
+    const char* first = text.data();
+    const char* last = text.data() + text.size();
+    const std::string range = is_signed ? "a whole number in -2147483648..2147483647"
+                                        : "a whole number in 0..18446744073709551615";
+    bool ok = !text.empty();
+    if (is_signed) {
+        int32_t v = 0;
+        auto r = std::from_chars(first, last, v);
+        ok = ok && r.ec == std::errc() && r.ptr == last;
+    } else {
+        uint64_t v = 0;
+        auto r = std::from_chars(first, last, v);  // no sign accepted: "-3" is refused
+        ok = ok && r.ec == std::errc() && r.ptr == last;
+    }
+    return ok ? std::string() : "'" + text + "' is not " + range;
+}
+
+void strictIntegers(CLI::App* app) {
+    for (CLI::Option* opt : app->get_options()) {
+        const std::string type = opt->get_type_name();
+        if (type != "INT" && type != "UINT") continue;
+        const bool is_signed = type == "INT";
+        opt->check(CLI::Validator([is_signed](std::string& v) { return checkInteger(v, is_signed); }, ""));
+    }
+    for (CLI::App* sub : app->get_subcommands([](CLI::App*) { return true; })) strictIntegers(sub);
 }
 
 }  // namespace shearjam::cli

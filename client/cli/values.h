@@ -1,6 +1,9 @@
 // Parsing of the CLI's value syntax: lists of numbers with ranges and multiples of pi.
 #pragma once
 
+#include <CLI/CLI.hpp>
+
+#include <cstdint>
 #include <optional>
 #include <string>
 #include <utility>
@@ -17,5 +20,12 @@ std::vector<double> parseList(const std::string& text, const std::string& flag);
 
 // A closed range for result filters: "V" (exactly V), "A:B", "A:" (>= A), ":B" (<= B).
 std::pair<std::optional<double>, std::optional<double>> parseRange(const std::string& text, const std::string& flag);
+
+// Whole numbers only, in the type's range, on every integer flag and argument of `app` and its
+// subcommands (CLI11 types them INT or UINT): "-3" for an id, "1e3", "99999999999999999999" are
+// usage errors naming the flag, instead of wrapping to 18446744073709551613 or saturating.
+void strictIntegers(CLI::App* app);
+// The check behind strictIntegers: empty if `text` is a whole number in [min, max], else why not.
+std::string checkInteger(const std::string& text, bool is_signed);
 
 }  // namespace shearjam::cli

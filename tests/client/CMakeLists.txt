@@ -11,10 +11,12 @@ if(TARGET shearjam AND TARGET shearjamd)
   add_test(NAME client_cli_e2e
     COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli_e2e.sh
       $<TARGET_FILE:shearjam> $<TARGET_FILE:shearjamd> ${SHEARJAM_PYTHON_PROTO_DIR})
-  set_tests_properties(client_cli_e2e PROPERTIES TIMEOUT 120)
+  # Timeouts are hang detectors, sized for a loaded 2-core machine (ctest -j2 with a CPU hog: client_python
+# took 70 s alone and over 150 s there), never a speed criterion.
+  set_tests_properties(client_cli_e2e PROPERTIES TIMEOUT 600)
 
   add_test(NAME client_python
     COMMAND /usr/bin/python3 -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/python)
-  set_tests_properties(client_python PROPERTIES TIMEOUT 150
+  set_tests_properties(client_python PROPERTIES TIMEOUT 600
     ENVIRONMENT "SHEARJAMD=$<TARGET_FILE:shearjamd>;SHEARJAM_PROTO_PATH=${SHEARJAM_PYTHON_PROTO_DIR};PYTHONPATH=${CMAKE_SOURCE_DIR}/client/python")
 endif()

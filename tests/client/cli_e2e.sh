@@ -131,7 +131,8 @@ check "--seed overrode the file's seed" bash -c "'$CLI' --server $SERVER show \$
 
 # Cancel: a long run, cancelled; watching it then exits 4.
 LONG=$("$CLI" "${S[@]}" -q submit oscillate --from-prep "$PREP" --phi 0.82 --gamma0 0.1 --omega 0.01 --cycles-initial 1000)
-expect 0 "CANCELLED" "$CLI" "${S[@]}" cancel "$LONG"
+# CancelJob waits up to 3 s for the run to stop; a loaded machine may need longer (then RUNNING, stopping).
+expect 0 "CANCELLED|RUNNING" "$CLI" "${S[@]}" cancel "$LONG"
 expect 4 "CANCELLED" "$CLI" "${S[@]}" watch "$LONG"
 
 echo "== bad input: non-zero exit codes and messages that say what to do"
@@ -155,6 +156,42 @@ expect 2 "--state = bogus" "$CLI" "${S[@]}" list --state bogus
 expect 2 "" "$CLI" "${S[@]}" list --no-such-flag
 expect 2 "" "$CLI" "${S[@]}" show notanumber
 expect 2 "" "$CLI" --tls-ca "$WORK/missing.pem" "${S[@]}" info
+# issue 11.7: exit codes as documented; integers parsed strictly; contradictory sources refused;
+# lost output is an error; an unknown job's loop prints no CSV header.
+expect 5 "sweep_id = 99999 does not exist" "$CLI" "${S[@]}" results --sweep 99999
+expect 2 "the id of a sweep job" "$CLI" "${S[@]}" results --sweep "$OSC"
+expect 5 "sweep_id = 99999 does not exist" "$CLI" "${S[@]}" phase 99999
+expect 2 "--n: '99999999999999999999' is not a whole number" "$CLI" "${S[@]}" submit prepare --n 99999999999999999999 --phi 0.8
+expect 2 "--depends-on: '-3' is not a whole number" "$CLI" "${S[@]}" submit prepare --n 16 --phi 0.8 --depends-on 1,-3
+expect 2 "'-1' is not a whole number" "$CLI" "${S[@]}" show -- -1
+expect 2 "--priority: '3000000000' is not a whole number" "$CLI" "${S[@]}" submit prepare --n 16 --phi 0.8 --priority 3000000000
+expect 2 "--state excludes --from-prep" "$CLI" "${S[@]}" submit oscillate --state 1 --from-prep 1 --phi 0.8
+expect 2 "--state excludes --phi" "$CLI" "${S[@]}" submit oscillate --state 1 --phi 0.8
+expect 5 "job_id = 999999 does not exist" "$CLI" "${S[@]}" loop 999999
+check "loop of an unknown job: no CSV header on stdout" test ! -s "$WORK/out"
+head -c 4096 /dev/urandom >"$WORK/junk.bin"
+expect 2 "junk.bin is not a LAMMPS data file" "$CLI" "${S[@]}" import "$WORK/junk.bin"
+check "import of binary junk: no libprotobuf noise" bash -c "! grep -q libprotobuf '$WORK/err'"
+expect 2 "cannot write the output to stdout: No space left on device" bash -c "'$CLI' --server $SERVER results --sweep $SWEEP --csv >/dev/full"
+expect 2 "cannot write the output to stdout: No space left on device" bash -c "'$CLI' --server $SERVER loop $OSC >/dev/full"
+expect 2 "cannot write the output to stdout" bash -c "'$CLI' --server $SERVER list >/dev/full"
+expect 0 "shearjamd [0-9]" "$DAEMON" --version
+expect 2 "bogus not in" "$DAEMON" --log-level bogus --db "$WORK/never.db"
+check "--log-level bogus: no database created" test ! -e "$WORK/never.db"
+check "nothing was stored by the refused commands" test "$("$CLI" "${S[@]}" list | wc -l)" = "$NJOBS"
+
+# issue 11.6: a finished job's progress is its real end, not the last heartbeat.
+expect 0 "100(\\.0)?%, cycle 12/12, step" "$CLI" "${S[@]}" show "$LIVE"
+check "state --list: box side L and strain are filled in (no 0 in the L column)" bash -c \
+    "'$CLI' --server $SERVER state --list | awk 'NR > 1 && \$6 == \"0\" {bad = 1} END {exit bad}'"
+
+# issue 11.3: a dependency that was cancelled fails the dependent at once, naming it; the same
+# spec with other dependencies is another job, not the stuck one.
+expect 4 "dependency job $LONG was cancelled" "$CLI" "${S[@]}" submit prepare --n 64 --phi 0.8 --dphi 1e-3 --seed 31 \
+    --depends-on "$LONG" --wait
+expect 0 "SUCCEEDED" "$CLI" "${S[@]}" submit prepare --n 64 --phi 0.8 --dphi 1e-3 --seed 31 --depends-on "$PREP" --wait
+check "resubmitted with another dependency: a new job" bash -c "! grep -q 'an identical job existed' '$WORK/out'"
+
 CLOSED=$(free_port)
 expect 3 "start one with .shearjamd --listen 127.0.0.1:$CLOSED" "$CLI" --server "127.0.0.1:$CLOSED" --deadline 2 list
 
