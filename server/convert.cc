@@ -76,6 +76,15 @@ void canonicalizeOscillationParams(v1::OscillationParams& p, const Limits& limit
     c.integer("cycles_initial", p.cycles_initial(), 0, 10000);
     c.integer("cycles_probe", p.cycles_probe(), 1, 10000);
     c.integer("samples_per_cycle", p.samples_per_cycle(), 0, limits.max_samples_per_cycle, "--max-samples-per-cycle");
+    // Quality fields stay unset unless given (then the core default applies), so that the
+    // canonical spec, and with it the hash of every spec written before they existed, is unchanged.
+    if (p.has_drift_tolerance()) c.real("drift_tolerance", p.drift_tolerance(), 0.0, 10.0, true);
+    if (p.has_max_cycles_probe()) {
+        c.integer("max_cycles_probe", p.max_cycles_probe(), 0, 10000);
+        if (p.max_cycles_probe() > 0 && p.max_cycles_probe() < p.cycles_probe())
+            c.error("max_cycles_probe", std::to_string(p.max_cycles_probe()),
+                    "0 or at least cycles_probe = " + std::to_string(p.cycles_probe()));
+    }
 }
 
 void canonicalizeOscillation(v1::OscillationSpec& p, const Limits& limits, std::vector<dem::FieldError>& errors,
@@ -104,6 +113,8 @@ void canonicalizeOscillation(v1::OscillationSpec& p, const Limits& limits, std::
     if (p.has_cycles_initial()) shared.set_cycles_initial(p.cycles_initial());
     if (p.has_cycles_probe()) shared.set_cycles_probe(p.cycles_probe());
     if (p.has_samples_per_cycle()) shared.set_samples_per_cycle(p.samples_per_cycle());
+    if (p.has_drift_tolerance()) shared.set_drift_tolerance(p.drift_tolerance());
+    if (p.has_max_cycles_probe()) shared.set_max_cycles_probe(p.max_cycles_probe());
     canonicalizeOscillationParams(shared, limits, errors, path);
     p.set_gamma0_probe(shared.gamma0_probe());
     p.set_omega(shared.omega());
@@ -337,6 +348,8 @@ std::vector<v1::OscillationSpec> sweepPoints(const v1::SweepSpec& sweep, uint64_
                 s.set_cycles_initial(o.cycles_initial());
                 s.set_cycles_probe(o.cycles_probe());
                 s.set_samples_per_cycle(o.samples_per_cycle());
+                if (o.has_drift_tolerance()) s.set_drift_tolerance(o.drift_tolerance());
+                if (o.has_max_cycles_probe()) s.set_max_cycles_probe(o.max_cycles_probe());
                 out.push_back(std::move(s));
             }
     return out;
@@ -388,6 +401,8 @@ dem::OscillationSpec toCore(const v1::OscillationSpec& p) {
     if (p.has_cycles_initial()) s.cycles_initial = p.cycles_initial();
     if (p.has_cycles_probe()) s.cycles_probe = p.cycles_probe();
     if (p.has_samples_per_cycle()) s.samples_per_cycle = p.samples_per_cycle();
+    if (p.has_drift_tolerance()) s.drift_tolerance = p.drift_tolerance();
+    if (p.has_max_cycles_probe()) s.max_cycles_probe = p.max_cycles_probe();
     return s;
 }
 
@@ -440,6 +455,34 @@ void toProto(const dem::CycleModuli& c, v1::CycleModuli* out) {
     out->set_storage_modulus(c.storage_modulus);
     out->set_loss_modulus(c.loss_modulus);
     out->set_viscosity(c.viscosity);
+    out->set_noise(c.noise);
+    out->set_pressure_mean(c.pressure_mean);
+    out->set_pressure_spread(c.pressure_spread);
+}
+
+dem::CycleModuli toCore(const v1::WorkerCycle& c) {
+    dem::CycleModuli m;
+    m.cycle = c.cycle();
+    m.probe = c.probe();
+    m.gamma0 = c.gamma0();
+    m.storage_modulus = c.storage_modulus();
+    m.loss_modulus = c.loss_modulus();
+    m.viscosity = c.viscosity();
+    m.noise = c.noise();
+    m.pressure_mean = c.pressure_mean();
+    m.pressure_spread = c.pressure_spread();
+    return m;
+}
+
+void toProto(const dem::ModulusQuality& q, v1::ModulusQuality* out) {
+    if (q.drift_storage) out->set_drift_storage(*q.drift_storage);
+    if (q.drift_loss) out->set_drift_loss(*q.drift_loss);
+    out->set_noise_floor(q.noise_floor);
+    out->set_pressure_noise_floor(q.pressure_noise_floor);
+    out->set_storage_below_noise(q.storage_below_noise);
+    out->set_loss_below_noise(q.loss_below_noise);
+    out->set_pressure_below_noise(q.pressure_below_noise);
+    out->set_unconverged(q.unconverged);
 }
 
 void toProto(const dem::ContactForce& f, v1::ContactForce* out) {
@@ -468,6 +511,8 @@ void toProto(const dem::PhaseLabel& l, v1::PhaseLabel* out) {
     out->set_phase(toProto(l.phase));
     out->set_name(dem::phaseName(l.phase));
     out->set_storage_modulus_zero(l.storage_modulus_zero);
+    out->set_storage_modulus_zero_below_noise(l.storage_modulus_zero_below_noise);
+    out->set_unconverged(l.unconverged);
 }
 
 void toProto(const dem::DstPoint& d, v1::DstPoint* out) {

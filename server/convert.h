@@ -10,6 +10,7 @@
 #include "dem/protocols.h"
 #include "dem/world.h"
 #include "shearjam/v1/shearjam.pb.h"
+#include "shearjam/v1/worker.pb.h"
 
 namespace shearjam {
 
@@ -55,6 +56,7 @@ dem::EngineParams toCore(const v1::EngineParams& p, int threads);
 dem::PreparationSpec toCore(const v1::PreparationSpec& p, int threads);
 dem::OscillationSpec toCore(const v1::OscillationSpec& p);
 dem::Thresholds toCore(const v1::GetPhaseDiagramRequest& req);
+dem::CycleModuli toCore(const v1::WorkerCycle& c);  // a remote worker's cycle
 
 // core -> proto
 void toProto(const dem::ContactParams& c, v1::ContactParams* out);
@@ -62,6 +64,8 @@ void toProto(const dem::EngineParams& e, v1::EngineParams* out);
 void toProto(const dem::Progress& p, v1::Progress* out);
 void toProto(const dem::LoopSample& s, v1::LoopSample* out);
 void toProto(const dem::CycleModuli& c, v1::CycleModuli* out);
+// The quality of a result; `stress_anisotropy` of the row is cleared when P is below its floor.
+void toProto(const dem::ModulusQuality& q, v1::ModulusQuality* out);
 void toProto(const dem::ContactForce& f, v1::ContactForce* out);
 void toProto(const dem::PhaseLabel& l, v1::PhaseLabel* out);
 void toProto(const dem::DstPoint& d, v1::DstPoint* out);

@@ -124,29 +124,44 @@ void insertState(Connection& c, int origin, uint64_t job_id, double phi, const d
     q->bind(6, pressure).bind(7, z).bindBlob(8, data).bind(9, nowUnixMs()).exec();
 }
 
+void insertCycle(Connection& c, uint64_t job_id, const dem::CycleModuli& m) {
+    auto q = c.prepare(
+        "INSERT OR REPLACE INTO cycle_moduli(job_id, cycle, probe, gamma0, storage_modulus, loss_modulus, viscosity, "
+        "noise, pressure_mean, pressure_spread) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)");
+    q->bind(1, job_id).bind(2, m.cycle).bind(3, m.probe ? 1 : 0).bind(4, m.gamma0).bind(5, m.storage_modulus);
+    q->bind(6, m.loss_modulus).bind(7, m.viscosity).bind(8, m.noise).bind(9, m.pressure_mean);
+    q->bind(10, m.pressure_spread).exec();
+}
+
 void writeOscillationResult(Connection& c, uint64_t job_id, const SourceState& source, const dem::OscillationSpec& spec,
                             const dem::OscillationResult& r, const dem::WorldState& final_state,
                             const std::string& final_data, double final_pressure, double final_z) {
     const dem::Measurements& a = r.after_switch;
+    // The quality follows from the cycles with the spec's tolerance (a remote worker's result
+    // arrives as a decoded checkpoint, which does not carry it).
+    const dem::ModulusQuality qual = dem::assessQuality(r, spec.drift_tolerance);
+    const int64_t flags = (qual.storage_below_noise ? 1 : 0) | (qual.loss_below_noise ? 2 : 0) |
+                          (qual.pressure_below_noise ? 4 : 0) | (qual.unconverged ? 8 : 0);
     auto q = c.prepare(
         "INSERT OR REPLACE INTO results(job_id, n, seed, mu, phi, gamma0_initial, gamma0_probe, theta, omega, "
         "storage_modulus, loss_modulus, viscosity, stress_anisotropy, fabric_anisotropy, z, z_nonrattler, "
-        "pressure, shear_stress, steps, dt) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)");
+        "pressure, shear_stress, steps, dt, noise_floor, pressure_noise_floor, drift_storage, drift_loss, quality_flags) "
+        "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)");
     q->bind(1, job_id).bind(2, source.n).bind(3, source.seed).bind(4, source.mu).bind(5, source.phi);
     q->bind(6, spec.gamma0_initial).bind(7, spec.gamma0_probe).bind(8, spec.theta).bind(9, spec.omega);
     q->bind(10, r.storage_modulus).bind(11, r.loss_modulus).bind(12, r.viscosity);
     q->bind(13, a.stress_anisotropy).bind(14, a.fabric_anisotropy).bind(15, a.z).bind(16, a.z_nonrattler);
-    q->bind(17, a.pressure).bind(18, a.shear_stress).bind(19, r.steps).bind(20, r.dt).exec();
+    q->bind(17, a.pressure).bind(18, a.shear_stress).bind(19, r.steps).bind(20, r.dt);
+    q->bind(21, qual.noise_floor).bind(22, qual.pressure_noise_floor);
+    if (qual.drift_storage) q->bind(23, *qual.drift_storage);
+    else q->bindNull(23);
+    if (qual.drift_loss) q->bind(24, *qual.drift_loss);
+    else q->bindNull(24);
+    q->bind(25, flags).exec();
     // The per-cycle rows are rewritten from the result: identical to what on_cycle wrote,
     // and complete even for cycles reported by an earlier attempt.
     c.prepare("DELETE FROM cycle_moduli WHERE job_id = ?")->bind(1, job_id).exec();
-    for (const auto& m : r.cycles) {
-        auto qc = c.prepare(
-            "INSERT INTO cycle_moduli(job_id, cycle, probe, gamma0, storage_modulus, loss_modulus, viscosity) "
-            "VALUES (?, ?, ?, ?, ?, ?, ?)");
-        qc->bind(1, job_id).bind(2, m.cycle).bind(3, m.probe ? 1 : 0).bind(4, m.gamma0);
-        qc->bind(5, m.storage_modulus).bind(6, m.loss_modulus).bind(7, m.viscosity).exec();
-    }
+    for (const auto& m : r.cycles) insertCycle(c, job_id, m);
     insertState(c, 3, job_id, areaFraction(final_state), final_state, final_pressure, final_z, final_data);
     c.prepare("DELETE FROM checkpoints WHERE job_id = ?")->bind(1, job_id).exec();
     JobQueue::setTerminal(c, job_id, JobState::Succeeded, "");
@@ -331,13 +346,8 @@ void JobRunner::runOscillation(const JobRow& job, const v1::OscillationSpec& osp
     };
     cb.on_cycle = [&](const dem::CycleModuli& m) {
         flushSamples();
-        m_store.post([m, id = job.id](Connection& c) {
-            auto q = c.prepare(
-                "INSERT OR REPLACE INTO cycle_moduli(job_id, cycle, probe, gamma0, storage_modulus, loss_modulus, viscosity) "
-                "VALUES (?, ?, ?, ?, ?, ?, ?)");
-            q->bind(1, id).bind(2, m.cycle).bind(3, m.probe ? 1 : 0).bind(4, m.gamma0).bind(5, m.storage_modulus);
-            q->bind(6, m.loss_modulus).bind(7, m.viscosity).exec();
-        }, [wf](std::exception_ptr e) { wf->record(e); });
+        m_store.post([m, id = job.id](Connection& c) { insertCycle(c, id, m); },
+                     [wf](std::exception_ptr e) { wf->record(e); });
     };
     cb.on_checkpoint = [&](const dem::OscillationCheckpoint& ck) {
         // Samples before the checkpoint are queued before it: they commit no later than it does.

@@ -68,6 +68,9 @@ void upsertCheckpoint(Connection& c, uint64_t job_id, const std::string& data, u
 void insertState(Connection& c, int origin, uint64_t job_id, double phi, const dem::WorldState& st, double pressure,
                  double z, const std::string& data);
 // The results row, the per-cycle rows, the final state; deletes the checkpoint; SUCCEEDED.
+// One cycle's moduli and noise (INSERT OR REPLACE: an earlier attempt may have written it).
+void insertCycle(Connection& c, uint64_t job_id, const dem::CycleModuli& m);
+
 void writeOscillationResult(Connection& c, uint64_t job_id, const SourceState& source, const dem::OscillationSpec& spec,
                             const dem::OscillationResult& r, const dem::WorldState& final_state,
                             const std::string& final_data, double final_pressure, double final_z);

@@ -575,7 +575,8 @@ Status ShearJamService::QueryResults(grpc::ServerContext* ctx, const v1::QueryRe
         std::string sql =
             "SELECT r.job_id, j.parent_id, r.n, r.seed, r.mu, r.phi, r.gamma0_initial, r.gamma0_probe, r.theta, r.omega, "
             "r.storage_modulus, r.loss_modulus, r.viscosity, r.stress_anisotropy, r.fabric_anisotropy, r.z, r.z_nonrattler, "
-            "r.pressure, r.shear_stress, r.steps, r.dt FROM results r JOIN jobs j ON j.id = r.job_id WHERE r.job_id > ?";
+            "r.pressure, r.shear_stress, r.steps, r.dt, r.noise_floor, r.pressure_noise_floor, r.drift_storage, "
+            "r.drift_loss, r.quality_flags FROM results r JOIN jobs j ON j.id = r.job_id WHERE r.job_id > ?";
         std::vector<double> binds;
         for (const auto& c : cols) {
             if (c.range.has_min()) {
@@ -626,13 +627,28 @@ Status ShearJamService::QueryResults(grpc::ServerContext* ctx, const v1::QueryRe
                 row->set_shear_stress(q->getDouble(18));
                 row->set_steps(static_cast<uint64_t>(q->getInt(19)));
                 row->set_dt(q->getDouble(20));
+                if (!q->isNull(21)) {  // NULL: a result stored before quality was measured
+                    dem::ModulusQuality qual;
+                    qual.noise_floor = q->getDouble(21);
+                    qual.pressure_noise_floor = q->getDouble(22);
+                    if (!q->isNull(23)) qual.drift_storage = q->getDouble(23);
+                    if (!q->isNull(24)) qual.drift_loss = q->getDouble(24);
+                    const int64_t flags = q->getInt(25);
+                    qual.storage_below_noise = flags & 1;
+                    qual.loss_below_noise = flags & 2;
+                    qual.pressure_below_noise = flags & 4;
+                    qual.unconverged = flags & 8;
+                    toProto(qual, row->mutable_quality());
+                    // tau/P of a pressure at noise level is noise over noise (MODEL.md §8).
+                    if (qual.pressure_below_noise) row->clear_stress_anisotropy();
+                }
             }
         }
         if (req->include_cycles()) {
             for (auto& row : *out->mutable_rows()) {
                 auto q = r->prepare(
-                    "SELECT cycle, probe, gamma0, storage_modulus, loss_modulus, viscosity FROM cycle_moduli "
-                    "WHERE job_id = ? ORDER BY cycle");
+                    "SELECT cycle, probe, gamma0, storage_modulus, loss_modulus, viscosity, noise, pressure_mean, "
+                    "pressure_spread FROM cycle_moduli WHERE job_id = ? ORDER BY cycle");
                 q->bind(1, row.job_id());
                 while (q->step()) {
                     auto* c = row.add_cycles();
@@ -642,6 +658,9 @@ Status ShearJamService::QueryResults(grpc::ServerContext* ctx, const v1::QueryRe
                     c->set_storage_modulus(q->getDouble(3));
                     c->set_loss_modulus(q->getDouble(4));
                     c->set_viscosity(q->getDouble(5));
+                    if (!q->isNull(6)) c->set_noise(q->getDouble(6));
+                    if (!q->isNull(7)) c->set_pressure_mean(q->getDouble(7));
+                    if (!q->isNull(8)) c->set_pressure_spread(q->getDouble(8));
                 }
             }
         }
@@ -784,7 +803,7 @@ Status ShearJamService::GetPhaseDiagram(grpc::ServerContext* ctx, const v1::GetP
                 total = static_cast<uint32_t>(q->getInt(0));
             }
             auto q = r->prepare(
-                "SELECT r.phi, r.gamma0_initial, r.theta, r.storage_modulus, r.viscosity FROM results r "
+                "SELECT r.phi, r.gamma0_initial, r.theta, r.storage_modulus, r.viscosity, r.quality_flags FROM results r "
                 "JOIN sweep_members m ON m.job_id = r.job_id WHERE m.sweep_id = ? ORDER BY r.phi, r.gamma0_initial, r.theta");
             q->bind(1, req.sweep_id());
             while (q->step()) {
@@ -794,6 +813,11 @@ Status ShearJamService::GetPhaseDiagram(grpc::ServerContext* ctx, const v1::GetP
                 p.theta = q->getDouble(2);
                 p.storage_modulus = q->getDouble(3);
                 p.viscosity = q->getDouble(4);
+                // Quality flags (MODEL.md §8): a below-noise G' counts as below G_th. NULL: unknown.
+                const int64_t flags = q->isNull(5) ? 0 : q->getInt(5);
+                p.storage_below_noise = flags & 1;
+                p.loss_below_noise = flags & 2;
+                p.unconverged = flags & 8;
                 points.push_back(p);
             }
         }

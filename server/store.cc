@@ -112,6 +112,18 @@ CREATE TABLE loop_samples(
   PRIMARY KEY(job_id, seq)
 ) WITHOUT ROWID;
 )sql",
+    // 1 -> 2: the quality of a modulus (docs/MODEL.md §8). NULL: stored before it was measured.
+    R"sql(
+ALTER TABLE results ADD COLUMN noise_floor REAL;
+ALTER TABLE results ADD COLUMN pressure_noise_floor REAL;
+ALTER TABLE results ADD COLUMN drift_storage REAL;
+ALTER TABLE results ADD COLUMN drift_loss REAL;
+-- bit 0: G' below noise, 1: G'' below noise, 2: P below noise, 3: unconverged
+ALTER TABLE results ADD COLUMN quality_flags INTEGER;
+ALTER TABLE cycle_moduli ADD COLUMN noise REAL;
+ALTER TABLE cycle_moduli ADD COLUMN pressure_mean REAL;
+ALTER TABLE cycle_moduli ADD COLUMN pressure_spread REAL;
+)sql",
 };
 
 }  // namespace

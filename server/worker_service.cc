@@ -203,13 +203,7 @@ Status WorkerService::PostSamples(grpc::ServerContext* ctx, const v1::WorkerSamp
                     q->bind(6, s.shear_stress).bind(7, s.pressure).exec();
                     q->reset();
                 }
-                for (const auto& m : *cycles) {
-                    auto qc = c.prepare(
-                        "INSERT OR REPLACE INTO cycle_moduli(job_id, cycle, probe, gamma0, storage_modulus, loss_modulus, viscosity) "
-                        "VALUES (?, ?, ?, ?, ?, ?, ?)");
-                    qc->bind(1, id).bind(2, m.cycle()).bind(3, m.probe() ? 1 : 0).bind(4, m.gamma0());
-                    qc->bind(5, m.storage_modulus()).bind(6, m.loss_modulus()).bind(7, m.viscosity()).exec();
-                }
+                for (const auto& m : *cycles) insertCycle(c, id, toCore(m));
             },
             [log, through](std::exception_ptr e) {
                 if (!e && log && through > 0) log->markCommitted(through);

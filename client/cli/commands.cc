@@ -240,20 +240,42 @@ pb::PreparationSpec* prepOf(pb::JobSpec& s) {
     return s.mutable_preparation();
 }
 
+// A modulus below its noise floor prints as "<floor" (its value is noise, docs/MODEL.md §8).
+std::string fmtModulus(double value, bool below_noise, double floor) {
+    return below_noise ? "<" + fmt(floor, 2) : fmt(value);
+}
+
+// The quality column: ok, the drift when unconverged, "-" for results stored before it existed.
+std::string fmtQuality(const pb::ResultRow& r) {
+    if (!r.has_quality()) return "-";
+    const auto& q = r.quality();
+    if (!q.unconverged()) return "ok";
+    const double drift = std::max(q.storage_below_noise() ? 0.0 : q.drift_storage(), q.loss_below_noise() ? 0.0 : q.drift_loss());
+    return "drift " + fmt(drift, 2);
+}
+
 void printResultsTable(const std::vector<pb::ResultRow>& rows, bool cycles, std::ostream& os) {
-    Table t({"job", "N", "mu", "phi", "g0_I", "theta", "omega", "G'", "G''", "eta", "tau/P", "R1-R2", "Z"});
-    for (const auto& r : rows)
+    Table t({"job", "N", "mu", "phi", "g0_I", "theta", "omega", "G'", "G''", "eta", "tau/P", "R1-R2", "Z", "quality"});
+    for (const auto& r : rows) {
+        const auto& q = r.quality();
         t.add({std::to_string(r.job_id()), std::to_string(r.n()), fmt(r.mu()), fmt(r.phi()), fmt(r.gamma0_initial()),
-               fmtAngle(r.theta()), fmt(r.omega()), fmt(r.storage_modulus()), fmt(r.loss_modulus()), fmt(r.viscosity()),
-               fmt(r.stress_anisotropy()), fmt(r.fabric_anisotropy()), fmt(r.z())});
+               fmtAngle(r.theta()), fmt(r.omega()), fmtModulus(r.storage_modulus(), q.storage_below_noise(), q.noise_floor()),
+               fmtModulus(r.loss_modulus(), q.loss_below_noise(), q.noise_floor()),
+               fmtModulus(r.viscosity(), q.loss_below_noise(), q.noise_floor() / r.omega()),
+               r.has_stress_anisotropy() ? fmt(r.stress_anisotropy()) : "-", fmt(r.fabric_anisotropy()), fmt(r.z()),
+               fmtQuality(r)});
+    }
     t.print(os);
+    if (std::any_of(rows.begin(), rows.end(), [](const pb::ResultRow& r) { return r.has_quality(); }))
+        os << "(<x: below the probe's noise floor x; tau/P -: P below its noise floor; quality: ok, or the drift of "
+              "an unconverged modulus between the last two probe cycles)\n";
     if (!cycles) return;
     for (const auto& r : rows) {
         os << "\njob " << r.job_id() << " cycles:\n";
-        Table c({"cycle", "probe", "gamma0", "G'", "G''", "eta"});
+        Table c({"cycle", "probe", "gamma0", "G'", "G''", "eta", "noise"});
         for (const auto& m : r.cycles())
             c.add({std::to_string(m.cycle()), m.probe() ? "yes" : "no", fmt(m.gamma0()), fmt(m.storage_modulus()),
-                   fmt(m.loss_modulus()), fmt(m.viscosity())});
+                   fmt(m.loss_modulus()), fmt(m.viscosity()), m.has_noise() ? fmt(m.noise(), 3) : "-"});
         c.print(os);
     }
 }
@@ -364,6 +386,12 @@ void addCommonOscFlags(CLI::App* app, SpecFlags& f, bool sweep) {
               &P::set_cycles_probe);
     addOscInt(app, f, sweep, "--samples-per-cycle", "loop samples stored per cycle (default 256)",
               &O::set_samples_per_cycle, &P::set_samples_per_cycle);
+    addOscReal(app, f, sweep, "--drift-tolerance",
+               "a modulus whose last two probe cycles differ by more than this fraction is unconverged (default 0.05)",
+               &O::set_drift_tolerance, &P::set_drift_tolerance);
+    addOscInt(app, f, sweep, "--max-cycles-probe",
+              "while unconverged, run more probe cycles, up to this many in all (default 0: never)",
+              &O::set_max_cycles_probe, &P::set_max_cycles_probe);
 }
 }  // namespace
 
@@ -687,32 +715,59 @@ int cmdResults(Session& s, const ResultsOptions& o) {
         const auto* d = pb::ResultRow::descriptor();
         const auto* refl = pb::ResultRow::GetReflection();
         if (o.cycles) {
-            std::cout << "job_id,cycle,probe,gamma0,storage_modulus,loss_modulus,viscosity\n";
+            std::cout << "job_id,cycle,probe,gamma0,storage_modulus,loss_modulus,viscosity,noise,pressure_mean,"
+                         "pressure_spread\n";
+            auto opt = [](bool has, double v) { return has ? fmtExact(v) : std::string(); };
             for (const auto& r : rows)
                 for (const auto& m : r.cycles())
                     std::cout << r.job_id() << ',' << m.cycle() << ',' << (m.probe() ? 1 : 0) << ',' << fmtExact(m.gamma0())
                               << ',' << fmtExact(m.storage_modulus()) << ',' << fmtExact(m.loss_modulus()) << ','
-                              << fmtExact(m.viscosity()) << '\n';
+                              << fmtExact(m.viscosity()) << ',' << opt(m.has_noise(), m.noise()) << ','
+                              << opt(m.has_pressure_mean(), m.pressure_mean()) << ','
+                              << opt(m.has_pressure_spread(), m.pressure_spread()) << '\n';
             return kOk;
         }
         // Every scalar column of ResultRow, in the proto's order: new fields appear without code changes.
-        std::vector<const google::protobuf::FieldDescriptor*> cols;
-        for (int i = 0; i < d->field_count(); ++i)
-            if (!d->field(i)->is_repeated()) cols.push_back(d->field(i));
-        for (std::size_t i = 0; i < cols.size(); ++i) std::cout << (i ? "," : "") << cols[i]->name();
+        // A message field (quality) contributes its scalar fields as <message>_<field>; a field with
+        // presence that is unset (tau/P at a noise-level P, the quality of an old result) is empty.
+        using FD = google::protobuf::FieldDescriptor;
+        struct Col {
+            const FD* outer;  // the ResultRow field
+            const FD* inner;  // its subfield for a message column, else null
+        };
+        std::vector<Col> cols;
+        for (int i = 0; i < d->field_count(); ++i) {
+            const FD* f = d->field(i);
+            if (f->is_repeated()) continue;
+            if (f->cpp_type() == FD::CPPTYPE_MESSAGE) {
+                for (int k = 0; k < f->message_type()->field_count(); ++k) cols.push_back({f, f->message_type()->field(k)});
+            } else {
+                cols.push_back({f, nullptr});
+            }
+        }
+        for (std::size_t i = 0; i < cols.size(); ++i)
+            std::cout << (i ? "," : "") << (cols[i].inner ? cols[i].outer->name() + "_" + cols[i].inner->name() : cols[i].outer->name());
         std::cout << '\n';
         for (const auto& r : rows) {
             for (std::size_t i = 0; i < cols.size(); ++i) {
-                const auto* f = cols[i];
                 std::cout << (i ? "," : "");
+                const google::protobuf::Message* m = &r;
+                const FD* f = cols[i].outer;
+                if (cols[i].inner) {
+                    if (!refl->HasField(r, f)) continue;
+                    m = &refl->GetMessage(r, f);
+                    f = cols[i].inner;
+                }
+                const auto* rf = m->GetReflection();
+                if (f->has_presence() && !rf->HasField(*m, f)) continue;
                 switch (f->cpp_type()) {
-                case google::protobuf::FieldDescriptor::CPPTYPE_DOUBLE: std::cout << fmtExact(refl->GetDouble(r, f)); break;
-                case google::protobuf::FieldDescriptor::CPPTYPE_UINT64: std::cout << refl->GetUInt64(r, f); break;
-                case google::protobuf::FieldDescriptor::CPPTYPE_INT64: std::cout << refl->GetInt64(r, f); break;
-                case google::protobuf::FieldDescriptor::CPPTYPE_INT32: std::cout << refl->GetInt32(r, f); break;
-                case google::protobuf::FieldDescriptor::CPPTYPE_UINT32: std::cout << refl->GetUInt32(r, f); break;
-                case google::protobuf::FieldDescriptor::CPPTYPE_BOOL: std::cout << refl->GetBool(r, f); break;
-                default: std::cout << '"' << refl->GetString(r, f) << '"';
+                case FD::CPPTYPE_DOUBLE: std::cout << fmtExact(rf->GetDouble(*m, f)); break;
+                case FD::CPPTYPE_UINT64: std::cout << rf->GetUInt64(*m, f); break;
+                case FD::CPPTYPE_INT64: std::cout << rf->GetInt64(*m, f); break;
+                case FD::CPPTYPE_INT32: std::cout << rf->GetInt32(*m, f); break;
+                case FD::CPPTYPE_UINT32: std::cout << rf->GetUInt32(*m, f); break;
+                case FD::CPPTYPE_BOOL: std::cout << rf->GetBool(*m, f); break;
+                default: std::cout << '"' << rf->GetString(*m, f) << '"';
                 }
             }
             std::cout << '\n';

@@ -258,9 +258,10 @@ void printPhaseGrid(const pb::GetPhaseDiagramResponse& d, std::ostream& os) {
     for (const auto& l : d.labels()) {
         phis.insert(l.phi());
         gammas.insert(l.gamma0_initial());
-        cell[{l.phi(), l.gamma0_initial()}] = l.name();
+        cell[{l.phi(), l.gamma0_initial()}] = l.name() + (l.unconverged() ? "*" : "");
     }
-    os << "phase diagram (J jammed, SJ shear jammed, F fragile, UJ unjammed; . not computed)";
+    os << "phase diagram (J jammed, SJ shear jammed, F fragile, UJ unjammed; . not computed; "
+          "* rests on an unconverged point; G' below its noise floor counts as below G_th)";
     if (d.points_finished() < d.points_total())
         os << " — partial: " << d.points_finished() << "/" << d.points_total() << " points finished";
     os << "\n";
@@ -281,10 +282,11 @@ void printPhaseGrid(const pb::GetPhaseDiagramResponse& d, std::ostream& os) {
     }
     t.print(os);
     // G'0 per phi, then gamma_DST per theta.
-    std::map<double, double> g0;
-    for (const auto& l : d.labels()) g0[l.phi()] = l.storage_modulus_zero();
+    std::map<double, std::string> g0;
+    for (const auto& l : d.labels())
+        g0[l.phi()] = l.storage_modulus_zero_below_noise() ? "noise" : fmt(l.storage_modulus_zero(), 3);
     os << "G'0(phi):";
-    for (auto [p, g] : g0) os << "  " << fmt(p) << ": " << fmt(g, 3);
+    for (const auto& [p, g] : g0) os << "  " << fmt(p) << ": " << g;
     os << "\n";
     if (d.dst_size() > 0) {
         std::map<double, std::vector<const pb::DstPoint*>> by_theta;

@@ -27,29 +27,39 @@ namespace {
 // at the threshold counts as liquid, so that G' = 0 with G_th = 0 is never "solid".
 bool solid(double storage_modulus, const Thresholds& th) { return storage_modulus > th.storage_modulus; }
 
+// A point's G' as classification sees it: one below its probe noise floor counts as below G_th
+// whatever its value (MODEL.md §8, "Quality of a modulus"), and as 0 where phi_th interpolates.
+double effectiveStorage(const ModulusPoint& p) { return p.storage_below_noise ? 0.0 : p.storage_modulus; }
+bool solid(const ModulusPoint& p, const Thresholds& th) { return !p.storage_below_noise && solid(p.storage_modulus, th); }
+
 }  // namespace
 
 std::vector<PhaseLabel> classify(const std::vector<ModulusPoint>& points, const Thresholds& th) {
     // G'0(phi) = lim_{gamma0_I -> 0} G' (MODEL.md §9): the table's smallest gamma0_I at this phi.
     // The limit does not depend on theta (no shear history), so the thetas measured there are
     // averaged, which also averages out their statistical scatter.
-    struct ZeroAcc { double gamma0 = 0, sum = 0; int n = 0; };
+    // Below-noise values enter the average as 0 (they count as below G_th); if all of them are
+    // below noise, so is G'0, which then counts as below G_th too.
+    struct ZeroAcc { double gamma0 = 0, sum = 0; int n = 0, below_noise = 0; bool unconverged = false; };
     std::map<double, ZeroAcc> zero;
     for (const auto& p : points) {
-        auto [it, inserted] = zero.try_emplace(p.phi, ZeroAcc{p.gamma0_initial, 0.0, 0});
+        auto [it, inserted] = zero.try_emplace(p.phi, ZeroAcc{p.gamma0_initial});
         ZeroAcc& z = it->second;
-        if (p.gamma0_initial < z.gamma0) z = ZeroAcc{p.gamma0_initial, 0.0, 0};
+        if (p.gamma0_initial < z.gamma0) z = ZeroAcc{p.gamma0_initial};
         if (p.gamma0_initial == z.gamma0) {
-            z.sum += p.storage_modulus;
+            z.sum += effectiveStorage(p);
             ++z.n;
+            z.below_noise += p.storage_below_noise ? 1 : 0;
+            z.unconverged = z.unconverged || p.unconverged;
         }
     }
 
-    struct GroupAcc { int solid = 0, liquid = 0; };
+    struct GroupAcc { int solid = 0, liquid = 0; bool unconverged = false; };
     std::map<std::pair<double, double>, GroupAcc> groups;  // (phi, gamma0_I), sorted
     for (const auto& p : points) {
         GroupAcc& g = groups[{p.phi, p.gamma0_initial}];
-        (solid(p.storage_modulus, th) ? g.solid : g.liquid)++;
+        (solid(p, th) ? g.solid : g.liquid)++;
+        g.unconverged = g.unconverged || p.unconverged;
     }
 
     std::vector<PhaseLabel> labels;
@@ -60,10 +70,13 @@ std::vector<PhaseLabel> classify(const std::vector<ModulusPoint>& points, const 
         label.phi = key.first;
         label.gamma0_initial = key.second;
         label.storage_modulus_zero = z.sum / z.n;
+        label.storage_modulus_zero_below_noise = z.below_noise == z.n;
+        label.unconverged = g.unconverged || z.unconverged;
         if (g.solid > 0 && g.liquid > 0) {
             label.phase = Phase::Fragile;  // solid for some theta, liquid for others
         } else if (g.solid > 0) {
-            label.phase = solid(label.storage_modulus_zero, th) ? Phase::Jammed : Phase::ShearJammed;
+            const bool zero_solid = !label.storage_modulus_zero_below_noise && solid(label.storage_modulus_zero, th);
+            label.phase = zero_solid ? Phase::Jammed : Phase::ShearJammed;
         } else {
             label.phase = Phase::Unjammed;
         }
@@ -77,7 +90,9 @@ std::vector<DstPoint> dstStrain(const std::vector<ModulusPoint>& points, const T
     std::map<std::pair<double, double>, std::optional<double>> best;  // (phi, theta) -> gamma_DST
     for (const auto& p : points) {
         auto& g = best[{p.phi, p.theta}];
-        if (p.viscosity > th.viscosity && (!g || p.gamma0_initial < *g)) g = p.gamma0_initial;
+        // A G'' below its noise floor gives an eta below eta_th (MODEL.md §8, "Quality of a modulus").
+        const bool thick = !p.loss_below_noise && p.viscosity > th.viscosity;
+        if (thick && (!g || p.gamma0_initial < *g)) g = p.gamma0_initial;
     }
     std::vector<DstPoint> out;
     out.reserve(best.size());
@@ -89,7 +104,7 @@ std::vector<ThresholdPoint> thresholdDensity(const std::vector<ModulusPoint>& po
     // phi_th(gamma0_I, theta): where G'(phi) first crosses G_th upwards, by linear interpolation
     // between the two bracketing densities of the table (MODEL.md §9).
     std::map<std::pair<double, double>, std::vector<std::pair<double, double>>> curves;  // -> (phi, G')
-    for (const auto& p : points) curves[{p.gamma0_initial, p.theta}].emplace_back(p.phi, p.storage_modulus);
+    for (const auto& p : points) curves[{p.gamma0_initial, p.theta}].emplace_back(p.phi, effectiveStorage(p));
 
     std::vector<ThresholdPoint> out;
     out.reserve(curves.size());

@@ -287,6 +287,10 @@ std::vector<FieldError> validate(const OscillationSpec& s) {
     require(e, s.cycles_probe >= 1 && s.cycles_probe <= 100'000, "cycles_probe", num(s.cycles_probe), "[1, 100000]");
     require(e, s.samples_per_cycle >= 0 && s.samples_per_cycle <= 1'000'000, "samples_per_cycle",
             num(s.samples_per_cycle), "[0, 1000000]");
+    require(e, s.drift_tolerance > 0.0 && s.drift_tolerance <= 10.0, "drift_tolerance", num(s.drift_tolerance),
+            "(0, 10]");
+    require(e, s.max_cycles_probe >= 0 && s.max_cycles_probe <= 100'000, "max_cycles_probe", num(s.max_cycles_probe),
+            "[0, 100000]");
     return e;
 }
 
@@ -312,6 +316,178 @@ FourierModuli fourierModuli(const std::vector<double>& sigma, double omega, doub
     return FourierModuli{-w * acc_cos / gamma0, w * acc_sin / gamma0};
 }
 
+ModulusQuality assessQuality(const OscillationResult& r, double drift_tolerance) {
+    // MODEL.md §8, "Quality of a modulus".
+    ModulusQuality q;
+    const CycleModuli *last = nullptr, *previous = nullptr;
+    for (const auto& c : r.cycles) {
+        if (!c.probe) continue;
+        previous = last;
+        last = &c;
+    }
+    if (!last) return q;
+    // The noise of the cycle whose moduli are reported (earlier probe cycles may still carry the
+    // transient of the switch, which is drift, not noise). 3 x RMS: what noise alone stays below
+    // (for Gaussian noise and an RMS estimated from 6 coefficients, all but ~2 % of the time).
+    q.noise_floor = 3.0 * last->noise;
+    q.pressure_noise_floor = 3.0 * last->pressure_spread;
+    // Strictly above the floor to count: a record with no stress at all (floor 0, G' = 0) is noise.
+    q.storage_below_noise = !(last->storage_modulus > q.noise_floor);
+    q.loss_below_noise = !(last->loss_modulus > q.noise_floor);
+    q.pressure_below_noise = !(r.after_switch.pressure > q.pressure_noise_floor);
+    if (previous) {
+        auto drift = [](double now, double before) {
+            const double d = std::fabs(now - before);
+            return d == 0.0 ? 0.0 : d / std::fabs(now);  // now = 0 != before: infinite drift
+        };
+        q.drift_storage = drift(last->storage_modulus, previous->storage_modulus);
+        q.drift_loss = drift(last->loss_modulus, previous->loss_modulus);
+        q.unconverged = (!q.storage_below_noise && *q.drift_storage > drift_tolerance) ||
+                        (!q.loss_below_noise && *q.drift_loss > drift_tolerance);
+    }
+    return q;
+}
+
+namespace {
+
+// The noise of one cycle (MODEL.md §8, "Quality of a modulus") from per-step sums kept in
+// OscillationCheckpoint::noise_sums, so that a restored run continues them bit for bit.
+class NoiseMeter {
+public:
+    using Sums = double[OscillationCheckpoint::kNoiseSums];
+
+    NoiseMeter(uint64_t steps_per_cycle, double theta) : m_S(steps_per_cycle), m_theta(theta) {}
+
+    // Harmonics 2..4 of a phase from its cos and sin (angle addition: cheap, and the same bits
+    // wherever it is evaluated).
+    static void harmonics(double c, double s, double hc[3], double hs[3]) {
+        hc[0] = c * c - s * s;
+        hs[0] = 2.0 * s * c;
+        hc[1] = hc[0] * c - hs[0] * s;
+        hs[1] = hs[0] * c + hc[0] * s;
+        hc[2] = hc[0] * hc[0] - hs[0] * hs[0];
+        hs[2] = 2.0 * hs[0] * hc[0];
+    }
+    double trend(uint64_t k) const { return static_cast<double>(k) / static_cast<double>(m_S) - 0.5; }
+
+    // In-cycle step k with the cos and sin of its phase (the same ones the moduli use).
+    void add(Sums& a, uint64_t k, double sigma, double pressure, double c, double s) const {
+        double hc[3], hs[3];
+        harmonics(c, s, hc, hs);
+        const double u = trend(k);
+        a[0] += sigma;
+        a[1] += u * sigma;
+        a[2] += sigma * c;
+        a[3] += sigma * s;
+        for (int h = 0; h < 3; ++h) {
+            a[4 + h] += sigma * hc[h];
+            a[7 + h] += sigma * hs[h];
+        }
+        if (k == 0) a[10] = pressure;
+        const double dp = pressure - a[10];
+        a[11] += dp;
+        a[12] += dp * dp;
+        a[13] += u * dp;
+    }
+
+    // Fills noise, pressure_mean and pressure_spread of a cycle of amplitude m.gamma0.
+    void finish(const Sums& a, CycleModuli& m) {
+        // Fit sigma_k = a + b u_k + c cos p_k + d sin p_k by least squares (4x4 normal equations,
+        // Gaussian elimination with partial pivoting). Of the fit only the trend b u_k reaches the
+        // harmonics 2..4 (1, cos p, sin p are orthogonal to them over whole periods), so the
+        // trend-free harmonic sums are sum sigma cos(m p) - b sum u cos(m p).
+        prepareBasis();
+        const double S = static_cast<double>(m_S);
+        double g[4][5];
+        for (int i = 0; i < 4; ++i) {
+            for (int j = 0; j < 4; ++j) g[i][j] = m_gram[i][j];
+            g[i][4] = a[i];
+        }
+        for (int col = 0; col < 4; ++col) {
+            int piv = col;
+            for (int r = col + 1; r < 4; ++r)
+                if (std::fabs(g[r][col]) > std::fabs(g[piv][col])) piv = r;
+            if (piv != col)
+                for (int j = 0; j < 5; ++j) std::swap(g[col][j], g[piv][j]);
+            for (int r = col + 1; r < 4; ++r) {
+                const double f = g[r][col] / g[col][col];
+                for (int j = col; j < 5; ++j) g[r][j] -= f * g[col][j];
+            }
+        }
+        double beta[4];
+        for (int i = 3; i >= 0; --i) {
+            double v = g[i][4];
+            for (int j = i + 1; j < 4; ++j) v -= g[i][j] * beta[j];
+            beta[i] = v / g[i][i];
+        }
+        m.noise = 0;
+        // Below 16 steps a cycle cannot resolve its 4th harmonic (nor fit a trend): no noise then.
+        if (m.gamma0 > 0 && m_S >= 16 && std::isfinite(beta[1])) {
+            // Normalised like G' and G'' ((omega/pi) dt = 2/S, MODEL.md §8).
+            double sq = 0;
+            for (int h = 0; h < 3; ++h) {
+                const double x = (2.0 / S) * (a[4 + h] - beta[1] * m_u_cos[h]) / m.gamma0;
+                const double y = (2.0 / S) * (a[7 + h] - beta[1] * m_u_sin[h]) / m.gamma0;
+                sq += x * x + y * y;
+            }
+            m.noise = std::sqrt(sq / 6.0);
+        }
+        // Pressure: mean, and spread about its linear trend in u.
+        const double mean_u = m_gram[0][1] / S, var_u = m_gram[1][1] / S - mean_u * mean_u;
+        const double mean_dp = a[11] / S;
+        const double var_p = a[12] / S - mean_dp * mean_dp;
+        const double cov = a[13] / S - mean_u * mean_dp;
+        m.pressure_mean = a[10] + mean_dp;
+        m.pressure_spread = std::sqrt(std::max(0.0, var_p - (var_u > 0 ? cov * cov / var_u : 0.0)));
+    }
+
+private:
+    double phase(uint64_t k) const {
+        return kTwoPi * static_cast<double>(k) / static_cast<double>(m_S) + m_theta;
+    }
+    // Sums over one cycle of the fit basis (1, u, cos p, sin p) against itself and of u against
+    // cos/sin(m p), m = 2..4: functions of S and theta only, computed once.
+    void prepareBasis() {
+        if (m_basis_ready) return;
+        for (uint64_t k = 0; k < m_S; ++k) {
+            const double ph = phase(k);
+            const double b[4] = {1.0, trend(k), std::cos(ph), std::sin(ph)};
+            for (int i = 0; i < 4; ++i)
+                for (int j = 0; j < 4; ++j) m_gram[i][j] += b[i] * b[j];
+            double hc[3], hs[3];
+            harmonics(b[2], b[3], hc, hs);
+            for (int h = 0; h < 3; ++h) {
+                m_u_cos[h] += b[1] * hc[h];
+                m_u_sin[h] += b[1] * hs[h];
+            }
+        }
+        m_basis_ready = true;
+    }
+
+    uint64_t m_S;
+    double m_theta;
+    bool m_basis_ready = false;
+    double m_gram[4][4] = {}, m_u_cos[3] = {}, m_u_sin[3] = {};
+};
+
+}  // namespace
+
+CycleNoise cycleNoise(const std::vector<double>& sigma, const std::vector<double>& pressure, double theta,
+                      double gamma0) {
+    if (sigma.size() < 2 || pressure.size() != sigma.size())
+        throw std::invalid_argument("cycleNoise: need sigma and pressure of one length >= 2 (one per step)");
+    NoiseMeter meter(sigma.size(), theta);
+    double sums[OscillationCheckpoint::kNoiseSums] = {};
+    for (std::size_t k = 0; k < sigma.size(); ++k) {
+        const double ph = kTwoPi * static_cast<double>(k) / static_cast<double>(sigma.size()) + theta;
+        meter.add(sums, k, sigma[k], pressure[k], std::cos(ph), std::sin(ph));
+    }
+    CycleModuli m;
+    m.gamma0 = gamma0;
+    meter.finish(sums, m);
+    return CycleNoise{m.noise, m.pressure_mean, m.pressure_spread};
+}
+
 struct OscillationRun::Impl {
     OscillationSpec spec;
     std::unique_ptr<World> world;
@@ -320,13 +496,26 @@ struct OscillationRun::Impl {
     uint64_t total_steps = 0;
     uint64_t step_in_run = 0;
     double acc_cos = 0, acc_sin = 0, sigma_prev = 0;
+    double noise_sums[OscillationCheckpoint::kNoiseSums] = {};  // see OscillationCheckpoint
+    std::unique_ptr<NoiseMeter> noise;  // created in init(), once steps_per_cycle is known
     uint64_t next_seq = 0;
     OscillationResult result;
     // cos/sin of the phase of in-cycle step trig_of (a cache, not part of the checkpoint).
     double cos_prev = 0, sin_prev = 0;
     uint64_t trig_of = kNoStep;
 
-    int cyclesTotal() const { return spec.cycles_initial + spec.cycles_probe; }
+    int probe_cycles = 0;  // planned probe cycles: cycles_probe, or more while unconverged (max_cycles_probe)
+
+    int cyclesTotal() const { return spec.cycles_initial + probe_cycles; }
+    // The probe cycles this run will have, as known from the cycles closed so far: a pure function
+    // of the result, so that a run restored from a checkpoint plans exactly as the original.
+    int plannedProbeCycles() const {
+        int done = 0;
+        for (const auto& c : result.cycles) done += c.probe ? 1 : 0;
+        if (done < spec.cycles_probe) return spec.cycles_probe;
+        if (done < spec.max_cycles_probe && assessQuality(result, spec.drift_tolerance).unconverged) return done + 1;
+        return done;
+    }
     bool done() const { return step_in_run >= total_steps; }
     double phaseAt(uint64_t k) const {
         return kTwoPi * static_cast<double>(k) / static_cast<double>(steps_per_cycle) + spec.theta;
@@ -345,7 +534,9 @@ struct OscillationRun::Impl {
     }
     void init() {
         samples_per_cycle = std::min<uint64_t>(static_cast<uint64_t>(spec.samples_per_cycle), steps_per_cycle);
+        probe_cycles = plannedProbeCycles();
         total_steps = steps_per_cycle * static_cast<uint64_t>(cyclesTotal());
+        noise = std::make_unique<NoiseMeter>(steps_per_cycle, spec.theta);
     }
     void closeCycle(const OscillationCallbacks& cb, uint64_t cycle);
 };
@@ -398,6 +589,7 @@ OscillationRun::OscillationRun(const OscillationSpec& spec, const OscillationChe
                                     "; the spec has omega = " + num(spec.omega) + ", theta = " + num(spec.theta) + ")");
     s.world = std::make_unique<World>(c.world, threads);
     s.steps_per_cycle = static_cast<uint64_t>(std::llround(kTwoPi / spec.omega / c.partial.dt));
+    s.result = c.partial;  // before init(): the planned probe cycles follow from the cycles done
     s.init();
     if (c.step_in_run > s.total_steps)
         throw std::invalid_argument("oscillation checkpoint is at step " + num(c.step_in_run) + " of a run of " +
@@ -406,8 +598,8 @@ OscillationRun::OscillationRun(const OscillationSpec& spec, const OscillationChe
     s.acc_cos = c.acc_cos;
     s.acc_sin = c.acc_sin;
     s.sigma_prev = c.sigma_prev;
+    std::copy(std::begin(c.noise_sums), std::end(c.noise_sums), s.noise_sums);
     s.next_seq = c.next_seq;
-    s.result = c.partial;
 }
 
 OscillationRun::~OscillationRun() = default;
@@ -434,8 +626,10 @@ void OscillationRun::Impl::closeCycle(const OscillationCallbacks& cb, uint64_t c
     m.storage_modulus = gamma0 > 0 ? -w * acc_cos / gamma0 : 0.0;
     m.loss_modulus = gamma0 > 0 ? w * acc_sin / gamma0 : 0.0;
     m.viscosity = m.loss_modulus / spec.omega;  // eta = G''/omega (MODEL.md §8)
+    noise->finish(noise_sums, m);
     result.cycles.push_back(m);
     acc_cos = acc_sin = 0;
+    std::fill(std::begin(noise_sums), std::end(noise_sums), 0.0);
     if (cb.on_cycle) cb.on_cycle(m);
 
     if (c == spec.cycles_initial - 1) {
@@ -443,10 +637,16 @@ void OscillationRun::Impl::closeCycle(const OscillationCallbacks& cb, uint64_t c
         setAmplitude(spec.gamma0_probe);
         result.after_switch = world->measure();
     }
+    if (probe) {
+        // After the planned probe cycles, one more while unconverged (up to max_cycles_probe).
+        probe_cycles = plannedProbeCycles();
+        total_steps = steps_per_cycle * static_cast<uint64_t>(cyclesTotal());
+    }
     if (c == cyclesTotal() - 1) {
         result.storage_modulus = m.storage_modulus;
         result.loss_modulus = m.loss_modulus;
         result.viscosity = m.viscosity;
+        result.quality = assessQuality(result, spec.drift_tolerance);
     }
 }
 
@@ -502,7 +702,7 @@ RunStatus OscillationRun::run(const OscillationCallbacks& cb) {
         s.sigma_prev = sigma;
         s.cos_prev = cos_k;
         s.sin_prev = sin_k;
-        s.trig_of = k;
+        s.noise->add(s.noise_sums, k, sigma, st.pressure(), cos_k, sin_k);
         if (cb.on_sample && s.sampled(k)) {
             cb.on_sample(LoopSample{s.next_seq, static_cast<int>(cycle), t, gamma, sigma, st.pressure()});
         }
@@ -532,6 +732,7 @@ OscillationCheckpoint OscillationRun::checkpoint() const {
     c.acc_cos = s.acc_cos;
     c.acc_sin = s.acc_sin;
     c.sigma_prev = s.sigma_prev;
+    std::copy(std::begin(s.noise_sums), std::end(s.noise_sums), c.noise_sums);
     c.next_seq = s.next_seq;
     c.partial = s.result;
     return c;

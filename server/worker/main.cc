@@ -252,6 +252,9 @@ private:
             w->set_storage_modulus(m.storage_modulus);
             w->set_loss_modulus(m.loss_modulus);
             w->set_viscosity(m.viscosity);
+            w->set_noise(m.noise);
+            w->set_pressure_mean(m.pressure_mean);
+            w->set_pressure_spread(m.pressure_spread);
             flush();
         };
         cb.on_checkpoint = [&](const dem::OscillationCheckpoint& ck) {

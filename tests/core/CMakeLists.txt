@@ -18,6 +18,9 @@ shearjam_add_test(test_mirror test_mirror.cc)
 if(TARGET dem_codec)
   shearjam_add_test(test_codec test_codec.cc)
   target_link_libraries(test_codec PRIVATE dem_codec)
+  # Quality of a modulus (noise, drift, flags); resumes through encoded checkpoints.
+  shearjam_add_test(test_quality test_quality.cc)
+  target_link_libraries(test_quality PRIVATE dem_codec)
   # With Debian's lammps installed, test_codec also checks that LAMMPS reads our data files.
   find_program(SHEARJAM_LMP lmp)
   if(SHEARJAM_LMP)

@@ -162,5 +162,63 @@ TEST(CharacteristicDensities, IsotropicFromSmallestAmplitudeAndShearJammingFromT
     EXPECT_FALSE(characteristicDensities(table, {}, 2.0, 0.0).phi_sj.has_value());
 }
 
+// ---------- Quality flags (MODEL.md §8, "Quality of a modulus") ----------
+
+ModulusPoint noisy(ModulusPoint p) {
+    p.storage_below_noise = true;
+    return p;
+}
+
+TEST(ClassifyWithQuality, BelowNoiseGPrimeCountsAsBelowTheThreshold) {
+    // With the paper's G_th = 1e-4, a noise-level G' of 3e-4 would make a liquid look solid.
+    const Thresholds paper;
+    std::vector<ModulusPoint> t = {pt(0.80, 0.01, 0, 3e-4), pt(0.80, 0.01, kHalfPi, 3e-4)};
+    EXPECT_EQ(classify(t, paper).front().phase, Phase::Jammed);
+    for (auto& p : t) p = noisy(p);
+    const PhaseLabel l = classify(t, paper).front();
+    EXPECT_EQ(l.phase, Phase::Unjammed);
+    EXPECT_TRUE(l.storage_modulus_zero_below_noise);
+    EXPECT_EQ(l.storage_modulus_zero, 0.0);  // below-noise values average in as 0
+
+    // One noisy theta out of two makes it fragile, not solid.
+    t = {pt(0.80, 0.01, 0, 3e-4), noisy(pt(0.80, 0.01, kHalfPi, 3e-4))};
+    EXPECT_EQ(classify(t, paper).front().phase, Phase::Fragile);
+}
+
+TEST(ClassifyWithQuality, SolidPointWithNoisyZeroAmplitudeIsShearJammed) {
+    const Thresholds paper;
+    const std::vector<ModulusPoint> t = {noisy(pt(0.81, 0.001, 0, 5e-4)), pt(0.81, 1.0, 0, 2e-2),
+                                         pt(0.81, 1.0, kHalfPi, 2e-2)};
+    EXPECT_EQ(find(classify(t, paper), 0.81, 1.0).phase, Phase::ShearJammed);
+}
+
+TEST(ClassifyWithQuality, UnconvergedIsPassedOnToTheLabel) {
+    std::vector<ModulusPoint> t = {pt(0.84, 0.001, 0, 2e-2), pt(0.84, 0.1, 0, 2e-2)};
+    t[1].unconverged = true;
+    const auto labels = classify(t);
+    EXPECT_FALSE(find(labels, 0.84, 0.001).unconverged);
+    EXPECT_TRUE(find(labels, 0.84, 0.1).unconverged);
+    t[0].unconverged = true;  // G'0 is unconverged: every label of that phi depends on it
+    EXPECT_TRUE(find(classify(t), 0.84, 0.001).unconverged);
+}
+
+TEST(ClassifyWithQuality, BelowNoiseLossIsNoThickening) {
+    std::vector<ModulusPoint> t = {pt(0.80, 0.1, 0, 0, 0.5), pt(0.80, 1.0, 0, 0, 0.5)};
+    t[0].loss_below_noise = true;
+    const auto dst = dstStrain(t);
+    ASSERT_EQ(dst.size(), 1u);
+    EXPECT_EQ(dst[0].gamma_dst, 1.0);
+}
+
+TEST(ClassifyWithQuality, PhiThInterpolatesFromZeroAtABelowNoisePoint) {
+    // G'(0.80) = 4e-4 is noise: the crossing to G'(0.82) = 2.1e-3 is interpolated from 0.
+    const Thresholds th{1e-3, 1e-3};
+    const std::vector<ModulusPoint> t = {noisy(pt(0.80, 0.01, 0, 4e-4)), pt(0.82, 0.01, 0, 2.1e-3)};
+    const auto curves = thresholdDensity(t, th);
+    ASSERT_EQ(curves.size(), 1u);
+    ASSERT_TRUE(curves[0].phi_th);
+    EXPECT_NEAR(*curves[0].phi_th, 0.80 + 0.02 * (1e-3 / 2.1e-3), 1e-12);
+}
+
 }  // namespace
 }  // namespace dem

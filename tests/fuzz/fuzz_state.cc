@@ -80,14 +80,25 @@ void tryDecode(std::string_view bytes, Decode decode) {
         again = dem::encodeCheckpoint(value);
         runLikeTheDaemon(value.world);
     }
-    // Blobs from before the spin-damping flag (28-byte ENGN) are upgraded on re-encoding; every
-    // other accepted blob is canonical. Either way one round trip must reach a fixed point.
+    // Older layouts are upgraded on re-encoding: a 28-byte ENGN (before the spin-damping flag,
+    // +1 byte) and, in oscillation checkpoints, a 40-byte OSCL (before the noise sums, +112) and
+    // 37-byte cycle records (before the per-cycle noise, +24 each). Every other accepted blob is
+    // canonical. Either way one round trip must reach a fixed point.
     if (again != bytes) {
         std::string third;
         if constexpr (std::is_same_v<T, dem::WorldState>) third = dem::encodeState(decode(again));
         else third = dem::encodeCheckpoint(decode(again));
-        if (third != again || again.size() != bytes.size() + 1)
-            fuzz::violated("an accepted blob does not re-encode to the same bytes");
+        std::size_t cycle_growth = 0, oscl_growth = 0;
+        if constexpr (std::is_same_v<T, dem::OscillationCheckpoint>) {
+            cycle_growth = 24 * value.partial.cycles.size();
+            oscl_growth = 112;
+        }
+        bool upgrade = false;
+        for (std::size_t engn : {std::size_t{0}, std::size_t{1}})
+            for (std::size_t oscl : {std::size_t{0}, oscl_growth})
+                for (std::size_t cyc : {std::size_t{0}, cycle_growth})
+                    upgrade = upgrade || (engn + oscl + cyc > 0 && again.size() == bytes.size() + engn + oscl + cyc);
+        if (third != again || !upgrade) fuzz::violated("an accepted blob does not re-encode to the same bytes");
     }
 }
 

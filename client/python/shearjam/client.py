@@ -83,6 +83,15 @@ def to_dict(msg: Message) -> dict:
     return out
 
 
+def _column(field: FieldDescriptor, values: list) -> np.ndarray:
+    """One results column: unset numbers as NaN, unset flags as False."""
+    if field.type == FieldDescriptor.TYPE_BOOL:
+        return np.array([bool(v) for v in values], dtype=bool)
+    if field.type in (FieldDescriptor.TYPE_DOUBLE, FieldDescriptor.TYPE_FLOAT):
+        return np.array([np.nan if v is None else float(v) for v in values], dtype=float)
+    return np.array(values)
+
+
 def _drop_none(d: Mapping[str, Any]) -> dict:
     return {k: v for k, v in d.items() if v is not None}
 
@@ -241,15 +250,18 @@ class Client:
                            gamma0_initial: float | None = None, gamma0_probe: float | None = None,
                            omega: float | None = None, theta: float | None = None,
                            cycles_initial: int | None = None, cycles_probe: int | None = None,
-                           samples_per_cycle: int | None = None, priority: int = 0,
+                           samples_per_cycle: int | None = None, drift_tolerance: float | None = None,
+                           max_cycles_probe: int | None = None, priority: int = 0,
                            depends_on: Sequence[int] = (), force_rerun: bool = False) -> dict:
         """Oscillatory shear from a stored state (state_id) or from the state a preparation job
-        produces at phi (preparation=(job_id, phi))."""
+        produces at phi (preparation=(job_id, phi)). drift_tolerance, max_cycles_probe: more
+        probe cycles while the result is unconverged (docs/MODEL.md §8)."""
         if (state_id is None) == (preparation is None):
             raise ShearjamError("give exactly one of state_id or preparation=(job_id, phi)", code="INVALID_ARGUMENT")
         osc = _drop_none({"gamma0_initial": gamma0_initial, "gamma0_probe": gamma0_probe, "omega": omega,
                           "theta": theta, "cycles_initial": cycles_initial, "cycles_probe": cycles_probe,
-                          "samples_per_cycle": samples_per_cycle})
+                          "samples_per_cycle": samples_per_cycle, "drift_tolerance": drift_tolerance,
+                          "max_cycles_probe": max_cycles_probe})
         if state_id is not None:
             osc["state_id"] = state_id
         else:
@@ -260,6 +272,7 @@ class Client:
                      thetas: Sequence[float] = (0.0,), *, gamma0_probe: float | None = None,
                      omega: float | None = None, cycles_initial: int | None = None,
                      cycles_probe: int | None = None, samples_per_cycle: int | None = None,
+                     drift_tolerance: float | None = None, max_cycles_probe: int | None = None,
                      priority: int = 0, force_rerun: bool = False, **preparation) -> dict:
         """A sweep over phis x gamma0_initials x thetas from one compression of n disks.
         preparation: seed, phi_initial, dphi, temperature_threshold, mu, contact, engine, ..."""
@@ -270,7 +283,8 @@ class Client:
             "thetas": [float(t) for t in thetas],
             "oscillation": _drop_none({"gamma0_probe": gamma0_probe, "omega": omega,
                                        "cycles_initial": cycles_initial, "cycles_probe": cycles_probe,
-                                       "samples_per_cycle": samples_per_cycle}),
+                                       "samples_per_cycle": samples_per_cycle,
+                                       "drift_tolerance": drift_tolerance, "max_cycles_probe": max_cycles_probe}),
         }}
         return self.submit(spec, priority=priority, force_rerun=force_rerun)
 
@@ -349,21 +363,40 @@ class Client:
         rows: list[dict] = []
         while True:
             resp = self._call("QueryResults", req)
-            rows += [to_dict(r) for r in resp.rows]
+            for r in resp.rows:
+                d = to_dict(r)
+                # The quality of a modulus (docs/MODEL.md §8): None for results stored before it
+                # existed; stress_anisotropy is None where P is below its noise floor.
+                if not r.HasField("quality"):
+                    d["quality"] = None
+                rows.append(d)
             if not resp.next_page_token:
                 return rows
             req.page_token = resp.next_page_token
 
     def results_array(self, **filters) -> dict[str, np.ndarray]:
-        """results() as one numpy array per column (cycles left out)."""
+        """results() as one numpy array per column (cycles left out). The quality comes as
+        quality_<field> columns (e.g. quality_storage_below_noise, quality_noise_floor); unset
+        numbers (tau/P at a noise-level P, a drift with one probe cycle, an old result's quality)
+        are NaN, unknown flags False."""
         rows = self.results(**filters)
-        cols = [f.name for f in pb.ResultRow.DESCRIPTOR.fields if f.name != "cycles"]
-        return {c: np.array([r[c] for r in rows]) for c in cols}
+        out: dict[str, np.ndarray] = {}
+        for f in pb.ResultRow.DESCRIPTOR.fields:
+            if f.name == "cycles":
+                continue
+            if f.message_type is not None:
+                for g in f.message_type.fields:
+                    vals = [(r[f.name] or {}).get(g.name) for r in rows]
+                    out[f"{f.name}_{g.name}"] = _column(g, vals)
+            else:
+                out[f.name] = _column(f, [r[f.name] for r in rows])
+        return out
 
     def phase_diagram(self, sweep_id: int, *, storage_modulus_threshold: float | None = None,
                       viscosity_threshold: float | None = None) -> dict:
         """The sweep's classification: {"labels": [{"phi", "gamma0_initial", "phase": "J"|"SJ"|"F"|
-        "UJ", "storage_modulus_zero"}], "dst": [{"phi", "theta", "gamma_dst"}], "thresholds": [...],
+        "UJ", "storage_modulus_zero", "storage_modulus_zero_below_noise", "unconverged"}],
+        "dst": [{"phi", "theta", "gamma_dst"}], "thresholds": [...],
         "points_finished", "points_total"} — ready for shearjam.plot.plot_phase_diagram."""
         req = pb.GetPhaseDiagramRequest(sweep_id=sweep_id, **_drop_none({
             "storage_modulus_threshold": storage_modulus_threshold, "viscosity_threshold": viscosity_threshold}))

@@ -186,6 +186,23 @@ def _positive(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return x[keep], y[keep]
 
 
+def _noise(r: Any, flag: str, scale: float = 1.0) -> float | None:
+    """The noise floor (times `scale`) of a record whose `flag` (storage_below_noise or
+    loss_below_noise) is set, else None: such a value is drawn as an upper bound, not a number
+    (docs/MODEL.md §8, "Quality of a modulus")."""
+    q = _field(r, "quality")
+    if not q or not _field(q, flag, False):
+        return None
+    return float(_field(q, "noise_floor", 0.0)) * scale
+
+
+def _split_noise(x: np.ndarray, y: np.ndarray, floors: list) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(x, y) of the measured points and (x, floor) of the below-noise ones."""
+    below = np.array([f is not None for f in floors], dtype=bool)
+    fl = np.array([f if f is not None else np.nan for f in floors], dtype=float)
+    return x[~below], y[~below], x[below], fl[below]
+
+
 def _close(a: float, b: float) -> bool:
     return abs(a - b) <= 1e-9 * max(1.0, abs(a), abs(b))
 
@@ -216,10 +233,19 @@ def plot_moduli_vs_amplitude(records: Iterable[Any], path: str | os.PathLike, *,
         color = cmap(0.85 * phis.index(phi) / max(1, len(phis) - 1))
         label = f"φ = {phi:.4g}" + ("" if theta is not None else f", θ = {_theta_label(th)}")
         ls = styles[thetas.index(th) % len(styles)]
-        ax_g.plot(*_positive(g0, gp), marker="o", ls=ls, color=color, ms=4, label=label)
-        ax_e.plot(*_positive(g0, eta), marker="o", ls=ls, color=color, ms=4, label=label)
+        # Below-noise values are drawn as open downward triangles at their noise floor.
+        gx, gy, nx, ny = _split_noise(g0, gp, [_noise(r, "storage_below_noise") for r in rs])
+        ax_g.plot(*_positive(gx, gy), marker="o", ls=ls, color=color, ms=4, label=label)
+        ax_g.plot(*_positive(nx, ny), ls="none", marker="v", mfc="none", color=color, ms=5)
+        omega = [float(_field(r, "omega", 1.0)) for r in rs]
+        ex, ey, mx, my = _split_noise(g0, eta, [_noise(r, "loss_below_noise", 1.0 / w) for r, w in zip(rs, omega)])
+        ax_e.plot(*_positive(ex, ey), marker="o", ls=ls, color=color, ms=4, label=label)
+        ax_e.plot(*_positive(mx, my), ls="none", marker="v", mfc="none", color=color, ms=5)
     ax_g.axhline(g_th, color="k", ls="--", lw=0.8, label=f"G_th = {g_th:g}")
     ax_e.axhline(eta_th, color="k", ls="--", lw=0.8, label=f"η_th = {eta_th:g}")
+    if any(_noise(r, "storage_below_noise") is not None or _noise(r, "loss_below_noise") is not None for r in recs):
+        for ax in (ax_g, ax_e):
+            ax.plot([], [], ls="none", marker="v", mfc="none", color="gray", label="below noise (at its floor)")
     for ax, ylabel in ((ax_g, "storage modulus G′  [k_n]"), (ax_e, "viscosity η  [√(m0 kn)]")):
         ax.set_xscale("log")
         ax.set_yscale("log")
@@ -253,7 +279,11 @@ def plot_modulus_vs_theta(records: Iterable[Any], path: str | os.PathLike, *, ph
         rs = sorted(rs, key=lambda r: float(_field(r, "theta", 0.0)))
         th = np.array([float(_field(r, "theta", 0.0)) for r in rs])
         gp = np.array([float(_field(r, "storage_modulus")) for r in rs])
-        ax.plot(th / math.pi, gp, "o-", ms=4, label=f"φ = {ph:.4g}, γ0_I = {g0:.3g}")
+        tx, ty, nx, ny = _split_noise(th / math.pi, gp, [_noise(r, "storage_below_noise") for r in rs])
+        line, = ax.plot(tx, ty, "o-", ms=4, label=f"φ = {ph:.4g}, γ0_I = {g0:.3g}")
+        if len(nx):
+            ax.plot(nx, ny, ls="none", marker="v", mfc="none", color=line.get_color(), ms=5,
+                    label="below noise (at its floor)")
     ax.axhline(g_th, color="k", ls="--", lw=0.8, label=f"G_th = {g_th:g}")
     ax.set_xlabel("phase θ / π")
     ax.set_ylabel("storage modulus G′  [k_n]")
@@ -281,7 +311,8 @@ def plot_phase_diagram(labels: Iterable[Any], path: str | os.PathLike, *, dst: I
                        n: int | None = None) -> str:
     """The phase diagram in the (phi, gamma0_I) plane (paper Fig. 9).
 
-    `labels`: dicts with phi, gamma0_initial and phase ("J", "SJ", "F", "UJ").
+    `labels`: dicts with phi, gamma0_initial and phase ("J", "SJ", "F", "UJ"), optionally
+    unconverged (marked with a dot).
     `dst`: dicts with phi, theta and gamma_dst (None/NaN/absent where eta never exceeds eta_th);
     drawn as one gamma_DST(phi) line per theta.
     """
@@ -304,6 +335,11 @@ def plot_phase_diagram(labels: Iterable[Any], path: str | os.PathLike, *, dst: I
     if by_phase:
         raise ValueError(f"plot_phase_diagram: unknown phase label(s) {sorted(by_phase)}; "
                          f"allowed {list(PHASE_MARKERS)}")
+    # A label that rests on an unconverged point gets a small dot in its marker.
+    unconv = [r for r in labels if _field(r, "unconverged", False)]
+    if unconv:
+        ax.scatter([float(_field(r, "phi")) for r in unconv], [float(_field(r, "gamma0_initial")) for r in unconv],
+                   marker=".", s=12, c="black", zorder=4, label="unconverged")
     dst_by_theta = _group(dst, lambda r: float(_field(r, "theta", 0.0)))
     thetas = list(dst_by_theta)
     for th, rs in dst_by_theta.items():

@@ -56,16 +56,20 @@ static_assert(sizeof(EngineParams) == 4 * 8 && offsetof(EngineParams, implicit_s
 static_assert(sizeof(Oscillation) == 5 * 8, "Oscillation changed: update codec.cc and STATE_FORMAT.md");
 static_assert(sizeof(NeighborPair) == 24, "NeighborPair changed: update codec.cc and STATE_FORMAT.md");
 static_assert(sizeof(Measurements) == 21 * 8, "Measurements changed: update codec.cc and STATE_FORMAT.md");
-static_assert(sizeof(CycleModuli) == 5 * 8, "CycleModuli changed: update codec.cc and STATE_FORMAT.md");
+static_assert(sizeof(CycleModuli) == 8 * 8, "CycleModuli changed: update codec.cc and STATE_FORMAT.md");
 static_assert(sizeof(Particles) == 8 * sizeof(std::vector<double>), "Particles changed: update codec.cc");
 static_assert(sizeof(WorldState) == sizeof(ContactParams) + sizeof(EngineParams) + 3 * 8 + sizeof(Oscillation) +
                                         sizeof(Particles) + 3 * sizeof(std::vector<double>) + 8,
               "WorldState changed: update codec.cc and STATE_FORMAT.md");
 static_assert(sizeof(PreparationCheckpoint) == sizeof(WorldState) + 4 * 8,
               "PreparationCheckpoint changed: update codec.cc and STATE_FORMAT.md");
-static_assert(sizeof(OscillationResult) == 3 * 8 + sizeof(Measurements) + sizeof(std::vector<double>) + 2 * 8,
+// OscillationResult::quality is not stored: it follows from the cycles (assessQuality), with the
+// drift tolerance of the job's spec.
+static_assert(sizeof(OscillationResult) ==
+                  3 * 8 + sizeof(Measurements) + sizeof(std::vector<double>) + 2 * 8 + sizeof(ModulusQuality),
               "OscillationResult changed: update codec.cc and STATE_FORMAT.md");
-static_assert(sizeof(OscillationCheckpoint) == sizeof(WorldState) + 5 * 8 + sizeof(OscillationResult),
+static_assert(sizeof(OscillationCheckpoint) ==
+                  sizeof(WorldState) + (5 + OscillationCheckpoint::kNoiseSums) * 8 + sizeof(OscillationResult),
               "OscillationCheckpoint changed: update codec.cc and STATE_FORMAT.md");
 
 uint64_t fnv1a64(std::string_view bytes) {
@@ -344,6 +348,7 @@ void validateOscillation(const OscillationCheckpoint& c, const std::string& who)
     requireFinite(who, "acc_cos", c.acc_cos);
     requireFinite(who, "acc_sin", c.acc_sin);
     requireFinite(who, "sigma_prev", c.sigma_prev);
+    for (double v : c.noise_sums) requireFinite(who, "noise_sums", v);
     const OscillationResult& r = c.partial;
     requireFinite(who, "partial.storage_modulus", r.storage_modulus);
     requireFinite(who, "partial.loss_modulus", r.loss_modulus);
@@ -357,6 +362,9 @@ void validateOscillation(const OscillationCheckpoint& c, const std::string& who)
         requireFinite(at, "storage_modulus", m.storage_modulus);
         requireFinite(at, "loss_modulus", m.loss_modulus);
         requireFinite(at, "viscosity", m.viscosity);
+        requireFinite(at, "noise", m.noise);
+        requireFinite(at, "pressure_mean", m.pressure_mean);
+        requireFinite(at, "pressure_spread", m.pressure_spread);
     }
 }
 
@@ -879,7 +887,7 @@ std::string encodeCheckpoint(const OscillationCheckpoint& c) {
     const std::string who = "encodeCheckpoint(oscillation)";
     validateState(c.world, who);
     validateOscillation(c, who);
-    BlobWriter b(BlobKind::OscillationCheckpoint, worldSizeHint(c.world) + c.partial.cycles.size() * 37);
+    BlobWriter b(BlobKind::OscillationCheckpoint, worldSizeHint(c.world) + c.partial.cycles.size() * 61);
     Writer& w = b.payload();
     writeWorld(w, c.world);
     std::size_t at = w.beginSection("OSCL");
@@ -888,6 +896,7 @@ std::string encodeCheckpoint(const OscillationCheckpoint& c) {
     w.f64(c.acc_sin);
     w.f64(c.sigma_prev);
     w.u64(c.next_seq);
+    for (double v : c.noise_sums) w.f64(v);
     w.endSection(at);
 
     const OscillationResult& r = c.partial;
@@ -909,6 +918,9 @@ std::string encodeCheckpoint(const OscillationCheckpoint& c) {
         w.f64(m.storage_modulus);
         w.f64(m.loss_modulus);
         w.f64(m.viscosity);
+        w.f64(m.noise);
+        w.f64(m.pressure_mean);
+        w.f64(m.pressure_spread);
     }
     w.endSection(at);
     return b.finish();
@@ -921,12 +933,18 @@ OscillationCheckpoint decodeOscillationCheckpoint(std::string_view bytes) {
     c.world = readWorld(payload);
     {
         Reader r = payload.section("OSCL");
-        r.expectLength(5 * 8);
+        // 40 bytes: written before the noise sums existed (they then start from zero, so the
+        // cycle in progress reports the noise of its remaining part only); 152 bytes: they follow.
+        constexpr std::size_t kWithNoise = (5 + OscillationCheckpoint::kNoiseSums) * 8;
+        const bool has_noise = r.remaining() == kWithNoise;
+        r.expectLength(has_noise ? kWithNoise : 5 * 8);
         c.step_in_run = r.u64At();
         c.acc_cos = r.f64At();
         c.acc_sin = r.f64At();
         c.sigma_prev = r.f64At();
         c.next_seq = r.u64At();
+        if (has_noise)
+            for (double& v : c.noise_sums) v = r.f64At();
     }
     {
         Reader r = payload.section("ORES");
@@ -941,7 +959,12 @@ OscillationCheckpoint decodeOscillationCheckpoint(std::string_view bytes) {
     }
     {
         Reader r = payload.section("CYCL");
-        const uint64_t n = readCount(r, 37, "cycle count");
+        // 37 bytes a cycle: written before the per-cycle noise existed (it reads as 0); 61: it follows.
+        // The count decides: the body after it is either 61 or 37 bytes per cycle.
+        Reader peek = r;
+        const uint64_t count = peek.u64("cycle count");
+        const bool has_noise = count <= peek.remaining() / 61 && peek.remaining() == 61 * count;
+        const uint64_t n = readCount(r, has_noise ? 61 : 37, "cycle count");
         c.partial.cycles.resize(n);
         for (uint64_t k = 0; k < n; ++k) {
             CycleModuli& m = c.partial.cycles[k];
@@ -953,6 +976,11 @@ OscillationCheckpoint decodeOscillationCheckpoint(std::string_view bytes) {
             m.storage_modulus = r.f64At();
             m.loss_modulus = r.f64At();
             m.viscosity = r.f64At();
+            if (has_noise) {
+                m.noise = r.f64At();
+                m.pressure_mean = r.f64At();
+                m.pressure_spread = r.f64At();
+            }
         }
         r.expectEnd();
     }

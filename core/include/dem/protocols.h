@@ -85,6 +85,12 @@ struct OscillationSpec {
     int cycles_initial = 10;      // Nc_I (0 allowed: G'0 measurement)
     int cycles_probe = 10;        // Nc_F (>= 1)
     int samples_per_cycle = 256;  // loop samples delivered per cycle (0: none)
+    // Quality (MODEL.md §8, "Quality of a modulus"): a modulus above its noise floor whose last
+    // two probe cycles differ by more than this fraction is `unconverged`.
+    double drift_tolerance = 0.05;
+    // Optional extension: while the result is unconverged after cycles_probe probe cycles, run
+    // one more probe cycle, up to this many in all (0, or <= cycles_probe: never extend).
+    int max_cycles_probe = 0;
 };
 std::vector<FieldError> validate(const OscillationSpec& spec);
 
@@ -101,6 +107,26 @@ struct CycleModuli {
     double storage_modulus = 0;  // G' of this cycle
     double loss_modulus = 0;     // G''
     double viscosity = 0;        // eta = G''/omega
+    // Probe noise of this cycle (MODEL.md §8, "Quality of a modulus"): the RMS of the six
+    // Fourier coefficients of sigma_xy at 2, 3 and 4 omega, normalised like G' and G'', which a
+    // linear response leaves at zero, after removing a linear trend (a drift is not noise); and
+    // the mean and the RMS spread about its linear trend of the pressure over the cycle.
+    double noise = 0;
+    double pressure_mean = 0, pressure_spread = 0;
+};
+
+// How far a result can be trusted (MODEL.md §8, "Quality of a modulus").
+struct ModulusQuality {
+    // |G_last - G_previous| / |G_last| over the last two probe cycles; unset with one probe cycle.
+    std::optional<double> drift_storage, drift_loss;
+    // The |G| that probe noise alone stays below: 3 x the RMS noise of the last probe cycle.
+    double noise_floor = 0;
+    // The pressure that its own fluctuations stay below: 3 x its spread over the last probe cycle.
+    double pressure_noise_floor = 0;
+    bool storage_below_noise = false;   // G' < noise_floor: counts as below G_th
+    bool loss_below_noise = false;      // G'' < noise_floor: eta counts as below eta_th
+    bool pressure_below_noise = false;  // after-switch P < pressure_noise_floor: tau/P is unset
+    bool unconverged = false;           // a modulus above its floor drifted more than drift_tolerance
 };
 
 struct OscillationResult {
@@ -109,7 +135,11 @@ struct OscillationResult {
     std::vector<CycleModuli> cycles;
     uint64_t steps = 0;
     double dt = 0;  // the step actually used (a whole number of steps per cycle)
+    ModulusQuality quality;  // set when the run finishes (assessQuality)
 };
+
+// The quality of a result from its probe cycles and after-switch pressure (MODEL.md §8).
+ModulusQuality assessQuality(const OscillationResult& result, double drift_tolerance);
 
 // Where an oscillation stands: enough to continue bit for bit.
 struct OscillationCheckpoint {
@@ -117,6 +147,12 @@ struct OscillationCheckpoint {
     uint64_t step_in_run = 0;
     double acc_cos = 0, acc_sin = 0;  // running trapezoid sums of the current cycle
     double sigma_prev = 0;            // stress at the previous step (trapezoid)
+    // Running sums of the current cycle for its noise (MODEL.md §8, "Quality of a modulus"),
+    // over its steps k so far, with u = k/S - 1/2 and the phase p: sigma, u sigma, sigma cos p,
+    // sigma sin p, sigma cos(m p) for m = 2, 3, 4, sigma sin(m p) for m = 2, 3, 4; then the
+    // pressure at the cycle's first step P_0, and the sums of P - P_0, (P - P_0)^2, u (P - P_0).
+    static constexpr int kNoiseSums = 14;
+    double noise_sums[kNoiseSums] = {};
     uint64_t next_seq = 0;
     OscillationResult partial;
 };
@@ -154,6 +190,12 @@ private:
 struct FourierModuli { double storage = 0, loss = 0; };
 FourierModuli fourierModuli(const std::vector<double>& sigma, double omega, double theta, double gamma0);
 
+// The noise of one cycle as OscillationRun measures it (CycleModuli::noise, pressure_mean,
+// pressure_spread), exposed for tests: sigma[k], pressure[k] at the S steps k = 0..S-1 of a cycle.
+struct CycleNoise { double noise = 0, pressure_mean = 0, pressure_spread = 0; };
+CycleNoise cycleNoise(const std::vector<double>& sigma, const std::vector<double>& pressure, double theta,
+                      double gamma0);
+
 // ---------- Classification (MODEL.md §9) ----------
 
 enum class Phase { Jammed, ShearJammed, Fragile, Unjammed };
@@ -167,12 +209,17 @@ struct Thresholds {
 struct ModulusPoint {
     double phi = 0, gamma0_initial = 0, theta = 0;
     double storage_modulus = 0, viscosity = 0;
+    // Quality flags (ModulusQuality): a below-noise G' counts as below G_th (and as 0 where
+    // phi_th interpolates), a below-noise G'' as eta below eta_th; unconverged is passed on.
+    bool storage_below_noise = false, loss_below_noise = false, unconverged = false;
 };
 
 struct PhaseLabel {
     double phi = 0, gamma0_initial = 0;
     Phase phase = Phase::Unjammed;
     double storage_modulus_zero = 0;  // G'0(phi): G' at the smallest gamma0_I for this phi
+    bool storage_modulus_zero_below_noise = false;  // every G' averaged into G'0 was below its noise floor
+    bool unconverged = false;  // some point of this (phi, gamma0_I), or of G'0, was unconverged
 };
 
 // One label per (phi, gamma0_I) present in the table (exact matches group).

@@ -104,11 +104,12 @@ def test_sweep_results_and_phase_diagram(client, sweep):
     assert d["points_finished"] == d["points_total"] == 8
     assert {(l["phi"], l["gamma0_initial"]) for l in d["labels"]} == {(p, g) for p in (0.80, 0.84) for g in (0.02, 0.2)}
     assert all(l["phase"] in ("J", "SJ", "F", "UJ") for l in d["labels"])
-    # The labels follow the thresholds applied to the rows (MODEL.md §9), recomputed here.
+    # The labels follow the thresholds applied to the rows (MODEL.md §9), recomputed here; a G'
+    # below its noise floor counts as below G_th (MODEL.md §8).
     g_th = 1e-4
     for l in d["labels"]:
-        gs = [r["storage_modulus"] for r in rows if r["phi"] == l["phi"] and r["gamma0_initial"] == l["gamma0_initial"]]
-        solid = [g > g_th for g in gs]
+        rs = [r for r in rows if r["phi"] == l["phi"] and r["gamma0_initial"] == l["gamma0_initial"]]
+        solid = [r["storage_modulus"] > g_th and not r["quality"]["storage_below_noise"] for r in rs]
         if all(solid):
             assert l["phase"] in ("J", "SJ")
         elif not any(solid):
