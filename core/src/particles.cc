@@ -40,6 +40,11 @@ double totalDiskArea(const Particles& p) {
     return a;
 }
 
+double bidisperseArea(std::size_t n) {
+    const double large = static_cast<double>(n - n / 2), small = static_cast<double>(n / 2);
+    return M_PI / 4.0 * (large + small / (1.4 * 1.4));  // docs/MODEL.md §1: d0 and d0/1.4
+}
+
 double boxSideForPhi(const Particles& p, double phi) { return std::sqrt(totalDiskArea(p) / phi); }
 
 namespace {

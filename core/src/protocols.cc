@@ -75,6 +75,10 @@ private:
     double m_rate = 0;
 };
 
+// Defined with prepare() below; validate() needs the densest phi the compression reaches.
+double phiAfter(const PreparationSpec& s, std::size_t k);
+std::size_t incrementsToReach(const PreparationSpec& s, double phi);
+
 }  // namespace
 
 // ======================================================================================
@@ -107,6 +111,23 @@ std::vector<FieldError> validate(const PreparationSpec& s) {
             "[1, 1000000]");
     append(e, validate(s.contact));  // fields come named "contact.*", "engine.*"
     append(e, validate(s.engine));
+    // The box at the densest phi the compression reaches must hold a pair cutoff twice over, or the
+    // minimum image is not unique and World refuses the state: d_max + skin < L/2 (MODEL.md §5).
+    if (e.empty()) {
+        const double top = *std::max_element(s.phi_targets.begin(), s.phi_targets.end());
+        const double phi_max = std::max(s.phi_initial, phiAfter(s, incrementsToReach(s, top)));
+        const double need = 2.0 * (1.0 + s.engine.skin);  // d_max = d0 = 1 (MODEL.md §1)
+        // The relative margin covers the rounding between this closed form and the per-disk sum.
+        auto side = [&](std::size_t n) { return std::sqrt(bidisperseArea(n) / phi_max); };
+        if (!(side(s.n) > need * (1.0 + 1e-9))) {
+            std::size_t n_min = s.n;
+            while (!(side(n_min) > need * (1.0 + 1e-9))) ++n_min;  // a few dozen at most: skin <= 1, phi < 1
+            require(e, false, "n", num(s.n),
+                    ">= " + num(n_min) + " at phi up to " + num(phi_max) + " with engine.skin = " + num(s.engine.skin) +
+                        " (the box side sqrt(disk area / phi) = " + num(side(s.n)) + " must exceed 2 (d_max + skin) = " +
+                        num(need) + ")");
+        }
+    }
     return e;
 }
 

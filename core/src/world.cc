@@ -10,6 +10,8 @@
 #include <cstring>
 #include <numeric>
 #include <sstream>
+#include <tuple>
+#include <utility>
 
 #include "world_impl.h"
 
@@ -499,25 +501,48 @@ std::vector<FieldError> validate(const WorldState& s) {
     }
     std::vector<uint32_t> ids = p.id;
     std::sort(ids.begin(), ids.end());
-    if (std::adjacent_find(ids.begin(), ids.end()) != ids.end()) bad("particles.id", "duplicate ids", "unique ids");
+    if (auto dup = std::adjacent_find(ids.begin(), ids.end()); dup != ids.end())
+        bad("particles.id", "id " + std::to_string(*dup) + " more than once", "unique ids");
     const Oscillation& o = s.shear;
+    const std::pair<const char*, double> clock[] = {{"time", s.time},          {"shear.gamma0", o.gamma0},
+                                                    {"shear.omega", o.omega},  {"shear.theta", o.theta},
+                                                    {"shear.t_origin", o.t_origin}, {"shear.base", o.base},
+                                                    {"strain_ref", s.strain_ref}};
+    for (const auto& [field, v] : clock)
+        if (!std::isfinite(v)) bad(field, num(v), "a finite number");
     const double strain = o.strain(s.time);
-    if (!(std::isfinite(s.time) && std::isfinite(o.omega) && o.omega >= 0 && std::isfinite(strain) &&
-          std::fabs(strain) <= 1e6 && std::isfinite(o.rate(s.time))))
+    if (!(o.omega >= 0 && std::isfinite(strain) && std::fabs(strain) <= 1e6 && std::isfinite(o.rate(s.time))))
         bad("shear", "strain " + num(strain) + " at t = " + num(s.time), "a finite strain of at most 1e6 in magnitude");
+    // A pair and its mirror (j, i, -kx, -ky) are one contact; listed twice, its force would count twice.
+    std::vector<std::tuple<uint64_t, int64_t, int64_t>> keys;
+    keys.reserve(s.pairs.size());
     for (std::size_t k = 0; k < s.pairs.size(); ++k) {
         const NeighborPair& q = s.pairs[k];
-        if (q.i >= n || q.j >= n || q.i == q.j || q.ky < -1 || q.ky > 1 || std::abs(q.kx) > 1'000'000 ||
+        // kx by comparisons, not std::abs: abs(INT32_MIN) overflows (found by fuzz_state).
+        if (q.i >= n || q.j >= n || q.i == q.j || q.ky < -1 || q.ky > 1 || q.kx < -1'000'000 || q.kx > 1'000'000 ||
             !std::isfinite(q.ut)) {
-            bad("pairs[" + std::to_string(k) + "]", "(" + std::to_string(q.i) + ", " + std::to_string(q.j) + ")",
-                "distinct indices below N, ky in {-1, 0, 1}, finite history");
-            break;
+            bad("pairs[" + std::to_string(k) + "]",
+                "(" + std::to_string(q.i) + ", " + std::to_string(q.j) + ") image (" + std::to_string(q.kx) + ", " +
+                    std::to_string(q.ky) + ") ut " + num(q.ut),
+                "distinct indices below N = " + std::to_string(n) + ", |kx| <= 1e6, ky in {-1, 0, 1}, finite ut");
+            return e;
         }
+        const bool flip = q.i > q.j;
+        const int64_t kx = q.kx, ky = q.ky;
+        keys.emplace_back((uint64_t{flip ? q.j : q.i} << 32) | (flip ? q.i : q.j), flip ? -kx : kx, flip ? -ky : ky);
     }
+    std::sort(keys.begin(), keys.end());
+    if (auto dup = std::adjacent_find(keys.begin(), keys.end()); dup != keys.end())
+        bad("pairs", "(" + std::to_string(std::get<0>(*dup) >> 32) + ", " + std::to_string(std::get<0>(*dup) & 0xffffffffu) +
+                         ") image (" + std::to_string(std::get<1>(*dup)) + ", " + std::to_string(std::get<2>(*dup)) +
+                         ") listed more than once",
+            "each pair once (a pair and its mirror are the same contact)");
     if (!s.x_ref.empty() || !s.y_ref.empty()) {
-        bool ok = s.x_ref.size() == n && s.y_ref.size() == n && std::isfinite(s.strain_ref);
+        bool ok = s.x_ref.size() == n && s.y_ref.size() == n;
         for (std::size_t k = 0; ok && k < n; ++k) ok = std::isfinite(s.x_ref[k] + s.y_ref[k]);
-        if (!ok) bad("x_ref/y_ref", "inconsistent", "empty, or N finite reference positions");
+        if (!ok)
+            bad("x_ref/y_ref", std::to_string(s.x_ref.size()) + "/" + std::to_string(s.y_ref.size()) + " entries",
+                "empty, or N = " + std::to_string(n) + " finite reference positions each");
     }
     return e;
 }

@@ -25,7 +25,8 @@ namespace {
 uint64_t bits(double v) { return std::bit_cast<uint64_t>(v); }
 
 // A state with every field set to a distinct, awkward value: the round trip must keep all of
-// them bit for bit, including -0.0, subnormals and extreme magnitudes.
+// them bit for bit, including -0.0, subnormals and extreme magnitudes. It stays a state World
+// accepts (the codec refuses the others): positions within [-L, 2L], distinct pair indices.
 WorldState awkwardState() {
     WorldState s;
     s.contact = {1.5, 0.3, 0.7, 0.9, 0.25};
@@ -40,10 +41,11 @@ WorldState awkwardState() {
     const std::size_t n = 5;
     s.particles.resize(n);
     const double odd[] = {-0.0, 4.9406564584124654e-324, 1.7976931348623157e308, -2.5, 0.1};
+    const double at[] = {-0.0, 4.9406564584124654e-324, 2 * 7.25, -7.25, 0.1};  // the extremes [-L, 2L]
     for (std::size_t k = 0; k < n; ++k) {
         s.particles.id[k] = static_cast<uint32_t>(k == 4 ? 4000000000u : 10 * k);
-        s.particles.x[k] = odd[k];
-        s.particles.y[k] = odd[(k + 1) % n];
+        s.particles.x[k] = at[k];
+        s.particles.y[k] = at[(k + 1) % n];
         s.particles.cx[k] = odd[(k + 2) % n];
         s.particles.cy[k] = -odd[(k + 3) % n];
         s.particles.w[k] = odd[(k + 4) % n];
@@ -53,7 +55,7 @@ WorldState awkwardState() {
     s.x_ref = {0.1, 0.2, 0.3, -0.0, 5e-324};
     s.y_ref = {1.1, 1.2, 1.3, 1.4, 1.5};
     s.strain_ref = 0.0123;
-    s.pairs = {{0, 1, 0, 0, 1e-3}, {1, 4, -1, 1, -0.0}, {3, 3, 1, 0, 2.5e-310}, {2, 0, 0, -1, -7.5}};
+    s.pairs = {{0, 1, 0, 0, 1e-3}, {1, 4, -1, 1, -0.0}, {3, 2, 1, 0, 2.5e-310}, {2, 0, 0, -1, -7.5}};
     return s;
 }
 
@@ -338,22 +340,22 @@ TEST(StateCodec, ContentErrorsAreNamedEvenWithAValidChecksum) {
     b = good;
     put32(b, pair + 8, 5);  // pairs[0].i = 5 with only 5 particles
     reseal(b);
-    EXPECT_NE(decodeError(b).find("pairs[0] = (5, 1) indexes beyond the 5 particles"), std::string::npos) << decodeError(b);
+    EXPECT_NE(decodeError(b).find("pairs[0] = (5, 1) image (0, 0) ut 0.001 is out of range: allowed distinct indices below N = 5"), std::string::npos) << decodeError(b);
 
     b = good;
     put64(b, part + 8 + 4 * n + 8 * 2, bits(std::numeric_limits<double>::quiet_NaN()));  // x[2]
     reseal(b);
-    EXPECT_NE(decodeError(b).find("particles.x[2] = nan is not finite"), std::string::npos) << decodeError(b);
+    EXPECT_NE(decodeError(b).find("particles.x[2] = nan is out of range: allowed [-L, 2L]"), std::string::npos) << decodeError(b);
 
     b = good;
     put64(b, part + 8 + 4 * n + 8 * 5 * n + 8, bits(-1.0));  // d[1]
     reseal(b);
-    EXPECT_NE(decodeError(b).find("particles.d[1] = -1 must be finite and > 0"), std::string::npos) << decodeError(b);
+    EXPECT_NE(decodeError(b).find("particles.d[1] = -1 is out of range: allowed (0, L/2 - skin)"), std::string::npos) << decodeError(b);
 
     b = good;
     put32(b, part + 8 + 4, 0);  // id[1] = id[0] = 0
     reseal(b);
-    EXPECT_NE(decodeError(b).find("particle id 0 occurs more than once"), std::string::npos) << decodeError(b);
+    EXPECT_NE(decodeError(b).find("particles.id = id 0 more than once is out of range: allowed unique ids"), std::string::npos) << decodeError(b);
 
     b = good;
     b[good.find("PAIR", 24)] = 'Q';

@@ -7,12 +7,15 @@
 #include <filesystem>
 #include <fstream>
 #include <iterator>
+#include <limits>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
 #include "dem/codec.h"
 #include "dem/particles.h"
 #include "dem/world.h"
+#include "../fuzz/fuzz_common.h"
 
 namespace {
 
@@ -90,6 +93,58 @@ TEST(CodecRegressions, LammpsImportWrapsFarAwayCoordinatesIntoTheBox) {
             EXPECT_LT(s.particles.y[k], s.L) << x;
         }
     }
+}
+
+// Found by fuzz_state (issue 18): a blob whose Verlet pair has the image kx = INT32_MIN, which the
+// codec accepted and World then refused with std::invalid_argument, outside any catch of the
+// harness. (World's test was std::abs(kx) > 1e6, undefined for INT32_MIN: it refused or not by
+// the optimiser's choice.) The decoder now applies World's own rule, dem::validate(WorldState).
+// (The harness reached the pair through its repaired frame, see fuzz_common.h.)
+TEST(CodecRegressions, DecoderRefusesWhatWorldRefusesNamingThePair) {
+    const std::string raw = readFile(std::filesystem::path(SHEARJAM_FUZZ_REGRESSIONS) / "state" / "pair_image_out_of_range");
+    ASSERT_FALSE(raw.empty());
+    const std::string bytes = fuzz::withValidFraming(raw);  // as the harness repairs it
+    try {
+        decodeState(bytes);
+        FAIL() << "decodeState accepted a state World refuses";
+    } catch (const CodecError& e) {
+        const std::string what = e.what();
+        EXPECT_NE(what.find("pairs[11] = (3, 6) image"), std::string::npos) << what;
+        EXPECT_NE(what.find("image (-2147483648, 0)"), std::string::npos) << what;
+    }
+}
+
+// One validator: every state World refuses, the codec refuses with the same message, whether it
+// encodes or decodes; and World refuses a state whose Verlet list holds a pair and its mirror,
+// which the codec alone used to check.
+TEST(CodecRegressions, CodecAndWorldApplyTheSameStateRule) {
+    Particles p = makeBidisperse(16);
+    const double L = boxSideForPhi(p, 0.5);
+    placeUniformly(p, L, 3);
+    EngineParams loose;
+    loose.max_overlap_fraction = 1.0;  // a random placement overlaps
+    World w(ContactParams{}, loose, std::move(p), L);
+    w.step(1);
+    const WorldState good = w.state();
+    ASSERT_FALSE(good.pairs.empty());
+    std::vector<WorldState> bad(4, good);
+    bad[0].pairs.push_back({good.pairs[0].j, good.pairs[0].i, -good.pairs[0].kx, -good.pairs[0].ky, 0.0});
+    bad[1].pairs[0].kx = std::numeric_limits<int32_t>::min();
+    bad[2].particles.x[3] = 3 * L;
+    bad[3].shear.t_origin = std::numeric_limits<double>::infinity();
+    for (const WorldState& s : bad) {
+        const auto errors = validate(s);
+        ASSERT_FALSE(errors.empty());
+        EXPECT_THROW(World(s, 1), std::invalid_argument);
+        try {
+            encodeState(s);
+            FAIL() << "encodeState accepted: " << describe(errors);
+        } catch (const CodecError& e) {
+            EXPECT_NE(std::string(e.what()).find(describe(errors)), std::string::npos) << e.what();
+        }
+    }
+    EXPECT_NE(describe(validate(bad[0])).find("listed more than once"), std::string::npos) << describe(validate(bad[0]));
+    EXPECT_NO_THROW(World(decodeState(encodeState(good)), 1));
 }
 
 // Every input a fuzzer kept as a regression: only CodecError may escape the decoders.

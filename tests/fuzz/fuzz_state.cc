@@ -1,14 +1,12 @@
 // Fuzz target: native state decoding (dem::decodeState, decodePreparationCheckpoint,
 // decodeOscillationCheckpoint). The promise under test (core/codec/src/codec.cc): any bytes
-// either throw dem::CodecError or give a state the engine can run; nothing reads outside the
-// input, nothing else is thrown, and an accepted blob re-encodes to the same bytes (older
-// blobs without the spin-damping flag: to one byte more, and canonically from then on).
-#include <algorithm>
-#include <cmath>
+// either throw dem::CodecError or give a state that World accepts and steps; nothing reads
+// outside the input, nothing else is thrown, and an accepted blob re-encodes to the same bytes
+// (older blobs without the spin-damping flag: to one byte more, and canonically from then on).
+#include <exception>
 #include <string>
 #include <string_view>
 #include <type_traits>
-#include <vector>
 
 #include "dem/codec.h"
 #include "dem/world.h"
@@ -16,51 +14,21 @@
 
 namespace {
 
-// The states the engine can run: coordinates within the box and one image either side (the
-// engine wraps them at each Verlet rebuild, MODEL.md §5), a bounded and finite strain, the area
-// fraction of a packing, contact and engine parameters in their validated ranges. The codec
-// round-trips any finite values by design (tests/core/test_codec.cc,
-// AwkwardStateRoundTripsBitForBit) and World(WorldState) checks nothing, so a state outside this
-// range reaches undefined behaviour in World::Impl::rebuild (int conversions at
-// core/src/world.cc:92/98/142, an out-of-range cell index; docs/RELIABILITY.md, "Fuzzing").
-// Until the engine refuses such states itself, only states inside the range are stepped here.
-bool engineRunnable(const dem::WorldState& s) {
-    const dem::Particles& p = s.particles;
-    if (!(s.L >= 1e-3) || p.size() == 0) return false;
-    // The parameters the engine validates on every other path (dem::validate; the codec only
-    // requires them positive): a skin of 1e217 would make the margin below meaningless.
-    dem::EngineParams e = s.engine;
-    e.threads = 1;
-    if (!dem::validate(s.contact).empty() || !dem::validate(e).empty()) return false;
-    if (!(std::fabs(s.shear.base) <= 100 && std::fabs(s.shear.gamma0) <= 100)) return false;
-    // omega (t - t_origin) + theta overflowing to inf makes the strain NaN (consider() then casts
-    // NaN to int, core/src/world.cc:142); the first step evaluates the schedule up to t + dt.
-    for (double t : {s.time - s.engine.dt, s.time, s.time + s.engine.dt})
-        if (!std::isfinite(s.shear.strain(t)) || !std::isfinite(s.shear.rate(t))) return false;
-    double area = 0, dmax = 0;
-    for (double d : p.d) {
-        area += M_PI * d * d / 4;
-        dmax = std::max(dmax, d);
-    }
-    const double phi = area / (s.L * s.L);
-    if (!(phi >= 0.01 && phi <= 10)) return false;
-    const double margin = s.L + 2 * (s.engine.skin + dmax);
-    for (const std::vector<double>* v : {&p.x, &p.y, &s.x_ref, &s.y_ref})
-        for (double c : *v)
-            if (!(c >= -margin && c <= s.L + margin)) return false;
-    return true;
-}
-
-// What the daemon does with a decoded state (server/executor.cc): build a World and step it.
-// A numerical failure is a clean outcome (the job fails with a message); a crash is not.
+// What the daemon does with a decoded state (server/executor.cc, JobRunner::run): build a World
+// and step it. The decoder promises that World accepts what it accepts (both apply
+// dem::validate(WorldState)); a refusal here is that promise broken. The daemon catches every
+// std::exception from the run and fails the job with its message, so those are clean outcomes
+// here too; anything else (a sanitizer report, an abort, a foreign exception) would take the
+// daemon down, and takes the harness down with it.
 void runLikeTheDaemon(const dem::WorldState& s) {
-    if (!engineRunnable(s)) return;
-    dem::World w(s, 1);
+    if (const auto errors = dem::validate(s); !errors.empty())
+        fuzz::violated("the decoder accepted a state that World refuses", dem::describe(errors));
     try {
+        dem::World w(s, 1);
         (void)w.measure();
         w.step(1);
         (void)w.measure();
-    } catch (const dem::SimulationError&) {
+    } catch (const std::exception&) {
     }
 }
 

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <exception>
 #include <string>
 #include <vector>
 
@@ -19,18 +20,33 @@ inline std::string describeErrors(const std::vector<dem::FieldError>& errors) { 
 // The first thing dem::prepare() does with an accepted preparation (core/src/protocols.cc):
 // N disks placed at phi_initial in a box of side L(N, phi_initial), a World, its first step
 // (the first Verlet build). The harness places at most 64 disks but keeps the box of the real N,
-// which is what sizes the engine's cell grid. A numerical failure is a clean outcome.
+// which is what sizes the engine's cell grid. The box at the top target must be one World accepts
+// too (a resumed run builds a World on that state): an accepted spec is a runnable one.
+// Past that, the harness does what the daemon does: its job runner (server/executor.cc) catches
+// every std::exception and fails the job with the message, so those are clean outcomes.
 inline void startPreparation(const shearjam::v1::PreparationSpec& proto) {
     const dem::PreparationSpec spec = shearjam::toCore(proto, 1);
     const std::size_t n = std::min<std::size_t>(spec.n, 64);
     dem::Particles p = dem::makeBidisperse(n);
-    const double L = dem::boxSideForPhi(p, spec.phi_initial) *
-                     std::sqrt(static_cast<double>(spec.n) / static_cast<double>(n));
+    const double scale = std::sqrt(static_cast<double>(spec.n) / static_cast<double>(n));
+    const double L = dem::boxSideForPhi(p, spec.phi_initial) * scale;
+    const double phi_top = *std::max_element(spec.phi_targets.begin(), spec.phi_targets.end());
     dem::placeUniformly(p, L, spec.seed);
-    dem::World w(spec.contact, spec.engine, std::move(p), L);
+    dem::EngineParams first = spec.engine;
+    first.max_overlap_fraction = std::max(first.max_overlap_fraction, 1.0);  // as prepare() does
+    for (const double side : {L, dem::boxSideForPhi(p, phi_top) * scale}) {
+        dem::WorldState check;
+        check.contact = spec.contact;
+        check.engine = first;
+        check.L = side;
+        check.particles = p;
+        if (const auto errors = dem::validate(check); !errors.empty())
+            violated("an accepted preparation cannot run: World refuses its box", dem::describe(errors));
+    }
     try {
+        dem::World w(spec.contact, first, std::move(p), L);
         w.step(1);
-    } catch (const dem::SimulationError&) {
+    } catch (const std::exception&) {
     }
 }
 

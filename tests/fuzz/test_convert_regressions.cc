@@ -63,4 +63,41 @@ TEST(ConvertRegressions, UsualPhiInitialsAreStillAccepted) {
     }
 }
 
+// Found by fuzz_json_spec (issue 18, regressions/json_spec/box_smaller_than_two_cutoffs.json):
+// n = 6 at phi up to 0.84 gives a box of side 2.05, smaller than two pair cutoffs 2 (1 + skin),
+// and the API accepted it; every such job then FAILED in its first World. It is refused at
+// submit time now, naming n and the smallest n that fits.
+TEST(ConvertRegressions, BoxTooSmallForTwoCutoffsIsRefusedAtSubmit) {
+    for (uint64_t n : {2, 3, 4, 6}) {
+        v1::JobSpec spec;
+        auto* p = spec.mutable_preparation();
+        p->set_n(n);
+        p->set_phi_initial(0.8);
+        p->set_dphi(0.001);
+        p->add_phi_targets(0.84);
+        p->add_phi_targets(0.82);
+        const auto errors = shearjam::canonicalize(spec, shearjam::Limits{});
+        const dem::FieldError* e = find(errors, "spec.preparation.n");
+        ASSERT_NE(e, nullptr) << n << ": " << dem::describe(errors);
+        EXPECT_EQ(e->value, std::to_string(n));
+        EXPECT_NE(e->allowed.find("must exceed 2 (d_max + skin) = 2.2"), std::string::npos) << e->allowed;
+        // The smallest n it names is accepted, and one fewer is not.
+        const uint64_t n_min = std::stoull(e->allowed.substr(3));
+        p->set_n(n_min);
+        EXPECT_TRUE(shearjam::canonicalize(spec, shearjam::Limits{}).empty()) << n_min;
+        v1::JobSpec fewer = spec;
+        fewer.mutable_preparation()->set_n(n_min - 1);
+        EXPECT_NE(find(shearjam::canonicalize(fewer, shearjam::Limits{}), "spec.preparation.n"), nullptr) << n_min;
+    }
+    // A sweep's preparation has the same bound (its targets are the sweep's phis).
+    v1::JobSpec sweep;
+    auto* s = sweep.mutable_sweep();
+    s->mutable_preparation()->set_n(6);
+    s->mutable_preparation()->set_phi_initial(0.8);
+    s->add_phis(0.84);
+    s->add_gamma0_initials(0.1);
+    s->add_thetas(0);
+    EXPECT_NE(find(shearjam::canonicalize(sweep, shearjam::Limits{}), "spec.sweep.preparation.n"), nullptr);
+}
+
 }  // namespace

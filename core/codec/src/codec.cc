@@ -230,107 +230,14 @@ private:
 void requireFinite(const std::string& who, const char* field, double v) {
     if (!std::isfinite(v)) throw CodecError(who + ": " + field + " = " + num(v) + " is not finite");
 }
-void requirePositive(const std::string& who, const char* field, double v) {
-    if (!(std::isfinite(v) && v > 0)) throw CodecError(who + ": " + field + " = " + num(v) + " must be finite and > 0");
-}
-void requireNonNegative(const std::string& who, const char* field, double v) {
-    if (!(std::isfinite(v) && v >= 0)) throw CodecError(who + ": " + field + " = " + num(v) + " must be finite and >= 0");
-}
-void requireFiniteArray(const std::string& who, const char* field, const std::vector<double>& v) {
-    for (std::size_t k = 0; k < v.size(); ++k)
-        if (!std::isfinite(v[k]))
-            throw CodecError(who + ": " + field + "[" + std::to_string(k) + "] = " + num(v[k]) + " is not finite");
-}
-void requirePositiveArray(const std::string& who, const char* field, const std::vector<double>& v) {
-    for (std::size_t k = 0; k < v.size(); ++k)
-        if (!(std::isfinite(v[k]) && v[k] > 0))
-            throw CodecError(who + ": " + field + "[" + std::to_string(k) + "] = " + num(v[k]) +
-                             " must be finite and > 0");
-}
 
-// Everything the engine relies on when it restores a state: consistent array sizes, unique ids,
-// finite values, positive sizes and masses, in-range and non-duplicated Verlet pairs.
+// What a state may hold is the engine's rule, dem::validate(WorldState) (core/src/world.cc): the
+// codec adds only the format's own checks (framing, section lengths, counts, in openBlob and
+// readWorld). So every state the codec writes or reads back is one a World accepts, and a World
+// refusing a decoded state is a bug (tests/fuzz/fuzz_state.cc checks it).
 void validateState(const WorldState& s, const std::string& who) {
-    const ContactParams& c = s.contact;
-    requirePositive(who, "contact.kn", c.kn);
-    requireNonNegative(who, "contact.kt", c.kt);
-    requireNonNegative(who, "contact.zeta_n", c.zeta_n);
-    requireNonNegative(who, "contact.zeta_t", c.zeta_t);
-    requireNonNegative(who, "contact.mu", c.mu);
-    const EngineParams& e = s.engine;
-    requirePositive(who, "engine.dt", e.dt);
-    requirePositive(who, "engine.skin", e.skin);
-    requirePositive(who, "engine.max_overlap_fraction", e.max_overlap_fraction);
-    if (e.threads < 1) throw CodecError(who + ": engine.threads = " + std::to_string(e.threads) + " must be >= 1");
-    requirePositive(who, "L", s.L);
-    requireFinite(who, "time", s.time);
-    requireFinite(who, "shear.gamma0", s.shear.gamma0);
-    requireFinite(who, "shear.omega", s.shear.omega);
-    requireFinite(who, "shear.theta", s.shear.theta);
-    requireFinite(who, "shear.t_origin", s.shear.t_origin);
-    requireFinite(who, "shear.base", s.shear.base);
-    requireFinite(who, "strain_ref", s.strain_ref);
-
-    const Particles& p = s.particles;
-    const std::size_t n = p.id.size();
-    const std::pair<const char*, const std::vector<double>*> arrays[] = {
-        {"x", &p.x}, {"y", &p.y}, {"cx", &p.cx}, {"cy", &p.cy}, {"w", &p.w}, {"d", &p.d}, {"m", &p.m}};
-    for (const auto& [name, v] : arrays)
-        if (v->size() != n)
-            throw CodecError(who + ": particles." + name + " has " + std::to_string(v->size()) +
-                             " entries but particles.id has " + std::to_string(n));
-    if (n > std::numeric_limits<uint32_t>::max())
-        throw CodecError(who + ": " + std::to_string(n) + " particles exceed the 2^32 - 1 that pair indices address");
-    requireFiniteArray(who, "particles.x", p.x);
-    requireFiniteArray(who, "particles.y", p.y);
-    requireFiniteArray(who, "particles.cx", p.cx);
-    requireFiniteArray(who, "particles.cy", p.cy);
-    requireFiniteArray(who, "particles.w", p.w);
-    requirePositiveArray(who, "particles.d", p.d);
-    requirePositiveArray(who, "particles.m", p.m);
-    {
-        std::vector<uint32_t> ids(p.id);
-        std::sort(ids.begin(), ids.end());
-        const auto dup = std::adjacent_find(ids.begin(), ids.end());
-        if (dup != ids.end()) throw CodecError(who + ": particle id " + std::to_string(*dup) + " occurs more than once");
-    }
-
-    if (s.x_ref.size() != s.y_ref.size() || (s.x_ref.size() != 0 && s.x_ref.size() != n))
-        throw CodecError(who + ": x_ref/y_ref have " + std::to_string(s.x_ref.size()) + "/" +
-                         std::to_string(s.y_ref.size()) + " entries, allowed 0 or the particle count " +
-                         std::to_string(n));
-    requireFiniteArray(who, "x_ref", s.x_ref);
-    requireFiniteArray(who, "y_ref", s.y_ref);
-
-    // A pair and its mirror (j, i, -kx, -ky) are the same contact: canonicalise before the
-    // duplicate check, since a duplicated pair would apply its force twice.
-    std::vector<std::tuple<uint64_t, int64_t, int64_t>> keys;
-    keys.reserve(s.pairs.size());
-    for (std::size_t k = 0; k < s.pairs.size(); ++k) {
-        const NeighborPair& q = s.pairs[k];
-        const std::string at = "pairs[" + std::string() + std::to_string(k) + "]";
-        if (q.i >= n || q.j >= n)
-            throw CodecError(who + ": " + at + " = (" + std::to_string(q.i) + ", " + std::to_string(q.j) +
-                             ") indexes beyond the " + std::to_string(n) + " particles");
-        if (q.i == q.j && q.kx == 0 && q.ky == 0)
-            throw CodecError(who + ": " + at + " pairs particle " + std::to_string(q.i) + " with itself in the same image");
-        if (!std::isfinite(q.ut)) throw CodecError(who + ": " + at + ".ut = " + num(q.ut) + " is not finite");
-        uint32_t a = q.i, b = q.j;
-        int64_t kx = q.kx, ky = q.ky;
-        if (a > b || (a == b && std::make_pair(kx, ky) < std::make_pair(int64_t{0}, int64_t{0}))) {
-            std::swap(a, b);
-            kx = -kx;
-            ky = -ky;
-        }
-        keys.emplace_back((uint64_t{a} << 32) | b, kx, ky);
-    }
-    std::sort(keys.begin(), keys.end());
-    const auto dup = std::adjacent_find(keys.begin(), keys.end());
-    if (dup != keys.end())
-        throw CodecError(who + ": the Verlet pair (" + std::to_string(std::get<0>(*dup) >> 32) + ", " +
-                         std::to_string(std::get<0>(*dup) & 0xffffffffu) + ") image (" +
-                         std::to_string(std::get<1>(*dup)) + ", " + std::to_string(std::get<2>(*dup)) +
-                         ") occurs more than once");
+    if (const std::vector<FieldError> errors = validate(s); !errors.empty())
+        throw CodecError(who + ": invalid simulation state: " + describe(errors));
 }
 
 void validateMeasurements(const Measurements& m, const std::string& who) {

@@ -31,6 +31,8 @@ Particles makeBidisperse(std::size_t n);
 
 // Sum of disk areas, pi d^2 / 4 each.
 double totalDiskArea(const Particles& p);
+// The same sum for makeBidisperse(n), in closed form (no allocation: validation uses it).
+double bidisperseArea(std::size_t n);
 
 // Side of the square box that gives area fraction phi.
 double boxSideForPhi(const Particles& p, double phi);
