@@ -4,9 +4,12 @@
 #include <google/protobuf/io/zero_copy_stream_impl_lite.h>
 
 #include <algorithm>
+#include <charconv>
 #include <cmath>
 #include <cstdio>
+#include <iterator>
 #include <set>
+#include <stdexcept>
 
 namespace shearjam {
 
@@ -14,12 +17,17 @@ namespace {
 
 constexpr double kTwoPi = 2.0 * M_PI;
 
+// Shortest text that reads back to the same double ("0.1", not "0.10000000000000001").
 std::string num(double v) {
     char buf[64];
-    std::snprintf(buf, sizeof buf, "%.17g", v);
-    return buf;
+    const auto r = std::to_chars(buf, buf + sizeof buf, v);
+    return std::string(buf, r.ptr);
 }
 std::string num(int64_t v) { return std::to_string(v); }
+
+// Engine fields the sweep checks through OscillationParams; the core names them without a prefix.
+constexpr const char* kOscillationParamFields[] = {"gamma0_probe", "omega", "cycles_initial", "cycles_probe",
+                                                    "samples_per_cycle"};
 
 // A checker for one message: collects FieldErrors with the full path.
 class Check {
@@ -30,6 +38,12 @@ public:
 
     void error(const std::string& field, const std::string& value, const std::string& allowed) {
         m_errors.push_back({path(field), value, allowed});
+    }
+    // The API limit `row` of apiLimits() (finite always).
+    void limited(const std::string& field, double v, const char* row) {
+        const ApiLimit& l = apiLimit(row);
+        bool ok = std::isfinite(v) && (l.open_lo ? v > l.lo : v >= l.lo) && (l.open_hi ? v < l.hi : v <= l.hi);
+        if (!ok) error(field, num(v), describeRange(l));
     }
     // lo < v <= hi (open_lo) or lo <= v <= hi; finite always.
     void real(const std::string& field, double v, double lo, double hi, bool open_lo, bool open_hi = false) {
@@ -50,16 +64,20 @@ private:
     std::string m_path;
 };
 
-void checkTheta(Check& c, const std::string& field, double v) { c.real(field, v, 0.0, kTwoPi, false, true); }
-
 // Runs the core's own validation as a second line of defence, naming fields under `path`.
 void addCore(std::vector<dem::FieldError>& errors, const std::vector<dem::FieldError>& core, const std::string& path) {
     for (const auto& e : core) {
         // The core names fields relative to its struct; skip those already reported here.
-        std::string full = path + "." + e.field;
+        std::string full = path.empty() ? e.field : path + "." + e.field;
         bool dup = std::any_of(errors.begin(), errors.end(), [&](const dem::FieldError& x) { return x.field == full; });
         if (!dup) errors.push_back({full, e.value, e.allowed});
     }
+}
+
+// "spec.preparation.engine" -> "spec.preparation": the core prefixes its own "engine."/"contact.".
+std::string parentOf(const std::string& path) {
+    const std::size_t dot = path.rfind('.');
+    return dot == std::string::npos ? std::string() : path.substr(0, dot);
 }
 
 void canonicalizeOscillationParams(v1::OscillationParams& p, const Limits& limits, std::vector<dem::FieldError>& errors,
@@ -71,10 +89,9 @@ void canonicalizeOscillationParams(v1::OscillationParams& p, const Limits& limit
     if (!p.has_cycles_probe()) p.set_cycles_probe(d.cycles_probe);
     if (!p.has_samples_per_cycle()) p.set_samples_per_cycle(std::min(d.samples_per_cycle, limits.max_samples_per_cycle));
     Check c(errors, path);
-    c.real("gamma0_probe", p.gamma0_probe(), 0.0, 10.0, true);
-    c.real("omega", p.omega(), 0.0, 1.0, true);
-    c.integer("cycles_initial", p.cycles_initial(), 0, 10000);
-    c.integer("cycles_probe", p.cycles_probe(), 1, 10000);
+    c.limited("gamma0_probe", p.gamma0_probe(), "OscillationParams.gamma0_probe");
+    c.limited("cycles_initial", p.cycles_initial(), "OscillationParams.cycles_initial");
+    c.limited("cycles_probe", p.cycles_probe(), "OscillationParams.cycles_probe");
     c.integer("samples_per_cycle", p.samples_per_cycle(), 0, limits.max_samples_per_cycle, "--max-samples-per-cycle");
     // Quality fields stay unset unless given (then the core default applies), so that the
     // canonical spec, and with it the hash of every spec written before they existed, is unchanged.
@@ -84,6 +101,21 @@ void canonicalizeOscillationParams(v1::OscillationParams& p, const Limits& limit
         if (p.max_cycles_probe() > 0 && p.max_cycles_probe() < p.cycles_probe())
             c.error("max_cycles_probe", std::to_string(p.max_cycles_probe()),
                     "0 or at least cycles_probe = " + std::to_string(p.cycles_probe()));
+    }
+    // omega and everything else: the core's own ranges (a sweep has no other check of them).
+    {
+        dem::OscillationSpec core = toCore(v1::OscillationSpec{});
+        core.gamma0_probe = p.gamma0_probe();
+        core.omega = p.omega();
+        core.cycles_initial = p.cycles_initial();
+        core.cycles_probe = p.cycles_probe();
+        core.samples_per_cycle = p.samples_per_cycle();
+        std::vector<dem::FieldError> mine;
+        for (const auto& e : dem::validate(core))
+            if (std::find(std::begin(kOscillationParamFields), std::end(kOscillationParamFields), e.field) !=
+                std::end(kOscillationParamFields))
+                mine.push_back(e);
+        addCore(errors, mine, path);
     }
 }
 
@@ -104,8 +136,8 @@ void canonicalizeOscillation(v1::OscillationSpec& p, const Limits& limits, std::
         default:
             c.error("source", "unset", "state_id or preparation");
     }
-    c.real("gamma0_initial", p.gamma0_initial(), 0.0, 10.0, true);
-    checkTheta(c, "theta", p.theta());
+    c.limited("gamma0_initial", p.gamma0_initial(), "OscillationSpec.gamma0_initial");
+    c.limited("theta", p.theta(), "OscillationSpec.theta");
     // The shared parameters go through the same checks as a sweep's.
     v1::OscillationParams shared;
     if (p.has_gamma0_probe()) shared.set_gamma0_probe(p.gamma0_probe());
@@ -121,7 +153,7 @@ void canonicalizeOscillation(v1::OscillationSpec& p, const Limits& limits, std::
     p.set_cycles_initial(shared.cycles_initial());
     p.set_cycles_probe(shared.cycles_probe());
     p.set_samples_per_cycle(shared.samples_per_cycle());
-    if (errors.empty()) addCore(errors, dem::validate(toCore(p)), path);
+    addCore(errors, dem::validate(toCore(p)), path);  // skips the fields already reported
 }
 
 // `targets_from_sweep`: the sweep sets the targets itself, so they must be empty here.
@@ -134,16 +166,11 @@ void canonicalizePreparation(v1::PreparationSpec& p, const Limits& limits, std::
     if (!p.has_temperature_threshold()) p.set_temperature_threshold(d.temperature_threshold);
     if (!p.has_max_relax_steps()) p.set_max_relax_steps(d.max_relax_steps);
     if (!p.has_check_interval()) p.set_check_interval(d.check_interval);
-    std::size_t before = errors.size();
     Check c(errors, path);
     c.integer<uint64_t>("n", p.n(), 2, limits.max_n, "--max-n");
-    // Not below 0.01: the engine's cell grid grows as N / phi_initial (a tiny phi_initial asked it for
-    // tens of GB or overflowed its int cell count: tests/fuzz regressions/*spec/tiny_phi_initial).
-    c.real("phi_initial", p.phi_initial(), 0.01, 0.9, false);
-    c.real("dphi", p.dphi(), 0.0, 0.1, true);
-    c.real("temperature_threshold", p.temperature_threshold(), 0.0, 1.0, true);
-    c.integer<uint64_t>("max_relax_steps", p.max_relax_steps(), 1, 10'000'000'000ULL);
-    c.integer("check_interval", p.check_interval(), 1, 1'000'000);
+    c.limited("phi_initial", p.phi_initial(), "PreparationSpec.phi_initial");
+    c.limited("temperature_threshold", p.temperature_threshold(), "PreparationSpec.temperature_threshold");
+    c.limited("max_relax_steps", static_cast<double>(p.max_relax_steps()), "PreparationSpec.max_relax_steps");
     if (targets_from_sweep) {
         if (p.phi_targets_size() != 0)
             c.error("phi_targets", std::to_string(p.phi_targets_size()) + " values", "empty (a sweep sets them from phis)");
@@ -155,9 +182,10 @@ void canonicalizePreparation(v1::PreparationSpec& p, const Limits& limits, std::
         for (int k = 0; k < p.phi_targets_size(); ++k) {
             double phi = p.phi_targets(k);
             std::string f = "phi_targets[" + std::to_string(k) + "]";
-            if (!(std::isfinite(phi) && phi >= p.phi_initial() && phi < 0.95))
-                c.error(f, num(phi), "[phi_initial = " + num(p.phi_initial()) + ", 0.95)");
-            else if (!seen.insert(phi).second)
+            const std::size_t at = errors.size();
+            if (!(phi >= p.phi_initial())) c.error(f, num(phi), "at least phi_initial = " + num(p.phi_initial()));
+            else c.limited(f, phi, "PreparationSpec.phi_targets");
+            if (errors.size() == at && !seen.insert(phi).second)
                 c.error(f, num(phi), "distinct values (a duplicate)");
         }
         // Canonical order: the compression passes the targets in increasing phi anyway.
@@ -167,7 +195,11 @@ void canonicalizePreparation(v1::PreparationSpec& p, const Limits& limits, std::
     errors.insert(errors.end(), ce.begin(), ce.end());
     auto ee = canonicalize(*p.mutable_engine(), path + ".engine");
     errors.insert(errors.end(), ee.begin(), ee.end());
-    if (errors.size() == before && !targets_from_sweep) addCore(errors, dem::validate(toCore(p, 1)), path);
+    // dphi, check_interval and the rest: the core's own ranges (addCore skips fields reported above).
+    // A sweep's targets are its phis, checked with the box by canonicalizeSweep; here a stand-in.
+    dem::PreparationSpec core = toCore(p, 1);
+    if (targets_from_sweep) core.phi_targets = {core.phi_initial};
+    addCore(errors, dem::validate(core), path);
 }
 
 void canonicalizeSweep(v1::SweepSpec& s, const Limits& limits, std::vector<dem::FieldError>& errors,
@@ -189,10 +221,12 @@ void canonicalizeSweep(v1::SweepSpec& s, const Limits& limits, std::vector<dem::
     };
     double phi0 = s.preparation().phi_initial();
     list("phis", s.phis(), [&](const std::string& f, double v) {
-        if (!(std::isfinite(v) && v >= phi0 && v < 0.95)) c.error(f, num(v), "[preparation.phi_initial = " + num(phi0) + ", 0.95)");
+        if (!(v >= phi0)) c.error(f, num(v), "at least preparation.phi_initial = " + num(phi0));
+        else c.limited(f, v, "PreparationSpec.phi_targets");
     });
-    list("gamma0_initials", s.gamma0_initials(), [&](const std::string& f, double v) { c.real(f, v, 0.0, 10.0, true); });
-    list("thetas", s.thetas(), [&](const std::string& f, double v) { checkTheta(c, f, v); });
+    list("gamma0_initials", s.gamma0_initials(),
+         [&](const std::string& f, double v) { c.limited(f, v, "OscillationSpec.gamma0_initial"); });
+    list("thetas", s.thetas(), [&](const std::string& f, double v) { c.limited(f, v, "OscillationSpec.theta"); });
     uint64_t points = static_cast<uint64_t>(s.phis_size()) * s.gamma0_initials_size() * s.thetas_size();
     if (points > limits.max_queue)
         c.error("phis × gamma0_initials × thetas", std::to_string(points) + " points",
@@ -204,6 +238,39 @@ void canonicalizeSweep(v1::SweepSpec& s, const Limits& limits, std::vector<dem::
 
 }  // namespace
 
+const std::vector<ApiLimit>& apiLimits() {
+    static const std::vector<ApiLimit> rows = {
+        {"EngineParams.dt", 0.0, 0.1, true, false,
+         "a preparation from the random placement outruns the Verlet skin from 0.11 on, and 0.1 is the "
+         "linear stability limit with the implicit spin kick (docs/STABILITY.md; tests/validation/dt_bound.sh)"},
+        {"EngineParams.max_overlap_fraction", 0.0, 0.5, true, false,
+         "beyond half a contact diameter the linear contact law no longer describes grains"},
+        {"PreparationSpec.phi_initial", 0.01, 0.9, false, false,
+         "the placement's cell grid grows as N / phi_initial (tests/fuzz/regressions/spec/tiny_phi_initial)"},
+        {"PreparationSpec.phi_targets", 0.0, 0.95, true, true, "a bidisperse packing jams far below 0.95"},
+        {"PreparationSpec.temperature_threshold", 0.0, 1.0, true, false,
+         "a relaxation threshold above the placement's energy scale stops nothing"},
+        {"PreparationSpec.max_relax_steps", 1.0, 1e10, false, false, "a job that runs for years is a typo"},
+        {"OscillationSpec.gamma0_initial", 0.0, 10.0, true, false,
+         "strains beyond 10 at fixed volume build runaway overlaps (docs/STABILITY.md §3); 0 has no moduli"},
+        {"OscillationSpec.theta", 0.0, kTwoPi, false, true, "the canonical form of the phase, for deduplication"},
+        {"OscillationParams.gamma0_probe", 0.0, 10.0, true, false, "as gamma0_initial"},
+        {"OscillationParams.cycles_initial", 0.0, 10000.0, false, false, "a job that runs for years is a typo"},
+        {"OscillationParams.cycles_probe", 1.0, 10000.0, false, false, "a job that runs for years is a typo"},
+    };
+    return rows;
+}
+
+const ApiLimit& apiLimit(const std::string& field) {
+    for (const ApiLimit& l : apiLimits())
+        if (field == l.field) return l;
+    throw std::logic_error("no API limit for " + field);
+}
+
+std::string describeRange(const ApiLimit& l) {
+    return std::string(l.open_lo ? "(" : "[") + num(l.lo) + ", " + num(l.hi) + (l.open_hi ? ")" : "]");
+}
+
 std::vector<dem::FieldError> canonicalize(v1::ContactParams& p, const std::string& path) {
     const dem::ContactParams d;
     if (!p.has_kn()) p.set_kn(d.kn);
@@ -211,14 +278,9 @@ std::vector<dem::FieldError> canonicalize(v1::ContactParams& p, const std::strin
     if (!p.has_zeta_n()) p.set_zeta_n(d.zeta_n);
     if (!p.has_zeta_t()) p.set_zeta_t(d.zeta_t);
     if (!p.has_mu()) p.set_mu(d.mu);
+    // No API limits: the core's ranges are the only ones. Core names them "contact.kn".
     std::vector<dem::FieldError> errors;
-    Check c(errors, path);
-    c.real("kn", p.kn(), 0.0, 1e6, true);
-    c.real("kt", p.kt(), 0.0, 1e6, false);
-    c.real("zeta_n", p.zeta_n(), 0.0, 1e6, false);
-    c.real("zeta_t", p.zeta_t(), 0.0, 1e6, false);
-    c.real("mu", p.mu(), 0.0, 100.0, false);
-    if (errors.empty()) addCore(errors, dem::validate(toCore(p)), path);
+    addCore(errors, dem::validate(toCore(p)), parentOf(path));
     return errors;
 }
 
@@ -230,10 +292,10 @@ std::vector<dem::FieldError> canonicalize(v1::EngineParams& p, const std::string
     if (!p.has_implicit_spin_damping()) p.set_implicit_spin_damping(d.implicit_spin_damping);
     std::vector<dem::FieldError> errors;
     Check c(errors, path);
-    c.real("dt", p.dt(), 0.0, 0.2, true);
-    c.real("skin", p.skin(), 0.0, 1.0, true);
-    c.real("max_overlap_fraction", p.max_overlap_fraction(), 0.0, 0.5, true);
-    if (errors.empty()) addCore(errors, dem::validate(toCore(p, 1)), path);
+    c.limited("dt", p.dt(), "EngineParams.dt");
+    c.limited("max_overlap_fraction", p.max_overlap_fraction(), "EngineParams.max_overlap_fraction");
+    // skin and the core's own ranges of the fields above. Core names them "engine.dt".
+    addCore(errors, dem::validate(toCore(p, 1)), parentOf(path));
     return errors;
 }
 
@@ -253,6 +315,35 @@ std::vector<dem::FieldError> canonicalize(v1::JobSpec& spec, const Limits& limit
             errors.push_back({"spec", "unset", "one of preparation, oscillation, sweep"});
     }
     return errors;
+}
+
+std::vector<std::string> specWarnings(const v1::JobSpec& spec) {
+    std::vector<std::string> out;
+    auto approx = [](double v) {  // three digits are what a user acts on
+        char buf[32];
+        std::snprintf(buf, sizeof buf, "%.3g", v);
+        return std::string(buf);
+    };
+    auto rate = [&](const std::string& path, double gamma0_initial, double gamma0_probe, double omega) {
+        const double peak = std::max(gamma0_initial, gamma0_probe) * omega;
+        // The margin keeps products like 0.2 * 0.05 = 0.010000000000000002 at the bound.
+        if (!(peak > kValidatedPeakStrainRate * (1 + 1e-9))) return;
+        out.push_back(path + ": the peak strain rate gamma0_I omega = " + approx(peak) + " exceeds " +
+                      approx(kValidatedPeakStrainRate) +
+                      ", the bound validated in docs/VALIDATION.md (dense packings may stop with a runaway "
+                      "overlap, and G', G'' may depend on the rate); lower omega to at most " +
+                      approx(kValidatedPeakStrainRate / std::max(gamma0_initial, gamma0_probe)) + " or the amplitude");
+    };
+    if (spec.has_oscillation()) {
+        const auto& o = spec.oscillation();
+        rate("spec.oscillation", o.gamma0_initial(), o.gamma0_probe(), o.omega());
+    } else if (spec.has_sweep()) {
+        const auto& s = spec.sweep();
+        double g = 0;
+        for (double v : s.gamma0_initials()) g = std::max(g, v);
+        rate("spec.sweep", g, s.oscillation().gamma0_probe(), s.oscillation().omega());
+    }
+    return out;
 }
 
 std::vector<dem::FieldError> validatePriority(int32_t priority) {

@@ -26,12 +26,35 @@ struct Limits {
     int max_streams = 256;             // WatchJob + StreamLoop calls open at once (each holds a gRPC thread)
 };
 
+// The API's own limits: where the daemon accepts less than the core's physical validity
+// (dem::validate, which every spec passes as well). One row per field, the only place these
+// numbers are written; docs/RELIABILITY.md ("API limits") lists them. The daemon's configurable
+// limits (--max-n, --max-samples-per-cycle, ...) are in Limits above.
+struct ApiLimit {
+    const char* field;  // shearjam.v1 message.field; a sweep's lists use their element's row
+    double lo, hi;
+    bool open_lo, open_hi;
+    const char* why;
+};
+const std::vector<ApiLimit>& apiLimits();
+// The row of `field`; throws std::logic_error for a field without one (a programming error).
+const ApiLimit& apiLimit(const std::string& field);
+// The allowed range as messages and docs write it, e.g. "(0, 0.1]".
+std::string describeRange(const ApiLimit& limit);
+
 // Fills every unset optional field of `spec` with the engine's default (the canonical form, whose
 // deterministic serialization is the deduplication key) and validates every field. Field paths
 // are named from the request root, e.g. "spec.preparation.dphi". Returns the errors (none: valid).
 std::vector<dem::FieldError> canonicalize(v1::JobSpec& spec, const Limits& limits);
 std::vector<dem::FieldError> canonicalize(v1::ContactParams& p, const std::string& path);
 std::vector<dem::FieldError> canonicalize(v1::EngineParams& p, const std::string& path);
+
+// The peak strain rate gamma0 omega up to which docs/VALIDATION.md found the moduli rate
+// independent and the runs free of runaway overlaps ("Large amplitudes need a lower omega").
+inline constexpr double kValidatedPeakStrainRate = 1e-2;
+// What an accepted (canonical) spec asks beyond what was validated: one line each, naming the
+// fields and what to change. SubmitJob returns them as warnings; the job runs as asked.
+std::vector<std::string> specWarnings(const v1::JobSpec& canonical);
 
 // Other request fields.
 std::vector<dem::FieldError> validatePriority(int32_t priority);

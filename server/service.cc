@@ -254,6 +254,10 @@ Status ShearJamService::SubmitJob(grpc::ServerContext* ctx, const v1::SubmitJobR
         for (int k = 0; k < req->depends_on_size(); ++k)
             if (req->depends_on(k) == 0) errors.push_back({"depends_on[" + std::to_string(k) + "]", "0", "a job id (>= 1)"});
         if (!errors.empty()) return invalid(errors);
+        for (const std::string& w : specWarnings(spec)) {
+            spdlog::warn("SubmitJob: {}", w);
+            out->add_warnings(w);
+        }
 
         // References to stored things are checked here (they exist, they have the right kind), so
         // that a job never fails later for a reason its submission could have named.

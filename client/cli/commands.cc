@@ -511,6 +511,7 @@ int cmdSubmit(Session& s, const SubmitOptions& o) {
         c.check(c.stub().SubmitJob(ctx.get(), req, &resp), "submit");
     }
     const pb::Job& job = resp.job();
+    for (const std::string& w : resp.warnings()) std::cerr << "shearjam: warning: " << w << "\n";
     if (o.quiet) {
         std::cout << job.id() << "\n";
     } else {

@@ -445,7 +445,8 @@ StressTensor World::Impl::advance() {
             }
             m << "particle outran the Verlet skin at step " << step << " (t = " << time << "): it moved "
               << std::sqrt(step2) << " in one step, more than skin/2 = " << 0.5 * ep.skin << "; "
-              << describePosition(p, i);
+              << describePosition(p, i) << ". A smaller engine.dt (now " << dt << ") or a larger engine.skin (now "
+              << ep.skin << ") lets the Verlet list keep up";
             throw SimulationError(SimulationError::Kind::OutranSkin, step, time, p.id[i], std::sqrt(step2), m.str());
         }
     }

@@ -324,6 +324,9 @@ TEST(Failure, ParticleOutrunningTheSkinIsReported) {
     } catch (const SimulationError& e) {
         EXPECT_EQ(e.kind, SimulationError::Kind::OutranSkin);
         EXPECT_NEAR(e.value, 0.25, 1e-12);
+        // The message says what to change (issue 11: "the error says what to change").
+        EXPECT_NE(std::string(e.what()).find("A smaller engine.dt (now 0.05) or a larger engine.skin (now 0.1)"),
+                  std::string::npos) << e.what();
     }
 }
 

@@ -35,11 +35,15 @@ inline void startPreparation(const shearjam::v1::PreparationSpec& proto) {
     dem::EngineParams first = spec.engine;
     first.max_overlap_fraction = std::max(first.max_overlap_fraction, 1.0);  // as prepare() does
     for (const double side : {L, dem::boxSideForPhi(p, phi_top) * scale}) {
-        dem::WorldState check;
+        dem::WorldState check;  // the compression scales the box and the positions (World::scaleBox)
         check.contact = spec.contact;
         check.engine = first;
         check.L = side;
         check.particles = p;
+        for (std::size_t k = 0; k < n; ++k) {
+            check.particles.x[k] *= side / L;
+            check.particles.y[k] *= side / L;
+        }
         if (const auto errors = dem::validate(check); !errors.empty())
             violated("an accepted preparation cannot run: World refuses its box", dem::describe(errors));
     }

@@ -1,7 +1,12 @@
 // Validation and canonical form of job specs (server/convert.cc).
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <functional>
+#include <fstream>
+#include <iterator>
+#include <sstream>
 
 #include "convert.h"
 
@@ -91,4 +96,124 @@ TEST(Convert, SweepExpandsPhiTimesGammaTimesTheta) {
     limits.max_queue = 10;
     std::string msg = joined(canonicalize(s, limits));
     EXPECT_NE(msg.find("12 points"), std::string::npos) << msg;
+}
+
+// One validator per concept (issue 15 item 3): a field the API limits more strictly than the core
+// has one row in apiLimits(), and that row is what the API applies (just outside it: refused with
+// the row's range) and what docs/RELIABILITY.md lists. A field without a row is checked with the
+// core's own range alone.
+TEST(Convert, ApiLimitsAreOneTableAppliedAndDocumented) {
+    std::ifstream in(std::string(SHEARJAM_SOURCE_DIR) + "/docs/RELIABILITY.md");
+    const std::string doc{std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+    ASSERT_FALSE(doc.empty());
+    struct Probe {
+        const char* row;
+        const char* field;  // as the error names it
+        std::function<void(v1::JobSpec&, double)> set;
+        bool preparation;
+    };
+    const std::vector<Probe> probes = {
+        {"EngineParams.dt", "spec.preparation.engine.dt",
+         [](v1::JobSpec& s, double v) { s.mutable_preparation()->mutable_engine()->set_dt(v); }, true},
+        {"EngineParams.max_overlap_fraction", "spec.preparation.engine.max_overlap_fraction",
+         [](v1::JobSpec& s, double v) { s.mutable_preparation()->mutable_engine()->set_max_overlap_fraction(v); }, true},
+        {"PreparationSpec.phi_initial", "spec.preparation.phi_initial",
+         [](v1::JobSpec& s, double v) { s.mutable_preparation()->set_phi_initial(v); }, true},
+        {"PreparationSpec.temperature_threshold", "spec.preparation.temperature_threshold",
+         [](v1::JobSpec& s, double v) { s.mutable_preparation()->set_temperature_threshold(v); }, true},
+        {"PreparationSpec.max_relax_steps", "spec.preparation.max_relax_steps",
+         [](v1::JobSpec& s, double v) { s.mutable_preparation()->set_max_relax_steps(static_cast<uint64_t>(v)); }, true},
+        {"OscillationSpec.gamma0_initial", "spec.oscillation.gamma0_initial",
+         [](v1::JobSpec& s, double v) { s.mutable_oscillation()->set_gamma0_initial(v); }, false},
+        {"OscillationSpec.theta", "spec.oscillation.theta",
+         [](v1::JobSpec& s, double v) { s.mutable_oscillation()->set_theta(v); }, false},
+        {"OscillationParams.gamma0_probe", "spec.oscillation.gamma0_probe",
+         [](v1::JobSpec& s, double v) { s.mutable_oscillation()->set_gamma0_probe(v); }, false},
+        {"OscillationParams.cycles_initial", "spec.oscillation.cycles_initial",
+         [](v1::JobSpec& s, double v) { s.mutable_oscillation()->set_cycles_initial(static_cast<int>(v)); }, false},
+        {"OscillationParams.cycles_probe", "spec.oscillation.cycles_probe",
+         [](v1::JobSpec& s, double v) { s.mutable_oscillation()->set_cycles_probe(static_cast<int>(v)); }, false},
+    };
+    std::size_t probed = 0;
+    for (const ApiLimit& row : apiLimits()) {
+        const std::string range = describeRange(row);
+        std::ostringstream docrow;
+        docrow << "| `" << row.field << "` | " << range << " |";
+        EXPECT_NE(doc.find(docrow.str()), std::string::npos) << "docs/RELIABILITY.md lacks the row " << docrow.str();
+        auto it = std::find_if(probes.begin(), probes.end(), [&](const Probe& p) { return p.row == std::string(row.field); });
+        if (it == probes.end()) continue;  // phi_targets: below
+        ++probed;
+        const std::string f = row.field;
+        const bool integral = f == "PreparationSpec.max_relax_steps" || f.find(".cycles_") != std::string::npos;
+        const double step = integral ? 1.0 : 1e-9 * std::max(1.0, row.hi);
+        for (double v : {row.hi + (row.open_hi ? 0.0 : step), row.lo - (row.open_lo ? 0.0 : step)}) {
+            if (v < 0 && integral) continue;  // unsigned or not representable: nothing to send
+            v1::JobSpec s;
+            if (it->preparation) {
+                s.mutable_preparation()->set_n(64);
+                s.mutable_preparation()->add_phi_targets(0.91);
+            } else {
+                s.mutable_oscillation()->set_state_id(1);
+            }
+            it->set(s, v);
+            const auto errors = canonicalize(s, Limits{});
+            auto e = std::find_if(errors.begin(), errors.end(), [&](const dem::FieldError& x) { return x.field == it->field; });
+            ASSERT_NE(e, errors.end()) << row.field << " = " << v << " accepted: " << joined(errors);
+            EXPECT_EQ(e->allowed, range) << joined(errors);
+        }
+    }
+    EXPECT_EQ(probed, probes.size());
+    // phi_targets: the API's upper bound, the core's lower one (phi_initial).
+    v1::JobSpec s;
+    s.mutable_preparation()->set_n(64);
+    s.mutable_preparation()->add_phi_targets(0.95);
+    EXPECT_NE(joined(canonicalize(s, Limits{})).find("phi_targets[0] = 0.95 is out of range: allowed (0, 0.95)"),
+              std::string::npos)
+        << joined(canonicalize(s, Limits{}));
+}
+
+// The fields without an API row get the core's ranges, also in a sweep (which has no per-point
+// check before it is expanded): omega, dphi, skin, contact parameters.
+TEST(Convert, FieldsWithoutAnApiLimitGetTheCoreRange) {
+    v1::JobSpec s;
+    auto* w = s.mutable_sweep();
+    w->mutable_preparation()->set_n(64);
+    w->mutable_preparation()->set_dphi(0.2);
+    w->mutable_preparation()->mutable_engine()->set_skin(2);
+    w->mutable_preparation()->mutable_contact()->set_mu(101);
+    w->mutable_oscillation()->set_omega(1e-9);
+    w->add_phis(0.8);
+    w->add_gamma0_initials(0.1);
+    w->add_thetas(0);
+    const std::string msg = joined(canonicalize(s, Limits{}));
+    EXPECT_NE(msg.find("spec.sweep.oscillation.omega = 1e-09 is out of range: allowed [1e-8, 1]"),
+              std::string::npos) << msg;
+    EXPECT_NE(msg.find("spec.sweep.preparation.engine.skin = 2 is out of range: allowed (0, 1]"), std::string::npos) << msg;
+    EXPECT_NE(msg.find("spec.sweep.preparation.contact.mu = 101 is out of range: allowed [0, 100]"), std::string::npos) << msg;
+    EXPECT_NE(msg.find("spec.sweep.preparation.dphi = 0.2 is out of range: allowed (0, 0.1]"),
+              std::string::npos) << msg;
+}
+
+// Issue 11 item 5: a spec whose peak strain rate gamma0 omega exceeds docs/VALIDATION.md's
+// validated 1e-2 is accepted with a warning; at the bound (with its rounding) there is none.
+TEST(Convert, PeakStrainRateAboveTheValidatedBoundWarns) {
+    auto osc = [](double g0, double omega) {
+        v1::JobSpec s;
+        s.mutable_oscillation()->set_state_id(1);
+        s.mutable_oscillation()->set_gamma0_initial(g0);
+        s.mutable_oscillation()->set_omega(omega);
+        EXPECT_TRUE(canonicalize(s, Limits{}).empty()) << joined(canonicalize(s, Limits{}));
+        return specWarnings(s);
+    };
+    EXPECT_TRUE(osc(0.2, 0.05).empty());  // 0.010000000000000002: the bound, rounded
+    EXPECT_TRUE(osc(0.5, 0.02).empty());  // the README's main command
+    const auto w = osc(1.0, 0.02);        // the README's old Python example, which ended FAILED
+    ASSERT_EQ(w.size(), 1u);
+    EXPECT_NE(w[0].find("spec.oscillation: the peak strain rate gamma0_I omega = 0.02 exceeds 0.01"), std::string::npos)
+        << w[0];
+    EXPECT_NE(w[0].find("lower omega to at most 0.01"), std::string::npos) << w[0];
+    v1::JobSpec prep;
+    prep.mutable_preparation()->set_n(64);
+    prep.mutable_preparation()->add_phi_targets(0.8);
+    EXPECT_TRUE(specWarnings(prep).empty());
 }

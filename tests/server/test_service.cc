@@ -171,6 +171,12 @@ TEST_F(ServiceTest, SweepSharesOnePreparationAndYieldsAPhaseDiagram) {
     ASSERT_TRUE(submit(stub(), spec, &again).ok());
     EXPECT_TRUE(again.deduplicated());
     EXPECT_EQ(again.job().id(), sweep.id());
+    // gamma0_I = 0.2 at omega = 0.1 is a peak strain rate of 0.02, above the validated 1e-2: it runs,
+    // with a warning that names the rate and the omega that would stay within the bound.
+    ASSERT_EQ(again.warnings_size(), 1);
+    EXPECT_NE(again.warnings(0).find("gamma0_I omega = 0.02 exceeds 0.01"), std::string::npos)
+        << again.warnings(0);
+    EXPECT_NE(again.warnings(0).find("lower omega to at most 0.05"), std::string::npos) << again.warnings(0);
 }
 
 TEST_F(ServiceTest, StreamReplaysStoredSamplesThenFollowsLiveWithoutGapOrDuplicate) {

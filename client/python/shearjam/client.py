@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import re
 import time
+import warnings
 from typing import Any, Iterable, Iterator, Mapping, Sequence
 
 import grpc
@@ -215,12 +216,17 @@ class Client:
                force_rerun: bool = False) -> dict:
         """Submits a JobSpec given as a message or a dict in protobuf's JSON mapping, e.g.
         {"sweep": {"preparation": {"n": 64}, "phis": [0.8], ...}}. Returns the job as a dict, with
-        "deduplicated": True when an earlier identical job was returned instead."""
+        "deduplicated": True when an earlier identical job was returned instead, and "warnings": what
+        the spec asks beyond docs/VALIDATION.md's validated range (each also issued as a
+        warnings.warn, e.g. a peak strain rate gamma0_I omega above 1e-2)."""
         req = pb.SubmitJobRequest(spec=_message(pb.JobSpec, spec), priority=priority,
                                   depends_on=list(depends_on), force_rerun=force_rerun)
         resp = self._call("SubmitJob", req)
         job = to_dict(resp.job)
         job["deduplicated"] = resp.deduplicated
+        job["warnings"] = list(resp.warnings)
+        for w in resp.warnings:
+            warnings.warn(w, stacklevel=2)
         return job
 
     @staticmethod
