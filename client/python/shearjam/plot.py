@@ -203,6 +203,23 @@ def _split_noise(x: np.ndarray, y: np.ndarray, floors: list) -> tuple[np.ndarray
     return x[~below], y[~below], x[below], fl[below]
 
 
+def _mark_nonpositive(ax, x: np.ndarray, y: np.ndarray, color) -> tuple[int, int]:
+    """The points a log axis cannot show are marked, not dropped silently: a negative value as an
+    open square at |value| (its magnitude, e.g. G' < 0 of a loose state), an exact zero is counted
+    for the note. Returns (negatives marked, zeros not drawn)."""
+    neg = (y < 0) & (x > 0)
+    if neg.any():
+        ax.plot(x[neg], -y[neg], ls="none", marker="s", mfc="none", mec=color, ms=7)
+    return int(neg.sum()), int(((y == 0) & (x > 0)).sum())
+
+
+def _note_nonpositive(ax, what: str, negatives: int, zeros: int) -> None:
+    if negatives:
+        ax.plot([], [], ls="none", marker="s", mfc="none", mec="k", ms=7, label=f"{what} < 0: |{what}| shown ({negatives})")
+    if zeros:
+        ax.text(0.02, 0.02, f"{zeros} point(s) with {what} = 0 not drawn", transform=ax.transAxes, fontsize="small")
+
+
 def _close(a: float, b: float) -> bool:
     return abs(a - b) <= 1e-9 * max(1.0, abs(a), abs(b))
 
@@ -225,6 +242,7 @@ def plot_moduli_vs_amplitude(records: Iterable[Any], path: str | os.PathLike, *,
     thetas = sorted({k[1] for k in groups})
     styles = ["-", "--", ":", "-."]  # one line style per theta when several are drawn
     cmap = colormaps["plasma"]
+    marked = {"g": [0, 0], "e": [0, 0]}
     for (phi, th), rs in groups.items():
         rs = sorted(rs, key=lambda r: float(_field(r, "gamma0_initial")))
         g0 = np.array([float(_field(r, "gamma0_initial")) for r in rs])
@@ -241,6 +259,13 @@ def plot_moduli_vs_amplitude(records: Iterable[Any], path: str | os.PathLike, *,
         ex, ey, mx, my = _split_noise(g0, eta, [_noise(r, "loss_below_noise", 1.0 / w) for r, w in zip(rs, omega)])
         ax_e.plot(*_positive(ex, ey), marker="o", ls=ls, color=color, ms=4, label=label)
         ax_e.plot(*_positive(mx, my), ls="none", marker="v", mfc="none", color=color, ms=5)
+        # Measured values a log axis cannot show (G' or eta <= 0) are marked, not dropped.
+        for key, ax, x, y in (("g", ax_g, gx, gy), ("e", ax_e, ex, ey)):
+            neg, zero = _mark_nonpositive(ax, x, y, color)
+            marked[key][0] += neg
+            marked[key][1] += zero
+    _note_nonpositive(ax_g, "G′", *marked["g"])
+    _note_nonpositive(ax_e, "η", *marked["e"])
     ax_g.axhline(g_th, color="k", ls="--", lw=0.8, label=f"G_th = {g_th:g}")
     ax_e.axhline(eta_th, color="k", ls="--", lw=0.8, label=f"η_th = {eta_th:g}")
     if any(_noise(r, "storage_below_noise") is not None or _noise(r, "loss_below_noise") is not None for r in recs):

@@ -67,6 +67,23 @@ def test_moduli_vs_amplitude(tmp_path):
         plot.plot_moduli_vs_amplitude(recs, tmp_path / "none.png", theta=1.0)
 
 
+def test_moduli_vs_amplitude_marks_what_a_log_axis_cannot_show(tmp_path):
+    """issue 11.6: a negative G' or eta is drawn at its magnitude as an open square, and counted in
+    the legend; an exact zero is counted in a note. Nothing is dropped without a word."""
+    from matplotlib.figure import Figure
+    ax = Figure().add_subplot()
+    x, y = np.array([0.01, 0.1, 1.0]), np.array([-2e-4, 0.0, 3e-3])
+    assert plot._mark_nonpositive(ax, x, y, "k") == (1, 1)
+    (line,) = ax.get_lines()
+    assert list(line.get_xdata()) == [0.01] and list(line.get_ydata()) == [2e-4] and line.get_markerfacecolor() == "none"
+    plot._note_nonpositive(ax, "G′", 1, 1)
+    assert any("< 0" in (l.get_label() or "") for l in ax.get_lines())
+    assert any("= 0 not drawn" in t.get_text() for t in ax.texts)
+    recs = [{"phi": 0.8, "gamma0_initial": g, "theta": 0.0, "storage_modulus": v, "viscosity": -v}
+            for g, v in ((0.01, -1e-4), (0.1, 2e-3), (1.0, 0.0))]
+    _assert_png(plot.plot_moduli_vs_amplitude(recs, tmp_path / "neg.png", theta=0.0, n=64))
+
+
 def test_modulus_vs_theta(tmp_path):
     th = np.linspace(0, 2 * math.pi, 9)
     recs = [{"phi": 0.82, "gamma0_initial": 0.12, "theta": t, "storage_modulus": 1e-3 * math.cos(t) ** 2}
