@@ -676,8 +676,9 @@ Status ShearJamService::QueryResults(grpc::ServerContext* ctx, const v1::QueryRe
 
 Status ShearJamService::GetState(grpc::ServerContext* ctx, const v1::GetStateRequest* req, v1::GetStateResponse* out) {
     return guarded(m_ctx, ctx, "GetState", [&]() -> Status {
-        if (req->format() < 0 || req->format() > v1::STATE_FORMAT_LAMMPS_DATA)
-            return invalid("format", std::to_string(req->format()), "STATE_FORMAT_NATIVE or STATE_FORMAT_LAMMPS_DATA");
+        if (req->format() < 0 || req->format() > v1::STATE_FORMAT_LAMMPS_DUMP)
+            return invalid("format", std::to_string(req->format()),
+                           "STATE_FORMAT_NATIVE, STATE_FORMAT_LAMMPS_DATA or STATE_FORMAT_LAMMPS_DUMP");
         StateRow s;
         {
             auto r = m_ctx.store.read();
@@ -688,6 +689,8 @@ Status ShearJamService::GetState(grpc::ServerContext* ctx, const v1::GetStateReq
         stateInfo(s, &w, out->mutable_info());
         if (req->format() == v1::STATE_FORMAT_LAMMPS_DATA)
             out->set_lammps_data(dem::toLammpsData(w));
+        else if (req->format() == v1::STATE_FORMAT_LAMMPS_DUMP)
+            out->set_lammps_dump(dem::lammpsDumpFrame(w, w.step));
         else
             out->set_native(std::move(s.data));
         return Status::OK;

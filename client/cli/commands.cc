@@ -836,14 +836,14 @@ int cmdState(Session& s, const StateOptions& o) {
         req.mutable_state()->mutable_prepared()->set_job_id(o.prep);
         req.mutable_state()->mutable_prepared()->set_phi(parseNumber(o.phi, "--phi"));
     }
-    req.set_format(o.lammps ? pb::STATE_FORMAT_LAMMPS_DATA : pb::STATE_FORMAT_NATIVE);
-    if (!o.lammps && o.output.empty() && isTerminal(stdout))
+    req.set_format(o.dump ? pb::STATE_FORMAT_LAMMPS_DUMP : o.lammps ? pb::STATE_FORMAT_LAMMPS_DATA : pb::STATE_FORMAT_NATIVE);
+    if (!o.lammps && !o.dump && o.output.empty() && isTerminal(stdout))
         throw CliError(kUsage, "a native state is binary and stdout is a terminal",
-                       "give -o FILE (or --lammps for a text LAMMPS data file)");
+                       "give -o FILE (or --lammps for a text LAMMPS data file, --dump for a LAMMPS dump frame)");
     pb::GetStateResponse resp;
     auto ctx = c.context();
     c.check(c.stub().GetState(ctx.get(), req, &resp), "state");
-    const std::string& bytes = o.lammps ? resp.lammps_data() : resp.native();
+    const std::string& bytes = o.dump ? resp.lammps_dump() : o.lammps ? resp.lammps_data() : resp.native();
     const auto& i = resp.info();
     if (o.output.empty()) {
         std::cout.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
@@ -853,7 +853,7 @@ int cmdState(Session& s, const StateOptions& o) {
     }
     if (!s.options.quiet)
         std::cerr << "state " << i.state_id() << ": N=" << i.n() << " phi=" << fmt(i.phi()) << " L=" << fmt(i.box_side())
-                  << " strain=" << fmt(i.strain()) << " (" << (o.lammps ? "LAMMPS data" : "native") << ", " << bytes.size()
+                  << " strain=" << fmt(i.strain()) << " (" << (o.dump ? "LAMMPS dump" : o.lammps ? "LAMMPS data" : "native") << ", " << bytes.size()
                   << " bytes" << (o.output.empty() ? "" : " -> " + o.output) << ")\n";
     return kOk;
 }

@@ -85,7 +85,7 @@ struct ResultsOptions {
 struct StateOptions {
     uint64_t id = 0, prep = 0, final_of = 0;
     std::string phi;
-    bool lammps = false, list = false;
+    bool lammps = false, dump = false, list = false;
     uint64_t list_job = 0;
     std::string output;
 };

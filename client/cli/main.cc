@@ -136,7 +136,8 @@ int main(int argc, char** argv) {
     state->add_option("--prep", sto.prep, "the state this preparation job produced at --phi");
     state->add_option("--phi", sto.phi, "with --prep");
     state->add_option("--final", sto.final_of, "the final state of this oscillation job");
-    state->add_flag("--lammps", sto.lammps, "as a LAMMPS data file (atom_style sphere, 2D, xy tilt)");
+    auto* lammps_flag = state->add_flag("--lammps", sto.lammps, "as a LAMMPS data file (atom_style sphere, 2D, xy tilt)");
+    state->add_flag("--dump", sto.dump, "as one frame of a LAMMPS text dump (OVITO reads it)")->excludes(lammps_flag);
     state->add_option("-o,--output", sto.output, "write to FILE (default stdout)");
     state->add_flag("--list", sto.list, "list the stored states instead");
     state->add_option("--job", sto.list_job, "with --list: only this job's states");

@@ -120,6 +120,10 @@ expect 0 "imported" "$CLI" "${S[@]}" state --list
 expect 0 "native" "$CLI" "${S[@]}" state "$IMPORTED" -o "$WORK/state.bin"
 check "native state written" test -s "$WORK/state.bin"
 expect 0 "" "$CLI" "${S[@]}" state --prep "$PREP" --phi 0.82 --lammps
+# The OVITO-readable LAMMPS dump frame.
+expect 0 "^ITEM: TIMESTEP" "$CLI" "${S[@]}" state --final "$OSC" --dump
+check "state --dump: one frame with 64 atoms" bash -c "grep -A1 'ITEM: NUMBER OF ATOMS' '$WORK/out' | tail -1 | grep -qx 64"
+expect 2 "excludes" "$CLI" "${S[@]}" state --final "$OSC" --dump --lammps
 
 # --spec: a JobSpec in protobuf's JSON mapping; flags override its fields.
 cat >"$WORK/prep.json" <<'EOF'

@@ -414,14 +414,19 @@ class Client:
 
     # -- states
 
-    def get_state(self, ref: Any, *, lammps: bool = False) -> dict:
-        """A stored state: {"info": {...}, "native": bytes} or, with lammps=True,
-        {"info": {...}, "lammps_data": str}. ref: a state id, (prep_job_id, phi),
-        {"job_final": job_id} or {"prepared": {"job_id":..., "phi":...}}."""
-        fmt = pb.STATE_FORMAT_LAMMPS_DATA if lammps else pb.STATE_FORMAT_NATIVE
+    def get_state(self, ref: Any, *, lammps: bool = False, dump: bool = False) -> dict:
+        """A stored state: {"info": {...}, "native": bytes}; with lammps=True
+        {"info": {...}, "lammps_data": str} (a LAMMPS data file); with dump=True
+        {"info": {...}, "lammps_dump": str} (one LAMMPS dump frame, which OVITO reads).
+        ref: a state id, (prep_job_id, phi), {"job_final": job_id} or {"prepared": {"job_id":..., "phi":...}}."""
+        if lammps and dump:
+            raise ValueError("get_state: lammps=True and dump=True exclude each other")
+        fmt = pb.STATE_FORMAT_LAMMPS_DUMP if dump else pb.STATE_FORMAT_LAMMPS_DATA if lammps else pb.STATE_FORMAT_NATIVE
         resp = self._call("GetState", pb.GetStateRequest(state=_state_ref(ref), format=fmt))
         out = {"info": to_dict(resp.info)}
-        if lammps:
+        if dump:
+            out["lammps_dump"] = resp.lammps_dump
+        elif lammps:
             out["lammps_data"] = resp.lammps_data
         else:
             out["native"] = resp.native

@@ -178,7 +178,16 @@ def test_states_download_and_import(client, sweep):
     info = client.import_state(lmp["lammps_data"], name="roundtrip")
     assert info["origin"] == "IMPORTED" and info["n"] == 64 and info["name"] == "roundtrip"
     assert info["phi"] == pytest.approx(native["info"]["phi"], rel=1e-9)
-    assert any(s["state_id"] == info["state_id"] for s in client.list_states())
+    listed = {s["state_id"]: s for s in client.list_states()}
+    assert info["state_id"] in listed
+    # list_states gives every field GetState gives (issue 11.6: box_side was 0, contact/engine empty).
+    first = listed[native["info"]["state_id"]]
+    assert first["box_side"] == pytest.approx(native["info"]["box_side"]) and first["box_side"] > 0
+    assert first["contact"] == native["info"]["contact"] and first["engine"] == native["info"]["engine"]
+    dump = client.get_state({"job_final": rows[0]["job_id"]}, dump=True)["lammps_dump"]
+    lines = dump.splitlines()
+    assert lines[0] == "ITEM: TIMESTEP" and lines[lines.index("ITEM: NUMBER OF ATOMS") + 1] == "64"
+    assert sum(1 for line in lines[lines.index(next(x for x in lines if x.startswith("ITEM: ATOMS"))) + 1:]) == 64
 
 
 def test_token_and_deadline_are_sent():
