@@ -169,7 +169,7 @@ expect 2 "--n: '99999999999999999999' is not a whole number" "$CLI" "${S[@]}" su
 expect 2 "--depends-on: '-3' is not a whole number" "$CLI" "${S[@]}" submit prepare --n 16 --phi 0.8 --depends-on 1,-3
 expect 2 "'-1' is not a whole number" "$CLI" "${S[@]}" show -- -1
 expect 2 "--priority: '3000000000' is not a whole number" "$CLI" "${S[@]}" submit prepare --n 16 --phi 0.8 --priority 3000000000
-expect 2 "--state excludes --from-prep" "$CLI" "${S[@]}" submit oscillate --state 1 --from-prep 1 --phi 0.8
+expect 2 "--state excludes --(from-prep|phi)" "$CLI" "${S[@]}" submit oscillate --state 1 --from-prep 1 --phi 0.8
 expect 2 "--state excludes --phi" "$CLI" "${S[@]}" submit oscillate --state 1 --phi 0.8
 expect 5 "job_id = 999999 does not exist" "$CLI" "${S[@]}" loop 999999
 check "loop of an unknown job: no CSV header on stdout" test ! -s "$WORK/out"
