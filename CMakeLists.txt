@@ -15,7 +15,8 @@ option(SHEARJAM_BUILD_BENCH "Build the benchmarks" ON)
 
 # Engine version: part of the job deduplication key, so results of a changed engine are not reused.
 # An explicit string, moved whenever the engine's results change (0.2.0: the tangential spring is
-# time-centred, docs/MODEL.md §4), independently of the project's release version.
+# time-centred, docs/MODEL.md §4; the preparation relaxes to mechanical equilibrium, §7),
+# independently of the project's release version.
 set(SHEARJAM_ENGINE_VERSION "0.2.0")
 
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)

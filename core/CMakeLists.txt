@@ -15,7 +15,7 @@ endif()
 
 # dem_protocols: compression, oscillation, moduli, classification on top of dem_core.
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/src/protocols.cc)
-  add_library(dem_protocols src/protocols.cc src/classify.cc)
+  add_library(dem_protocols src/protocols.cc src/placement.cc src/classify.cc)
   target_link_libraries(dem_protocols PUBLIC dem_core)
 endif()
 

@@ -166,11 +166,15 @@ void canonicalizePreparation(v1::PreparationSpec& p, const Limits& limits, std::
     if (!p.has_temperature_threshold()) p.set_temperature_threshold(d.temperature_threshold);
     if (!p.has_max_relax_steps()) p.set_max_relax_steps(d.max_relax_steps);
     if (!p.has_check_interval()) p.set_check_interval(d.check_interval);
+    if (!p.has_force_balance_tolerance()) p.set_force_balance_tolerance(d.force_balance_tolerance);
+    if (!p.has_minimize_placement()) p.set_minimize_placement(d.minimize_placement);
     Check c(errors, path);
     c.integer<uint64_t>("n", p.n(), 2, limits.max_n, "--max-n");
     c.limited("phi_initial", p.phi_initial(), "PreparationSpec.phi_initial");
     c.limited("temperature_threshold", p.temperature_threshold(), "PreparationSpec.temperature_threshold");
     c.limited("max_relax_steps", static_cast<double>(p.max_relax_steps()), "PreparationSpec.max_relax_steps");
+    // The engine's own bound (MODEL.md §7): a relative residual; above 1 nothing is balanced.
+    c.real("force_balance_tolerance", p.force_balance_tolerance(), 0.0, 1.0, true);
     if (targets_from_sweep) {
         if (p.phi_targets_size() != 0)
             c.error("phi_targets", std::to_string(p.phi_targets_size()) + " values", "empty (a sweep sets them from phis)");
@@ -478,6 +482,8 @@ dem::PreparationSpec toCore(const v1::PreparationSpec& p, int threads) {
     s.phi_targets.assign(p.phi_targets().begin(), p.phi_targets().end());
     if (p.has_max_relax_steps()) s.max_relax_steps = p.max_relax_steps();
     if (p.has_check_interval()) s.check_interval = p.check_interval();
+    if (p.has_force_balance_tolerance()) s.force_balance_tolerance = p.force_balance_tolerance();
+    if (p.has_minimize_placement()) s.minimize_placement = p.minimize_placement();
     s.contact = toCore(p.contact());
     s.engine = toCore(p.engine(), threads);
     return s;
@@ -512,6 +518,18 @@ void toProto(const dem::ContactParams& c, v1::ContactParams* out) {
     out->set_zeta_n(c.zeta_n);
     out->set_zeta_t(c.zeta_t);
     out->set_mu(c.mu);
+}
+
+void toProto(const dem::RelaxationRecord& r, v1::RelaxationRecord* out) {
+    out->set_steps(r.steps);
+    out->set_steps_total(r.steps_total);
+    out->set_steps_max(r.steps_max);
+    out->set_temperature(r.temperature);
+    out->set_force_residual(r.force_residual);
+}
+
+dem::RelaxationRecord toCore(const v1::RelaxationRecord& r) {
+    return dem::RelaxationRecord{r.steps(), r.steps_total(), r.steps_max(), r.temperature(), r.force_residual()};
 }
 
 void toProto(const dem::EngineParams& e, v1::EngineParams* out) {

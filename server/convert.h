@@ -83,6 +83,8 @@ dem::CycleModuli toCore(const v1::WorkerCycle& c);  // a remote worker's cycle
 
 // core -> proto
 void toProto(const dem::ContactParams& c, v1::ContactParams* out);
+void toProto(const dem::RelaxationRecord& r, v1::RelaxationRecord* out);
+dem::RelaxationRecord toCore(const v1::RelaxationRecord& r);
 void toProto(const dem::EngineParams& e, v1::EngineParams* out);
 void toProto(const dem::Progress& p, v1::Progress* out);
 void toProto(const dem::LoopSample& s, v1::LoopSample* out);

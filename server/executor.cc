@@ -113,15 +113,22 @@ void upsertCheckpoint(Connection& c, uint64_t job_id, const std::string& data, u
 }
 
 void insertState(Connection& c, int origin, uint64_t job_id, double phi, const dem::WorldState& st, double pressure,
-                 double z, const std::string& data) {
+                 double z, const std::string& data, const dem::RelaxationRecord* relaxation) {
     // ON CONFLICT keeps the id: a resumed preparation re-emits the same state (same bytes).
     auto q = c.prepare(
-        "INSERT INTO states(origin, job_id, phi, phi_actual, n, pressure, z, data, created_ms) "
-        "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?) "
+        "INSERT INTO states(origin, job_id, phi, phi_actual, n, pressure, z, data, created_ms, relax_steps, "
+        "relax_steps_total, relax_steps_max, relax_temperature, relax_force_residual) "
+        "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?) "
         "ON CONFLICT(job_id, origin, phi) WHERE job_id != 0 DO UPDATE SET data = excluded.data, "
-        "phi_actual = excluded.phi_actual, pressure = excluded.pressure, z = excluded.z");
+        "phi_actual = excluded.phi_actual, pressure = excluded.pressure, z = excluded.z, "
+        "relax_steps = excluded.relax_steps, relax_steps_total = excluded.relax_steps_total, "
+        "relax_steps_max = excluded.relax_steps_max, relax_temperature = excluded.relax_temperature, "
+        "relax_force_residual = excluded.relax_force_residual");
     q->bind(1, origin).bind(2, job_id).bind(3, phi).bind(4, areaFraction(st)).bind(5, static_cast<uint64_t>(st.particles.size()));
-    q->bind(6, pressure).bind(7, z).bindBlob(8, data).bind(9, nowUnixMs()).exec();
+    q->bind(6, pressure).bind(7, z).bindBlob(8, data).bind(9, nowUnixMs());
+    const dem::RelaxationRecord r = relaxation ? *relaxation : dem::RelaxationRecord{};
+    q->bind(10, r.steps).bind(11, r.steps_total).bind(12, r.steps_max).bind(13, r.temperature).bind(14, r.force_residual);
+    q->exec();
 }
 
 void insertCycle(Connection& c, uint64_t job_id, const dem::CycleModuli& m) {
@@ -240,17 +247,20 @@ void JobRunner::runPreparation(const JobRow& job, const v1::PreparationSpec& psp
     }
     auto last_heartbeat = std::chrono::steady_clock::now();
     double last_pressure = 0, last_z = 0;
+    dem::RelaxationRecord last_relaxation;
     auto wf = std::make_shared<PostedWriteFailure>();
     dem::PreparationCallbacks cb;
     cb.on_increment = [&](const dem::CompressionIncrement& inc) {
         last_pressure = inc.pressure;
         last_z = inc.z;
+        last_relaxation = inc.relaxation;
     };
     cb.on_prepared = [&](double phi, const dem::WorldState& st) {
         auto data = std::make_shared<std::string>(dem::encodeState(st));
         double p = last_pressure, z = last_z;
+        const dem::RelaxationRecord relax = last_relaxation;
         auto copy = std::make_shared<dem::WorldState>(st);
-        m_store.post([=, id = job.id](Connection& c) { insertState(c, 1, id, phi, *copy, p, z, *data); },
+        m_store.post([=, id = job.id](Connection& c) { insertState(c, 1, id, phi, *copy, p, z, *data, &relax); },
                      [wf](std::exception_ptr e) { wf->record(e); });
     };
     cb.on_checkpoint = [&](const dem::PreparationCheckpoint& pos) {

@@ -65,8 +65,9 @@ SourceState loadSource(Store& store, const shearjam::v1::OscillationSpec& spec);
 std::optional<std::string> loadCheckpoint(Store& store, uint64_t job_id);
 void upsertCheckpoint(Connection& c, uint64_t job_id, const std::string& data, uint64_t next_seq);
 // origin: 1 prepared, 3 final (the states table).
+// `relaxation`: how a prepared state was relaxed (null for final states).
 void insertState(Connection& c, int origin, uint64_t job_id, double phi, const dem::WorldState& st, double pressure,
-                 double z, const std::string& data);
+                 double z, const std::string& data, const dem::RelaxationRecord* relaxation = nullptr);
 // The results row, the per-cycle rows, the final state; deletes the checkpoint; SUCCEEDED.
 // One cycle's moduli and noise (INSERT OR REPLACE: an earlier attempt may have written it).
 void insertCycle(Connection& c, uint64_t job_id, const dem::CycleModuli& m);

@@ -68,10 +68,19 @@ struct StateRow {
     uint64_t n = 0;
     double phi = 0;
     std::string name;
+    dem::RelaxationRecord relaxation;  // prepared states only
     std::string data;
 };
 
-const char* const kStateColumns = "id, origin, job_id, n, phi, name";
+const char* const kStateColumns =
+    "id, origin, job_id, n, phi, name, relax_steps, relax_steps_total, relax_steps_max, relax_temperature, "
+    "relax_force_residual";
+
+dem::RelaxationRecord readRelaxation(Statement& q, int first) {
+    return dem::RelaxationRecord{static_cast<uint64_t>(q.getInt(first)), static_cast<uint64_t>(q.getInt(first + 1)),
+                                 static_cast<uint64_t>(q.getInt(first + 2)), q.getDouble(first + 3),
+                                 q.getDouble(first + 4)};
+}
 
 StateRow readStateRow(Statement& q, bool with_data) {
     StateRow s;
@@ -81,7 +90,8 @@ StateRow readStateRow(Statement& q, bool with_data) {
     s.n = static_cast<uint64_t>(q.getInt(3));
     s.phi = q.getDouble(4);
     s.name = q.getText(5);
-    if (with_data) s.data = q.getBlob(6);
+    s.relaxation = readRelaxation(q, 6);
+    if (with_data) s.data = q.getBlob(11);
     return s;
 }
 
@@ -92,6 +102,7 @@ void stateInfo(const StateRow& s, const dem::WorldState* w, v1::StateInfo* out) 
     out->set_n(s.n);
     out->set_phi(s.phi);
     out->set_name(s.name);
+    if (s.origin == 1) toProto(s.relaxation, out->mutable_relaxation());
     if (w) {
         out->set_box_side(w->L);
         out->set_strain(w->shear.strain(w->time));
@@ -183,7 +194,9 @@ void ShearJamService::jobToProto(const JobRow& row, v1::Job* out) {
         p->set_fraction(total > 0 ? static_cast<double>(finished) / total : 1.0);
     }
     if (row.kind == JobKind::Preparation) {
-        auto q = r->prepare("SELECT id, phi, n, pressure, z FROM states WHERE job_id = ? AND origin = 1 ORDER BY phi");
+        auto q = r->prepare(
+            "SELECT id, phi, n, pressure, z, relax_steps, relax_steps_total, relax_steps_max, relax_temperature, "
+            "relax_force_residual FROM states WHERE job_id = ? AND origin = 1 ORDER BY phi");
         q->bind(1, row.id);
         while (q->step()) {
             auto* s = out->add_prepared();
@@ -192,6 +205,7 @@ void ShearJamService::jobToProto(const JobRow& row, v1::Job* out) {
             s->set_n(static_cast<uint64_t>(q->getInt(2)));
             s->set_pressure(q->getDouble(3));
             s->set_z(q->getDouble(4));
+            toProto(readRelaxation(*q, 5), s->mutable_relaxation());
         }
     }
     if (row.kind == JobKind::Oscillation) {

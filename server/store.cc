@@ -124,6 +124,14 @@ ALTER TABLE cycle_moduli ADD COLUMN noise REAL;
 ALTER TABLE cycle_moduli ADD COLUMN pressure_mean REAL;
 ALTER TABLE cycle_moduli ADD COLUMN pressure_spread REAL;
 )sql",
+    // 2 -> 3: how a prepared state was relaxed (docs/MODEL.md §7); zero for imported and final states.
+    R"sql(
+ALTER TABLE states ADD COLUMN relax_steps INTEGER NOT NULL DEFAULT 0;
+ALTER TABLE states ADD COLUMN relax_steps_total INTEGER NOT NULL DEFAULT 0;
+ALTER TABLE states ADD COLUMN relax_steps_max INTEGER NOT NULL DEFAULT 0;
+ALTER TABLE states ADD COLUMN relax_temperature REAL NOT NULL DEFAULT 0;
+ALTER TABLE states ADD COLUMN relax_force_residual REAL NOT NULL DEFAULT 0;
+)sql",
 };
 
 }  // namespace

@@ -237,7 +237,9 @@ Status WorkerService::PostState(grpc::ServerContext* ctx, const v1::WorkerStateR
         m_store
             .write([&](Connection& c) {
                 requireLease(c, req->job());
-                insertState(c, 1, req->job().job_id(), req->phi(), st, req->pressure(), req->z(), req->state());
+                const dem::RelaxationRecord relax{req->relax_steps(), req->relax_steps_total(), req->relax_steps_max(),
+                                                  req->relax_temperature(), req->relax_force_residual()};
+                insertState(c, 1, req->job().job_id(), req->phi(), st, req->pressure(), req->z(), req->state(), &relax);
             })
             .get();
         return Status::OK;

@@ -326,8 +326,21 @@ void addPreparationFlags(CLI::App* app, SpecFlags& f, bool sweep) {
                        [](S& s, const std::string& v) { prepOf(s)->set_temperature_threshold(parseNumber(v, "--t-th")); });
     f.add<uint64_t>(app, "--max-relax-steps", "per compression increment; exceeded -> job fails (default 2e7)",
                     [](S& s, const uint64_t& v) { prepOf(s)->set_max_relax_steps(v); });
-    f.add<int>(app, "--check-interval", "steps between temperature checks (default 10)",
+    f.add<int>(app, "--check-interval", "steps between two mechanical-equilibrium tests (default 10)",
                [](S& s, const int& v) { prepOf(s)->set_check_interval(v); });
+    f.add<std::string>(app, "--force-tol",
+                       "relaxation ends when T < T_th and the largest net force/torque on a non-rattler is below this "
+                       "times the mean contact force (default 1e-4)",
+                       [](S& s, const std::string& v) {
+                           prepOf(s)->set_force_balance_tolerance(parseNumber(v, "--force-tol"));
+                       });
+    f.add<std::string>(app, "--minimize-placement",
+                       "remove the random placement's overlaps by FIRE minimisation first: true or false (default true)",
+                       [](S& s, const std::string& v) {
+                           if (v != "true" && v != "false")
+                               throw CliError(kUsage, "--minimize-placement = " + v + ": allowed true or false");
+                           prepOf(s)->set_minimize_placement(v == "true");
+                       });
     addContactEngineFlags(app, f);
 }
 
@@ -608,9 +621,13 @@ int cmdShow(Session& s, uint64_t id, bool json) {
         for (auto d : j.children()) std::cout << " " << d;
         std::cout << "\n";
     }
-    for (const auto& ps : j.prepared())
+    for (const auto& ps : j.prepared()) {
+        const auto& r = ps.relaxation();
         std::cout << "  prepared:  phi=" << fmt(ps.phi()) << " -> state " << ps.state_id() << " (P=" << fmt(ps.pressure())
-                  << ", Z=" << fmt(ps.z()) << ")\n";
+                  << ", Z=" << fmt(ps.z()) << "; relaxed in " << r.steps() << " steps, " << r.steps_total()
+                  << " in all, longest " << r.steps_max() << ", T=" << fmt(r.temperature())
+                  << ", force residual=" << fmt(r.force_residual()) << ")\n";
+    }
     if (j.final_state_id()) std::cout << "  final state: " << j.final_state_id() << "\n";
     if (j.samples_stored()) std::cout << "  loop samples: " << j.samples_stored() << "\n";
     if (!j.error().empty()) std::cout << "  error:     " << j.error() << "\n";
@@ -855,6 +872,12 @@ int cmdState(Session& s, const StateOptions& o) {
         std::cerr << "state " << i.state_id() << ": N=" << i.n() << " phi=" << fmt(i.phi()) << " L=" << fmt(i.box_side())
                   << " strain=" << fmt(i.strain()) << " (" << (o.dump ? "LAMMPS dump" : o.lammps ? "LAMMPS data" : "native") << ", " << bytes.size()
                   << " bytes" << (o.output.empty() ? "" : " -> " + o.output) << ")\n";
+    if (!s.options.quiet && i.has_relaxation()) {
+        const auto& r = i.relaxation();
+        std::cerr << "  relaxed in " << r.steps() << " steps (" << r.steps_total() << " since the placement, longest "
+                  << r.steps_max() << "), T=" << fmt(r.temperature()) << ", force residual=" << fmt(r.force_residual())
+                  << "\n";
+    }
     return kOk;
 }
 

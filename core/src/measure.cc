@@ -32,6 +32,30 @@ void forEachContact(const World::Impl& m, F&& visit) {
     }
 }
 
+// Rattlers (MODEL.md §6): a disk with fewer than d+1 = 3 contacts (frictionless) or 2
+// (frictional) cannot be mechanically stable; removing it can destabilize its partners, so
+// remove repeatedly until nothing changes.
+std::vector<char> markRattlers(std::size_t n, const std::vector<std::pair<uint32_t, uint32_t>>& links,
+                               int min_contacts) {
+    std::vector<int> contacts_of(n, 0);
+    for (auto [i, j] : links) ++contacts_of[i], ++contacts_of[j];
+    std::vector<char> rattler(n, 0);
+    bool changed = true;
+    while (changed) {
+        changed = false;
+        for (std::size_t k = 0; k < n; ++k)
+            if (!rattler[k] && contacts_of[k] < min_contacts) {
+                rattler[k] = 1;
+                changed = true;
+            }
+        if (!changed) break;
+        std::fill(contacts_of.begin(), contacts_of.end(), 0);
+        for (auto [i, j] : links)
+            if (!rattler[i] && !rattler[j]) ++contacts_of[i], ++contacts_of[j];
+    }
+    return rattler;
+}
+
 }  // namespace
 
 Measurements World::measure() const {
@@ -45,7 +69,6 @@ Measurements World::measure() const {
     const Particles& p = m.p;
     const std::size_t n = p.size();
     Measurements out;
-    std::vector<int> contacts_of(n, 0);
     std::vector<std::pair<uint32_t, uint32_t>> links;
     double sxx = 0, sxy = 0, syx = 0, syy = 0, rxx = 0, rxy = 0, ryy = 0, energy = 0, max_ov = 0;
     forEachContact(m, [&](const NeighborPair& q, const PairGeometry& g, const ContactEval& c) {
@@ -60,8 +83,6 @@ Measurements World::measure() const {
         ryy += c.ny * c.ny;
         energy += 0.5 * m.cp.kn * c.un * c.un + 0.5 * m.cp.kt * c.ut * c.ut;
         max_ov = std::max(max_ov, -c.un / g.dij);
-        ++contacts_of[q.i];
-        ++contacts_of[q.j];
         links.emplace_back(q.i, q.j);
     });
     const double a = -1.0 / (m.L * m.L);
@@ -87,29 +108,52 @@ Measurements World::measure() const {
     out.elastic_energy = energy;
     out.max_overlap_fraction = max_ov;
 
-    // Rattlers (MODEL.md §6): a disk with fewer than d+1 = 3 contacts (frictionless) or 2
-    // (frictional) cannot be mechanically stable; removing it can destabilize its partners,
-    // so remove repeatedly until nothing changes.
-    const int min_contacts = m.cp.mu > 0.0 ? 2 : 3;
-    std::vector<char> rattler(n, 0);
-    bool changed = true;
-    while (changed) {
-        changed = false;
-        for (std::size_t k = 0; k < n; ++k)
-            if (!rattler[k] && contacts_of[k] < min_contacts) {
-                rattler[k] = 1;
-                changed = true;
-            }
-        if (!changed) break;
-        std::fill(contacts_of.begin(), contacts_of.end(), 0);
-        for (auto [i, j] : links)
-            if (!rattler[i] && !rattler[j]) ++contacts_of[i], ++contacts_of[j];
-    }
+    const std::vector<char> rattler = markRattlers(n, links, m.cp.mu > 0.0 ? 2 : 3);
     std::size_t nr = 0, backbone_contacts = 0;
     for (std::size_t k = 0; k < n; ++k) nr += rattler[k];
     for (auto [i, j] : links) backbone_contacts += !rattler[i] && !rattler[j];
     out.rattlers = nr;
     out.z_nonrattler = n > nr ? 2.0 * static_cast<double>(backbone_contacts) / static_cast<double>(n - nr) : 0.0;
+    return out;
+}
+
+ForceBalance World::forceBalance() const {
+    if (m_impl->rebuild_pending) {
+        World copy(state());
+        copy.m_impl->rebuild();
+        return copy.forceBalance();
+    }
+    const Impl& m = *m_impl;
+    const std::size_t n = m.p.size();
+    // Net force and torque on every disk from the contact law at r^n, c^{n-1/2} (MODEL.md §2,
+    // §7): the forces the next kick would apply, dashpots included.
+    std::vector<double> fx(n, 0.0), fy(n, 0.0), ft(n, 0.0);
+    std::vector<std::pair<uint32_t, uint32_t>> links;
+    double sum_fn = 0.0;
+    forEachContact(m, [&](const NeighborPair& q, const PairGeometry&, const ContactEval& c) {
+        const double x = c.fn * c.nx - c.ft * c.ny;
+        const double y = c.fn * c.ny + c.ft * c.nx;
+        fx[q.i] += x, fy[q.i] += y;
+        fx[q.j] -= x, fy[q.j] -= y;
+        ft[q.i] += c.ft, ft[q.j] += c.ft;  // torque -(d/2) F_t on both disks (MODEL.md §2)
+        sum_fn += std::fabs(c.fn_el);
+        links.emplace_back(q.i, q.j);
+    });
+    ForceBalance out;
+    out.contacts = links.size();
+    if (links.empty()) return out;
+    out.mean_contact_force = sum_fn / static_cast<double>(links.size());
+    const std::vector<char> rattler = markRattlers(n, links, m.cp.mu > 0.0 ? 2 : 3);
+    double worst_f = 0.0, worst_t = 0.0;
+    for (std::size_t k = 0; k < n; ++k) {
+        if (rattler[k]) continue;
+        ++out.non_rattlers;
+        worst_f = std::max(worst_f, std::hypot(fx[k], fy[k]));
+        worst_t = std::max(worst_t, std::fabs(ft[k]));  // |torque| / (d/2): a force
+    }
+    if (out.non_rattlers == 0 || !(out.mean_contact_force > 0.0)) return out;
+    out.max_force = worst_f / out.mean_contact_force;
+    out.max_torque = worst_t / out.mean_contact_force;
     return out;
 }
 

@@ -92,6 +92,8 @@ std::vector<FieldError> validate(const PreparationSpec& s) {
     require(e, s.dphi > 0.0 && s.dphi <= 0.1, "dphi", num(s.dphi), "(0, 0.1]");
     require(e, s.temperature_threshold > 0.0 && std::isfinite(s.temperature_threshold), "temperature_threshold",
             num(s.temperature_threshold), "a finite number > 0");
+    require(e, s.force_balance_tolerance > 0.0 && s.force_balance_tolerance <= 1.0, "force_balance_tolerance",
+            num(s.force_balance_tolerance), "(0, 1]");
     require(e, !s.phi_targets.empty(), "phi_targets", "[] (empty)", "at least one target");
     for (std::size_t i = 0; i < s.phi_targets.size(); ++i) {
         const double t = s.phi_targets[i];
@@ -174,13 +176,19 @@ RunStatus prepare(const PreparationSpec& spec, const PreparationCallbacks& cb, P
         pos.relax_steps_done = c.relax_steps_done;
         world = std::make_unique<World>(c.world, spec.engine.threads);
     } else {
-        // MODEL.md §7 step 1: uniform random placement at phi_initial, overlaps allowed, from the seed.
+        // MODEL.md §7 step 1: uniform random placement at phi_initial, overlaps allowed, from the seed,
+        // then (by default) the overlaps removed by energy minimisation.
         Particles p = makeBidisperse(spec.n);
         const double L = boxSideForPhi(p, spec.phi_initial);
         placeUniformly(p, L, spec.seed);
+        if (spec.minimize_placement) removeOverlaps(p, L);
         EngineParams first = spec.engine;
         first.max_overlap_fraction = std::max(first.max_overlap_fraction, 1.0);  // see the first relaxation
         world = std::make_unique<World>(spec.contact, first, std::move(p), L);
+    }
+    if (resume) {
+        pos.relax_steps_total = checkpoint->relax_steps_total;
+        pos.relax_steps_max = checkpoint->relax_steps_max;
     }
 
     auto save = [&]() {
@@ -214,22 +222,31 @@ RunStatus prepare(const PreparationSpec& spec, const PreparationCallbacks& cb, P
         const double phi = phiAfter(spec, k);
 
         if (!pos.relaxed) {
-            // MODEL.md §7 step 2: relax until T < T_th, testing every check_interval steps. The first
-            // test comes after one interval: right after a placement or an affine compression the
-            // velocities are those of the previous (relaxed) state, and the new overlaps have not yet
-            // had any time to act on them.
+            // MODEL.md §7 step 2: relax to mechanical equilibrium, tested every check_interval steps:
+            // T < T_th and the largest net force and torque on a non-rattler below
+            // force_balance_tolerance times the mean contact force. The force test is what makes it
+            // an equilibrium: right after an affine compression the velocities are still those of
+            // the previous relaxed state (T < T_th at once, and at dphi = 1e-4 T may never exceed
+            // T_th at all), while the new overlaps are unbalanced. No choice of check_interval
+            // can pass an unbalanced packing.
             while (true) {
                 world->step(static_cast<uint64_t>(spec.check_interval));
                 pos.relax_steps_done += static_cast<uint64_t>(spec.check_interval);
                 steps_since_stop_check += static_cast<uint64_t>(spec.check_interval);
                 const double T = world->kineticTemperature();
-                if (T < spec.temperature_threshold) break;
+                double residual = std::numeric_limits<double>::infinity();
+                if (T < spec.temperature_threshold) {
+                    residual = world->forceBalance().residual();
+                    if (residual < spec.force_balance_tolerance) break;
+                }
                 if (pos.relax_steps_done >= spec.max_relax_steps) {
                     std::ostringstream os;
-                    os << "preparation: relaxation at phi = " << num(phi) << " (increment " << k << ") did not reach T < "
-                       << num(spec.temperature_threshold) << " within max_relax_steps = " << spec.max_relax_steps
-                       << " steps (T = " << num(T) << " at step " << world->stepCount() << ", t = " << num(world->time())
-                       << ")";
+                    os << "preparation: relaxation at phi = " << num(phi) << " (increment " << k
+                       << ") did not reach mechanical equilibrium (T < " << num(spec.temperature_threshold)
+                       << " and force residual < " << num(spec.force_balance_tolerance)
+                       << ") within max_relax_steps = " << spec.max_relax_steps << " steps (T = " << num(T);
+                    if (T < spec.temperature_threshold) os << ", force residual = " << num(residual);
+                    os << " at step " << world->stepCount() << ", t = " << num(world->time()) << ")";
                     throw std::runtime_error(os.str());
                 }
                 // Stops only ever land after a step: right after scaleBox the World has no Verlet
@@ -243,6 +260,8 @@ RunStatus prepare(const PreparationSpec& spec, const PreparationCallbacks& cb, P
                     report(false);
                 }
             }
+            pos.relax_steps_total += pos.relax_steps_done;
+            pos.relax_steps_max = std::max(pos.relax_steps_max, pos.relax_steps_done);
             pos.relaxed = true;
             if (k == 0 && world->engineParams().max_overlap_fraction != spec.engine.max_overlap_fraction) {
                 // The random placement overlaps by up to a whole diameter, which the runaway check
@@ -254,7 +273,10 @@ RunStatus prepare(const PreparationSpec& spec, const PreparationCallbacks& cb, P
             }
             if (cb.on_increment) {
                 const Measurements m = world->measure();
-                cb.on_increment(CompressionIncrement{phi, m.pressure, m.z, pos.relax_steps_done});
+                CompressionIncrement inc{phi, m.pressure, m.z, pos.relax_steps_done, {}};
+                inc.relaxation = RelaxationRecord{pos.relax_steps_done, pos.relax_steps_total, pos.relax_steps_max,
+                                                  m.kinetic_temperature, world->forceBalance().residual()};
+                cb.on_increment(inc);
             }
         }
 

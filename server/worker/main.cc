@@ -182,10 +182,12 @@ private:
         dem::PreparationCheckpoint ck;
         if (!lease.checkpoint().empty()) ck = dem::decodePreparationCheckpoint(lease.checkpoint());
         double last_pressure = 0, last_z = 0;
+        dem::RelaxationRecord last_relaxation;
         dem::PreparationCallbacks cb;
         cb.on_increment = [&](const dem::CompressionIncrement& inc) {
             last_pressure = inc.pressure;
             last_z = inc.z;
+            last_relaxation = inc.relaxation;
         };
         cb.on_prepared = [&](double phi, const dem::WorldState& st) {
             v1::WorkerStateRequest req;
@@ -194,6 +196,11 @@ private:
             req.set_state(dem::encodeState(st));
             req.set_pressure(last_pressure);
             req.set_z(last_z);
+            req.set_relax_steps(last_relaxation.steps);
+            req.set_relax_steps_total(last_relaxation.steps_total);
+            req.set_relax_steps_max(last_relaxation.steps_max);
+            req.set_relax_temperature(last_relaxation.temperature);
+            req.set_relax_force_residual(last_relaxation.force_residual);
             v1::WorkerAck ack;
             post("PostState", [&](grpc::ClientContext* c) { return m_stub->PostState(c, req, &ack); });
         };

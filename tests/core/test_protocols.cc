@@ -2,6 +2,7 @@
 // Small systems, large dphi and large omega keep each test to about a second.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <map>
@@ -220,6 +221,7 @@ TEST(Preparation, StopAndResumeGivesTheSameStates) {
 
 TEST(Preparation, RelaxationThatDoesNotConvergeIsAnError) {
     PreparationSpec spec = smallPreparation(64, 1.0, {0.8});
+    spec.minimize_placement = false;
     spec.max_relax_steps = 10;  // the fresh random placement is far from relaxed after 10 steps
     try {
         prepare(spec, {}, nullptr);
@@ -227,6 +229,177 @@ TEST(Preparation, RelaxationThatDoesNotConvergeIsAnError) {
     } catch (const std::runtime_error& e) {
         EXPECT_NE(std::string(e.what()).find("max_relax_steps = 10"), std::string::npos) << e.what();
     }
+}
+
+// A jammed frictional packing prepared with the default relaxation criterion (MODEL.md §7).
+PreparationSpec jammedPreparation(int check_interval) {
+    PreparationSpec s = smallPreparation(64, 1.0, {0.86}, 1e-3);
+    s.phi_initial = 0.83;
+    s.check_interval = check_interval;
+    return s;
+}
+
+TEST(Preparation, EveryStateIsInMechanicalEquilibriumWhateverTheCheckInterval) {
+    for (int check : {1, 10, 1000}) {
+        const PreparationSpec spec = jammedPreparation(check);
+        RelaxationRecord last;
+        PreparationCallbacks cb;
+        std::map<double, WorldState> out;
+        cb.on_increment = [&](const CompressionIncrement& c) { last = c.relaxation; };
+        cb.on_prepared = [&](double phi, const WorldState& s) { out[phi] = s; };
+        ASSERT_EQ(prepare(spec, cb, nullptr), RunStatus::Finished);
+        const World w(out.at(0.86));
+        const ForceBalance fb = w.forceBalance();
+        EXPECT_GT(fb.non_rattlers, 32u) << "check_interval " << check << ": the packing should be jammed";
+        EXPECT_LT(fb.residual(), spec.force_balance_tolerance) << "check_interval " << check;
+        EXPECT_LT(w.kineticTemperature(), spec.temperature_threshold) << "check_interval " << check;
+        // A jammed packing compressed by dphi is out of balance: its relaxation takes many
+        // more steps than one test, even when every step is tested.
+        if (check == 1) EXPECT_GT(last.steps, 20u);
+        EXPECT_EQ(last.temperature, w.kineticTemperature());
+        EXPECT_EQ(last.force_residual, fb.residual());
+    }
+}
+
+// The failure of a temperature test alone (issue: the relaxation was skipped): right after an
+// affine compression of a relaxed jammed packing T is still below T_th, but the forces are not
+// balanced, and the force test sees it.
+TEST(Preparation, AnAffineCompressionIsColdButNotBalanced) {
+    const PreparationSpec spec = jammedPreparation(10);
+    const WorldState s = prepared(spec).at(0.86);
+    World w(s);
+    w.scaleBox(std::sqrt(0.86 / (0.86 + 1e-4)));
+    w.step(10);
+    EXPECT_LT(w.kineticTemperature(), spec.temperature_threshold);
+    EXPECT_GT(w.forceBalance().residual(), 10.0 * spec.force_balance_tolerance);
+}
+
+TEST(Preparation, RecordsHowEachIncrementWasRelaxed) {
+    const PreparationSpec spec = jammedPreparation(10);
+    std::vector<CompressionIncrement> incs;
+    PreparationCallbacks cb;
+    cb.on_increment = [&](const CompressionIncrement& c) { incs.push_back(c); };
+    ASSERT_EQ(prepare(spec, cb, nullptr), RunStatus::Finished);
+    ASSERT_EQ(incs.size(), 31u);
+    uint64_t total = 0, longest = 0;
+    for (const auto& c : incs) {
+        total += c.relax_steps;
+        longest = std::max(longest, c.relax_steps);
+        EXPECT_EQ(c.relaxation.steps, c.relax_steps);
+        EXPECT_EQ(c.relaxation.steps_total, total);
+        EXPECT_EQ(c.relaxation.steps_max, longest);
+        EXPECT_LT(c.relaxation.temperature, spec.temperature_threshold);
+        EXPECT_LT(c.relaxation.force_residual, spec.force_balance_tolerance);
+    }
+}
+
+TEST(Preparation, ResumedRecordsEqualTheUninterruptedOnes) {
+    const PreparationSpec spec = jammedPreparation(10);
+    auto records = [&](bool split) {
+        std::vector<RelaxationRecord> out;
+        PreparationCallbacks cb;
+        cb.on_increment = [&](const CompressionIncrement& c) { out.push_back(c.relaxation); };
+        int polls = 0;
+        if (split) cb.stop = [&] { return ++polls % 5 == 0; };
+        PreparationCheckpoint ck;
+        int stops = 0;
+        while (prepare(spec, cb, &ck) == RunStatus::Stopped) EXPECT_LT(++stops, 100000);
+        if (split) EXPECT_GT(stops, 1);
+        return out;
+    };
+    const auto whole = records(false), split = records(true);
+    ASSERT_EQ(whole.size(), split.size());
+    for (std::size_t k = 0; k < whole.size(); ++k) {
+        EXPECT_EQ(whole[k].steps, split[k].steps) << k;
+        EXPECT_EQ(whole[k].steps_total, split[k].steps_total) << k;
+        EXPECT_EQ(whole[k].steps_max, split[k].steps_max) << k;
+        EXPECT_TRUE(sameBits(whole[k].force_residual, split[k].force_residual)) << k;
+    }
+}
+
+// ---------- Force balance (MODEL.md §7) ----------
+
+// An 8 x 8 square lattice of unit disks at spacing 0.99 in its periodic box: every disk has four
+// equal contacts and, by symmetry, no net force.
+World squareLattice(double shift_first) {
+    Particles p;
+    p.resize(64);
+    const double a = 0.99;
+    for (std::size_t k = 0; k < 64; ++k) {
+        p.id[k] = static_cast<uint32_t>(k);
+        p.x[k] = a * (static_cast<double>(k % 8) + 0.5);
+        p.y[k] = a * (static_cast<double>(k / 8) + 0.5);
+        p.cx[k] = p.cy[k] = p.w[k] = 0.0;
+        p.d[k] = 1.0;
+        p.m[k] = 1.0;
+    }
+    p.x[0] += shift_first;
+    return World(ContactParams{}, EngineParams{}, std::move(p), 8 * a);
+}
+
+TEST(ForceBalance, ASymmetricLatticeIsBalancedAndADisplacedDiskIsNot) {
+    const ForceBalance even = squareLattice(0.0).forceBalance();
+    EXPECT_EQ(even.contacts, 128u);
+    EXPECT_EQ(even.non_rattlers, 64u);
+    EXPECT_NEAR(even.mean_contact_force, 0.01, 1e-12);  // kn * overlap
+    EXPECT_LT(even.residual(), 1e-12);
+    // Disk 0 moved by 1e-3 along x: its x neighbours push with kn (0.01 -+ 1e-3), a net 2e-3;
+    // its two y contacts (force 0.01) tilt by 1e-3/0.99 rad and pull back 2 * 0.01 * 1e-3/0.99.
+    const ForceBalance odd = squareLattice(1e-3).forceBalance();
+    const double expected = (2e-3 - 2 * 0.01 * 1e-3 / 0.99) / 0.01;
+    EXPECT_NEAR(odd.max_force, expected, 1e-5);
+    EXPECT_LT(odd.max_torque, 1e-12);  // no tangential history, no motion: no tangential force
+}
+
+TEST(ForceBalance, NothingToBalanceBelowJamming) {
+    // Two overlapping disks alone are rattlers (one contact each): nothing holds them.
+    Particles p;
+    p.resize(2);
+    for (std::size_t k = 0; k < 2; ++k) {
+        p.id[k] = static_cast<uint32_t>(k);
+        p.x[k] = 2.0 + 0.9 * static_cast<double>(k);
+        p.y[k] = 2.0;
+        p.cx[k] = p.cy[k] = p.w[k] = 0.0;
+        p.d[k] = p.m[k] = 1.0;
+    }
+    const ForceBalance fb = World(ContactParams{}, EngineParams{}, std::move(p), 5.0).forceBalance();
+    EXPECT_EQ(fb.contacts, 1u);
+    EXPECT_EQ(fb.non_rattlers, 0u);
+    EXPECT_EQ(fb.residual(), 0.0);
+}
+
+// ---------- Placement (MODEL.md §7 step 1) ----------
+
+double smallestGap(const Particles& p, double L) {
+    double gap = 1e300;
+    for (std::size_t i = 0; i < p.size(); ++i)
+        for (std::size_t j = i + 1; j < p.size(); ++j) {
+            double dx = p.x[i] - p.x[j], dy = p.y[i] - p.y[j];
+            dx -= L * std::round(dx / L);
+            dy -= L * std::round(dy / L);
+            gap = std::min(gap, std::sqrt(dx * dx + dy * dy) - 0.5 * (p.d[i] + p.d[j]));
+        }
+    return gap;
+}
+
+TEST(Placement, OverlapsAreRemovedDeterministically) {
+    Particles p = makeBidisperse(500);
+    const double L = boxSideForPhi(p, 0.75);
+    placeUniformly(p, L, 3);
+    EXPECT_LT(smallestGap(p, L), -0.5);  // the raw placement overlaps by up to a diameter
+    Particles q = p;
+    const std::size_t iterations = removeOverlaps(p, L);
+    EXPECT_LT(iterations, 100'000u);
+    EXPECT_GE(smallestGap(p, L), 0.0);
+    EXPECT_EQ(removeOverlaps(q, L), iterations);
+    EXPECT_TRUE(sameBits(p.x, q.x));
+    EXPECT_TRUE(sameBits(p.y, q.y));
+    for (double v : p.cx) EXPECT_EQ(v, 0.0);
+    // Above jamming no overlap-free configuration exists: the iteration budget bounds it.
+    Particles dense = makeBidisperse(100);
+    const double Ld = boxSideForPhi(dense, 0.9);
+    placeUniformly(dense, Ld, 3);
+    EXPECT_EQ(removeOverlaps(dense, Ld, 50), 50u);
 }
 
 // ---------- Oscillation ----------

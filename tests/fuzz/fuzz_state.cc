@@ -2,7 +2,8 @@
 // decodeOscillationCheckpoint). The promise under test (core/codec/src/codec.cc): any bytes
 // either throw dem::CodecError or give a state that World accepts and steps; nothing reads
 // outside the input, nothing else is thrown, and an accepted blob re-encodes to the same bytes
-// (older blobs without the spin-damping flag: to one byte more, and canonically from then on).
+// (older blobs without the spin-damping flag or, for preparation checkpoints, the RLAX section:
+// to a few bytes more, and canonically from then on).
 #include <exception>
 #include <string>
 #include <string_view>
@@ -49,23 +50,27 @@ void tryDecode(std::string_view bytes, Decode decode) {
         runLikeTheDaemon(value.world);
     }
     // Older layouts are upgraded on re-encoding: a 28-byte ENGN (before the spin-damping flag,
-    // +1 byte) and, in oscillation checkpoints, a 40-byte OSCL (before the noise sums, +112) and
-    // 37-byte cycle records (before the per-cycle noise, +24 each). Every other accepted blob is
+    // +1 byte), in oscillation checkpoints a 40-byte OSCL (before the noise sums, +112) and
+    // 37-byte cycle records (before the per-cycle noise, +24 each), and in preparation checkpoints
+    // a missing RLAX section (before engine 0.2.0, +12 + 16). Every other accepted blob is
     // canonical. Either way one round trip must reach a fixed point.
     if (again != bytes) {
         std::string third;
         if constexpr (std::is_same_v<T, dem::WorldState>) third = dem::encodeState(decode(again));
         else third = dem::encodeCheckpoint(decode(again));
-        std::size_t cycle_growth = 0, oscl_growth = 0;
+        std::size_t cycle_growth = 0, oscl_growth = 0, rlax_growth = 0;
         if constexpr (std::is_same_v<T, dem::OscillationCheckpoint>) {
             cycle_growth = 24 * value.partial.cycles.size();
             oscl_growth = 112;
         }
+        if constexpr (std::is_same_v<T, dem::PreparationCheckpoint>) rlax_growth = 28;
         bool upgrade = false;
         for (std::size_t engn : {std::size_t{0}, std::size_t{1}})
             for (std::size_t oscl : {std::size_t{0}, oscl_growth})
                 for (std::size_t cyc : {std::size_t{0}, cycle_growth})
-                    upgrade = upgrade || (engn + oscl + cyc > 0 && again.size() == bytes.size() + engn + oscl + cyc);
+                    for (std::size_t rlax : {std::size_t{0}, rlax_growth})
+                        upgrade = upgrade || (engn + oscl + cyc + rlax > 0 &&
+                                              again.size() == bytes.size() + engn + oscl + cyc + rlax);
         if (third != again || !upgrade) fuzz::violated("an accepted blob does not re-encode to the same bytes");
     }
 }

@@ -33,6 +33,23 @@ TEST_F(ServiceTest, SubmitRunAndQueryResults) {
     ASSERT_EQ(prep.prepared_size(), 1);
     EXPECT_EQ(prep.prepared(0).phi(), 0.80);
     EXPECT_EQ(prep.prepared(0).n(), 64u);
+    // How it was relaxed (MODEL.md §7): the record of the increment that reached 0.80.
+    const auto& relax = prep.prepared(0).relaxation();
+    EXPECT_GT(relax.steps(), 0u);
+    EXPECT_GE(relax.steps_total(), relax.steps_max());
+    EXPECT_GE(relax.steps_max(), relax.steps());
+    EXPECT_LT(relax.temperature(), prep.spec().preparation().temperature_threshold());
+    EXPECT_LT(relax.force_residual(), prep.spec().preparation().force_balance_tolerance());
+    {  // the same record in the state's info
+        grpc::ClientContext c;
+        v1::GetStateRequest gs;
+        gs.mutable_state()->set_state_id(prep.prepared(0).state_id());
+        v1::GetStateResponse st;
+        ASSERT_TRUE(stub().GetState(&c, gs, &st).ok());
+        ASSERT_TRUE(st.info().has_relaxation());
+        EXPECT_EQ(st.info().relaxation().steps_total(), relax.steps_total());
+        EXPECT_EQ(st.info().relaxation().force_residual(), relax.force_residual());
+    }
 
     v1::JobSpec spec;
     *spec.mutable_oscillation() = smallOscillation(prep.id(), 0.80);

@@ -6,3 +6,7 @@ target_compile_options(stability_scan PRIVATE -O2)
 add_executable(noise_check noise_check.cc)
 target_link_libraries(noise_check PRIVATE dem_protocols)
 target_compile_options(noise_check PRIVATE -O2)
+
+add_executable(relaxation_scan relaxation_scan.cc)
+target_link_libraries(relaxation_scan PRIVATE dem_protocols)
+target_compile_options(relaxation_scan PRIVATE -O2)

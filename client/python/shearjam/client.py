@@ -233,7 +233,8 @@ class Client:
     def preparation_spec(n: int, phi_targets: Sequence[float] = (), *, seed: int | None = None,
                          phi_initial: float | None = None, dphi: float | None = None,
                          temperature_threshold: float | None = None, max_relax_steps: int | None = None,
-                         check_interval: int | None = None, mu: float | None = None,
+                         check_interval: int | None = None, force_balance_tolerance: float | None = None,
+                         minimize_placement: bool | None = None, mu: float | None = None,
                          contact: Mapping | None = None, engine: Mapping | None = None) -> dict:
         contact = dict(contact or {})
         if mu is not None:
@@ -241,14 +242,15 @@ class Client:
         return _drop_none({
             "n": n, "phi_targets": [float(p) for p in phi_targets], "seed": seed, "phi_initial": phi_initial,
             "dphi": dphi, "temperature_threshold": temperature_threshold, "max_relax_steps": max_relax_steps,
-            "check_interval": check_interval, "contact": contact or None, "engine": dict(engine) if engine else None,
+            "check_interval": check_interval, "force_balance_tolerance": force_balance_tolerance,
+            "minimize_placement": minimize_placement, "contact": contact or None, "engine": dict(engine) if engine else None,
         })
 
     def submit_preparation(self, n: int, phi_targets: Sequence[float], *, priority: int = 0,
                            force_rerun: bool = False, **params) -> dict:
         """A compression of n disks yielding a prepared state at every phi in phi_targets.
         params: seed, phi_initial, dphi, temperature_threshold, max_relax_steps, check_interval,
-        mu, contact (dict), engine (dict)."""
+        force_balance_tolerance, minimize_placement, mu, contact (dict), engine (dict)."""
         spec = {"preparation": self.preparation_spec(n, phi_targets, **params)}
         return self.submit(spec, priority=priority, force_rerun=force_rerun)
 

@@ -61,7 +61,7 @@ static_assert(sizeof(Particles) == 8 * sizeof(std::vector<double>), "Particles c
 static_assert(sizeof(WorldState) == sizeof(ContactParams) + sizeof(EngineParams) + 3 * 8 + sizeof(Oscillation) +
                                         sizeof(Particles) + 3 * sizeof(std::vector<double>) + 8,
               "WorldState changed: update codec.cc and STATE_FORMAT.md");
-static_assert(sizeof(PreparationCheckpoint) == sizeof(WorldState) + 4 * 8,
+static_assert(sizeof(PreparationCheckpoint) == sizeof(WorldState) + 6 * 8,
               "PreparationCheckpoint changed: update codec.cc and STATE_FORMAT.md");
 // OscillationResult::quality is not stored: it follows from the cycles (assessQuality), with the
 // drift tolerance of the job's spec.
@@ -767,6 +767,10 @@ std::string encodeCheckpoint(const PreparationCheckpoint& c) {
     w.u64(c.relax_steps_done);
     w.u8(c.relaxed ? 1 : 0);
     w.endSection(at);
+    const std::size_t rl = w.beginSection("RLAX");  // since engine 0.2.0; absent before
+    w.u64(c.relax_steps_total);
+    w.u64(c.relax_steps_max);
+    w.endSection(rl);
     return b.finish();
 }
 
@@ -784,6 +788,12 @@ PreparationCheckpoint decodePreparationCheckpoint(std::string_view bytes) {
         const uint8_t relaxed = r.u8("relaxed");
         if (relaxed > 1) r.fail("relaxed = " + std::to_string(relaxed) + ", allowed 0 or 1");
         c.relaxed = relaxed == 1;
+    }
+    if (payload.remaining() > 0) {  // checkpoints written before engine 0.2.0 end after PREP
+        Reader r = payload.section("RLAX");
+        r.expectLength(2 * 8);
+        c.relax_steps_total = r.u64At();
+        c.relax_steps_max = r.u64At();
     }
     payload.expectEnd();
     validateState(c.world, who);

@@ -34,18 +34,35 @@ struct PreparationSpec {
     uint64_t seed = 1;
     double phi_initial = 0.75;
     double dphi = 1e-4;
-    double temperature_threshold = 1e-8;  // T_th
-    std::vector<double> phi_targets;      // sorted ascending on use; each >= phi_initial
+    // Mechanical equilibrium after every placement and compression (MODEL.md §7): a relaxation
+    // ends at the first test where T < T_th AND the largest net force and torque on a non-rattler
+    // are below force_balance_tolerance times the mean contact force (World::forceBalance()).
+    double temperature_threshold = 1e-8;    // T_th
+    double force_balance_tolerance = 1e-4;  // measured in docs/VALIDATION.md, "Relaxation"
+    std::vector<double> phi_targets;        // sorted ascending on use; each >= phi_initial
     uint64_t max_relax_steps = 20'000'000;  // per increment; exceeded -> error
-    int check_interval = 10;                // steps between temperature checks
+    int check_interval = 10;                // steps between two equilibrium tests
+    // Remove the random placement's overlaps by FIRE energy minimisation before the first
+    // relaxation (MODEL.md §7 step 1): the states at phi >= 0.78 are unchanged (VALIDATION.md).
+    bool minimize_placement = true;
     ContactParams contact;
     EngineParams engine;
 };
 std::vector<FieldError> validate(const PreparationSpec& spec);
 
+// How a relaxation ended, and what the relaxations up to it cost (MODEL.md §7).
+struct RelaxationRecord {
+    uint64_t steps = 0;        // this increment's relaxation
+    uint64_t steps_total = 0;  // all relaxations since the placement, this one included
+    uint64_t steps_max = 0;    // the longest single relaxation since the placement
+    double temperature = 0;    // T when it ended
+    double force_residual = 0; // ForceBalance::residual() when it ended
+};
+
 struct CompressionIncrement {
     double phi = 0, pressure = 0, z = 0;
-    uint64_t relax_steps = 0;
+    uint64_t relax_steps = 0;  // == relaxation.steps
+    RelaxationRecord relaxation;
 };
 
 // Resumable position of a compression: the world plus which targets are done.
@@ -55,12 +72,16 @@ struct PreparationCheckpoint {
     std::size_t targets_emitted = 0;   // phi_targets (sorted) already emitted
     bool relaxed = false;              // the current increment's relaxation has finished
     uint64_t relax_steps_done = 0;     // steps of the current increment's relaxation so far
+    uint64_t relax_steps_total = 0;    // steps of all finished relaxations
+    uint64_t relax_steps_max = 0;      // the longest finished relaxation
 };
 
 struct PreparationCallbacks {
     std::function<void(const CompressionIncrement&)> on_increment;
     // Once per target, with the target as requested; the state is the relaxed one at the first
     // increment phi_initial + k dphi that reaches it (within 1e-12).
+    // on_increment of the increment that reached it comes just before (its RelaxationRecord is
+    // the state's), except when two targets fall on the same increment.
     std::function<void(double phi, const WorldState& state)> on_prepared;
     std::function<void(const PreparationCheckpoint&)> on_checkpoint;      // after each emitted target
     std::function<void(const Progress&)> on_progress;
@@ -68,6 +89,13 @@ struct PreparationCallbacks {
 };
 
 enum class RunStatus { Finished, Stopped };
+
+// Moves the disks of a periodic L x L box (no shear) to a nearby configuration without overlaps by
+// FIRE minimisation of the harmonic overlap energy (MODEL.md §7 step 1). Velocities are left
+// alone. Ends when no pair overlaps, when the largest net force falls below 1e-12 (a packing
+// above jamming has no overlap-free configuration), or after max_iterations. Returns the
+// iterations used. Deterministic: the same input gives the same output, bit for bit.
+std::size_t removeOverlaps(Particles& p, double L, std::size_t max_iterations = 1'000'000);
 
 // Runs (or resumes) a compression. Returns Stopped when stop() turned true; `checkpoint`
 // then holds where to resume. Throws SimulationError on numerical failure and

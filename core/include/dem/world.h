@@ -68,6 +68,19 @@ struct Measurements {
     double max_overlap_fraction = 0;
 };
 
+// How far a configuration is from mechanical equilibrium (MODEL.md §7): the largest net force and
+// the largest net torque (divided by the disk radius, so a force) on a disk that is not a rattler,
+// both relative to the mean elastic normal force of the contacts. All zero when no disk is held
+// by contacts (a packing below jamming has nothing to balance).
+struct ForceBalance {
+    double max_force = 0;           // max |sum_j F_ij| / <|f_n|>
+    double max_torque = 0;          // max |sum_j F_t,ij| / <|f_n|> (torque / (d_i/2))
+    double mean_contact_force = 0;  // <|f_n|> over all contacts, elastic part
+    std::size_t contacts = 0;
+    std::size_t non_rattlers = 0;
+    double residual() const { return max_force > max_torque ? max_force : max_torque; }
+};
+
 // One contact as a force-chain snapshot needs it.
 struct ContactForce {
     uint32_t id_i = 0, id_j = 0;
@@ -152,6 +165,7 @@ public:
     double kineticTemperature() const;
     Measurements measure() const;
     std::vector<ContactForce> contactForces() const;
+    ForceBalance forceBalance() const;
 
     // Opaque engine state; defined in core/src/world_impl.h for the engine's own sources.
     struct Impl;

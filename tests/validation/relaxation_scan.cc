@@ -1,0 +1,110 @@
+// Relaxation criterion experiments (docs/VALIDATION.md, "Relaxation"; docs/MODEL.md §7): prepares
+// states by slow compression with a given criterion, then measures G' at a small initial
+// amplitude for every target. One CSV row per (seed, phi) on stdout; a tool, not a test.
+//
+//   relaxation_scan --n 256 --seeds 1,2,3,4,5 --tol 1e-2 [--tth 1e-8] [--dphi 1e-4] [--check 10]
+//                   [--minimize 1] [--phis 0.79:0.84:0.005] [--gamma0 1e-3] [--omega 0.01]
+//                   [--ci 4] [--cp 2] [--osc 1]
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <map>
+#include <string>
+#include <vector>
+
+#include "dem/protocols.h"
+
+namespace {
+
+std::vector<double> parseList(const std::string& s) {
+    std::vector<double> out;
+    if (auto c1 = s.find(':'); c1 != std::string::npos) {  // lo:hi:step
+        const auto c2 = s.find(':', c1 + 1);
+        const double lo = std::stod(s.substr(0, c1)), hi = std::stod(s.substr(c1 + 1, c2 - c1 - 1)),
+                     st = std::stod(s.substr(c2 + 1));
+        for (int k = 0; lo + k * st <= hi + 1e-9; ++k) out.push_back(std::round((lo + k * st) * 1e6) / 1e6);
+        return out;
+    }
+    std::size_t a = 0;
+    while (a < s.size()) {
+        auto b = s.find(',', a);
+        if (b == std::string::npos) b = s.size();
+        out.push_back(std::stod(s.substr(a, b - a)));
+        a = b + 1;
+    }
+    return out;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+    std::map<std::string, std::string> a = {{"n", "256"},     {"seeds", "1"},    {"tol", "1e-2"},  {"tth", "1e-8"},
+                                            {"dphi", "1e-4"}, {"check", "10"},   {"minimize", "1"}, {"phis", "0.79:0.84:0.005"},
+                                            {"gamma0", "1e-3"}, {"omega", "0.01"}, {"ci", "4"},      {"cp", "2"},
+                                            {"osc", "1"},     {"phi0", "0.75"}, {"header", "1"}};
+    for (int i = 1; i + 1 < argc; i += 2) {
+        if (std::strncmp(argv[i], "--", 2) != 0 || !a.count(argv[i] + 2)) {
+            std::fprintf(stderr, "unknown option %s\n", argv[i]);
+            return 2;
+        }
+        a[argv[i] + 2] = argv[i + 1];
+    }
+    if (a["header"] == "1")
+        std::printf("n,seed,dphi,tth,tol,check,minimize,phi,pressure,z,z_nr,rattlers,relax_steps,relax_steps_total,"
+                    "relax_steps_max,temperature,force_residual,prep_seconds,storage_modulus,loss_modulus\n");
+    for (double seed : parseList(a["seeds"])) {
+        dem::PreparationSpec spec;
+        spec.n = std::stoul(a["n"]);
+        spec.seed = static_cast<uint64_t>(seed);
+        spec.phi_initial = std::stod(a["phi0"]);
+        spec.dphi = std::stod(a["dphi"]);
+        spec.temperature_threshold = std::stod(a["tth"]);
+        spec.force_balance_tolerance = std::stod(a["tol"]);
+        spec.check_interval = std::stoi(a["check"]);
+        spec.minimize_placement = a["minimize"] == "1";
+        spec.phi_targets = parseList(a["phis"]);
+        struct Row {
+            dem::WorldState state;
+            dem::RelaxationRecord rec;
+            double seconds;
+        };
+        std::map<double, Row> rows;
+        dem::RelaxationRecord last;
+        const auto t0 = std::chrono::steady_clock::now();
+        dem::PreparationCallbacks cb;
+        cb.on_increment = [&](const dem::CompressionIncrement& c) { last = c.relaxation; };
+        cb.on_prepared = [&](double phi, const dem::WorldState& s) {
+            rows[phi] = Row{s, last, std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count()};
+        };
+        dem::prepare(spec, cb, nullptr);
+        for (auto& [phi, r] : rows) {
+            dem::World w(r.state);
+            const dem::Measurements m = w.measure();
+            double gp = NAN, gpp = NAN;
+            if (a["osc"] == "1") {
+                dem::OscillationSpec o;
+                o.gamma0_initial = std::stod(a["gamma0"]);
+                o.gamma0_probe = 1e-4;
+                o.omega = std::stod(a["omega"]);
+                o.cycles_initial = std::stoi(a["ci"]);
+                o.cycles_probe = std::stoi(a["cp"]);
+                o.samples_per_cycle = 0;
+                dem::OscillationRun run(o, r.state);
+                run.run({});
+                gp = run.result().storage_modulus;
+                gpp = run.result().loss_modulus;
+            }
+            std::printf("%zu,%llu,%g,%g,%g,%d,%d,%.4f,%.6e,%.5f,%.5f,%zu,%llu,%llu,%llu,%.3e,%.3e,%.2f,%.6e,%.6e\n", spec.n,
+                        static_cast<unsigned long long>(spec.seed), spec.dphi, spec.temperature_threshold,
+                        spec.force_balance_tolerance, spec.check_interval, spec.minimize_placement ? 1 : 0, phi,
+                        m.pressure, m.z, m.z_nonrattler, m.rattlers, static_cast<unsigned long long>(r.rec.steps),
+                        static_cast<unsigned long long>(r.rec.steps_total),
+                        static_cast<unsigned long long>(r.rec.steps_max), r.rec.temperature, r.rec.force_residual,
+                        r.seconds, gp, gpp);
+            std::fflush(stdout);
+        }
+    }
+    return 0;
+}

@@ -1,0 +1,114 @@
+#!/usr/bin/python3
+"""Tables and figure of the relaxation-criterion study (docs/VALIDATION.md, "Relaxation").
+
+Reads the CSV rows of tests/validation/relaxation_scan (docs/data/relaxation_*.csv), prints one
+markdown table row per criterion (mean +- standard deviation over seeds) and writes
+docs/relaxation.png. phi_th is the issue-17 definition: the smallest phi of the grid from which
+G' > 1e-3 at every larger phi of the grid (gamma0_I = 1e-3).
+
+    /usr/bin/python3 tests/validation/relaxation_summary.py docs/data/relaxation_*.csv
+"""
+import collections
+import csv
+import statistics
+import sys
+
+KEY = ("n", "tol", "tth", "dphi", "check", "minimize")
+
+
+def phi_th(rows):
+    rows = sorted(rows, key=lambda r: float(r["phi"]))
+    for i in range(len(rows)):
+        if all(float(x["storage_modulus"]) > 1e-3 for x in rows[i:]):
+            return float(rows[i]["phi"])
+    return None
+
+
+def per_seed(rows, phi=0.83):
+    groups = collections.defaultdict(list)
+    for r in rows:
+        groups[tuple(r[k] for k in KEY)].append(r)
+    out = {}
+    for key, rs in groups.items():
+        seeds = {}
+        for s in sorted({r["seed"] for r in rs}, key=int):
+            mine = [r for r in rs if r["seed"] == s]
+            at = {round(float(r["phi"]), 4): r for r in mine}
+            if len(mine) < 11 or phi not in at:
+                continue  # an unfinished seed
+            last = max(mine, key=lambda r: float(r["phi"]))
+            seeds[int(s)] = {
+                "phi_th": phi_th(mine),
+                "g": float(at[phi]["storage_modulus"]),
+                "z": float(at[phi]["z"]),
+                "p": float(at[phi]["pressure"]),
+                "steps": int(last["relax_steps_total"]),
+                "steps_max": int(last["relax_steps_max"]),
+                "seconds": float(last["prep_seconds"]),
+            }
+        if seeds:
+            out[key] = seeds
+    return out
+
+
+def mean_sd(xs):
+    xs = [x for x in xs if x is not None]
+    if not xs:
+        return float("nan"), float("nan")
+    return statistics.mean(xs), (statistics.stdev(xs) if len(xs) > 1 else 0.0)
+
+
+def label(key):
+    n, tol, tth, dphi, check, minimize = key
+    return f"N={n} tol={tol} T_th={tth} dphi={dphi} check={check}{'' if minimize == '1' else ' no-FIRE'}"
+
+
+def main(paths):
+    rows = []
+    for p in paths:
+        with open(p) as f:
+            rows += list(csv.DictReader(f))
+    data = per_seed(rows)
+    print("| N | tolerance | T_th | Δφ | check interval | FIRE | seeds | φ_th | G′₀(0.83) | Z(0.83) | P(0.83) | relaxation steps 0.75→0.84 | longest |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    order = sorted(data, key=lambda k: (int(k[0]), k[5], k[4], float(k[3]), float(k[2]), -float(k[1])))
+    for key in order:
+        d = data[key]
+        cells = []
+        for name, fmt in (("phi_th", "%.4f"), ("g", "%.4f"), ("z", "%.3f"), ("p", "%.5f"), ("steps", "%.3g"), ("steps_max", "%.3g")):
+            m, s = mean_sd([v[name] for v in d.values()])
+            cells.append((fmt % m) + " ± " + (fmt % s) if name not in ("steps", "steps_max") else fmt % m)
+        n, tol, tth, dphi, check, minimize = key
+        print(f"| {n} | {tol} | {tth} | {dphi} | {check} | {'yes' if minimize == '1' else 'no'} | {len(d)} | " + " | ".join(cells) + " |")
+
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 4, figsize=(15, 3.6))
+    for n, colour in (("256", "C0"), ("1000", "C3")):
+        keys = sorted((k for k in data if k[0] == n and k[2] == "1e-08" and k[3] == "0.0001" and k[4] == "10" and k[5] == "1"),
+                      key=lambda k: float(k[1]))
+        if not keys:
+            continue
+        tols = [float(k[1]) for k in keys]
+        for ax, name in zip(axes, ("phi_th", "g", "z", "steps")):
+            ms = [mean_sd([v[name] for v in data[k].values()]) for k in keys]
+            ax.errorbar(tols, [m for m, _ in ms], yerr=[s for _, s in ms], marker="o", color=colour, capsize=3,
+                        label=f"N = {n} (mean ± sd, {min(len(data[k]) for k in keys)}+ seeds)")
+            for k in keys:  # the seeds themselves
+                ax.plot([float(k[1])] * len(data[k]), [v[name] for v in data[k].values()], ".", color=colour, alpha=0.35)
+    titles = ("φ_th (γ0_I = 1e-3)", "G′₀ at φ = 0.83", "Z at φ = 0.83", "relaxation steps, 0.75 → 0.84")
+    for ax, t in zip(axes, titles):
+        ax.set_xscale("log")
+        ax.set_xlabel("force_balance_tolerance")
+        ax.set_title(t)
+    axes[3].set_yscale("log")
+    axes[0].legend(fontsize=7)
+    fig.suptitle("Relaxation criterion T < 1e-8 and max net force/torque < tol × <f_n> (Δφ = 1e-4, ω = 1e-2, Nc = 4 + 2)", fontsize=9)
+    fig.tight_layout()
+    fig.savefig("docs/relaxation.png", dpi=90)
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
