@@ -127,15 +127,15 @@ ForceBalance World::forceBalance() const {
     const std::size_t n = m.p.size();
     // Net force and torque on every disk from the contact law at r^n, c^{n-1/2} (MODEL.md §2,
     // §7): the forces the next kick would apply, dashpots included.
-    std::vector<double> fx(n, 0.0), fy(n, 0.0), ft(n, 0.0);
+    std::vector<double> net(3 * n, 0.0);  // per disk: F_x, F_y, sum F_t (torque -(d/2) sum F_t)
     std::vector<std::pair<uint32_t, uint32_t>> links;
     double sum_fn = 0.0;
     forEachContact(m, [&](const NeighborPair& q, const PairGeometry&, const ContactEval& c) {
         const double x = c.fn * c.nx - c.ft * c.ny;
         const double y = c.fn * c.ny + c.ft * c.nx;
-        fx[q.i] += x, fy[q.i] += y;
-        fx[q.j] -= x, fy[q.j] -= y;
-        ft[q.i] += c.ft, ft[q.j] += c.ft;  // torque -(d/2) F_t on both disks (MODEL.md §2)
+        net[3 * q.i] += x, net[3 * q.i + 1] += y;
+        net[3 * q.j] -= x, net[3 * q.j + 1] -= y;
+        net[3 * q.i + 2] += c.ft, net[3 * q.j + 2] += c.ft;  // -(d/2) F_t on both disks (MODEL.md §2)
         sum_fn += std::fabs(c.fn_el);
         links.emplace_back(q.i, q.j);
     });
@@ -148,8 +148,8 @@ ForceBalance World::forceBalance() const {
     for (std::size_t k = 0; k < n; ++k) {
         if (rattler[k]) continue;
         ++out.non_rattlers;
-        worst_f = std::max(worst_f, std::hypot(fx[k], fy[k]));
-        worst_t = std::max(worst_t, std::fabs(ft[k]));  // |torque| / (d/2): a force
+        worst_f = std::max(worst_f, std::hypot(net[3 * k], net[3 * k + 1]));
+        worst_t = std::max(worst_t, std::fabs(net[3 * k + 2]));  // |torque| / (d/2): a force
     }
     if (out.non_rattlers == 0 || !(out.mean_contact_force > 0.0)) return out;
     out.max_force = worst_f / out.mean_contact_force;

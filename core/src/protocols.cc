@@ -181,7 +181,10 @@ RunStatus prepare(const PreparationSpec& spec, const PreparationCallbacks& cb, P
         Particles p = makeBidisperse(spec.n);
         const double L = boxSideForPhi(p, spec.phi_initial);
         placeUniformly(p, L, spec.seed);
-        if (spec.minimize_placement) removeOverlaps(p, L);
+        // A placement above jamming has no overlap-free configuration; FIRE then stops at this
+        // budget (seconds at N = 4000) and the relaxation below finishes the job.
+        constexpr std::size_t kPlacementIterations = 100'000;
+        if (spec.minimize_placement) removeOverlaps(p, L, kPlacementIterations);
         EngineParams first = spec.engine;
         first.max_overlap_fraction = std::max(first.max_overlap_fraction, 1.0);  // see the first relaxation
         world = std::make_unique<World>(spec.contact, first, std::move(p), L);

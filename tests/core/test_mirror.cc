@@ -31,11 +31,13 @@ constexpr double kPi = M_PI;
 // trajectory along which rounding does not grow: in some packings a contact switches between
 // sticking and sliding right at a rounding-sensitive step, and then the translation control
 // deviates as much as the mirror (seed 11 under engine 0.2.0: both 2.1e-3 at theta = pi/2). The
-// seed is chosen for a packing where both stay at rounding (seed 3: mirror 2.9e-11, control 6.2e-11).
+// seed is chosen for a packing where both stay at rounding (seed 3: mirror 2.9e-11, control 6.2e-11
+// until the preparation relaxed to force balance, MODEL.md §7; since then seed 1: largest mirror
+// deviation 4.2e-7, control 1.3e-7 in positions; seeds 2 and 4 deviate like their controls).
 WorldState packing() {
     PreparationSpec s;
     s.n = 96;
-    s.seed = 3;
+    s.seed = 1;
     s.dphi = 0.01;
     s.phi_targets = {0.83};
     s.contact.mu = 1.0;

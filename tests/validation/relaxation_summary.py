@@ -85,7 +85,7 @@ def main(paths):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 4, figsize=(15, 3.6))
+    fig, axes = plt.subplots(1, 5, figsize=(18, 3.6))
     for n, colour in (("256", "C0"), ("1000", "C3")):
         keys = sorted((k for k in data if k[0] == n and k[2] == "1e-08" and k[3] == "0.0001" and k[4] == "10" and k[5] == "1"),
                       key=lambda k: float(k[1]))
@@ -98,8 +98,25 @@ def main(paths):
                         label=f"N = {n} (mean ± sd, {min(len(data[k]) for k in keys)}+ seeds)")
             for k in keys:  # the seeds themselves
                 ax.plot([float(k[1])] * len(data[k]), [v[name] for v in data[k].values()], ".", color=colour, alpha=0.35)
+    # The wait below jamming: phi_th against the shortest relaxation an increment can have
+    # (check_interval steps), at two temperature thresholds.
+    ax = axes[4]
+    for tth, colour in (("1e-08", "C0"), ("1e-10", "C1")):
+        keys = sorted((k for k in data if k[0] == "256" and k[1] == "0.0001" and k[2] == tth and k[3] == "0.0001" and k[5] == "1"),
+                      key=lambda k: int(k[4]))
+        if not keys:
+            continue
+        xs = [int(k[4]) * 0.05 for k in keys]
+        ms = [mean_sd([v["phi_th"] for v in data[k].values()]) for k in keys]
+        ax.errorbar(xs, [m for m, _ in ms], yerr=[s for _, s in ms], marker="s", color=colour, capsize=3, label=f"T_th = {tth}")
+        for x, k in zip(xs, keys):
+            ax.plot([x] * len(data[k]), [v["phi_th"] for v in data[k].values()], ".", color=colour, alpha=0.35)
+    ax.set_xscale("log")
+    ax.set_xlabel("shortest relaxation per increment (check_interval × dt, t0)")
+    ax.set_title("φ_th against the wait, N = 256")
+    ax.legend(fontsize=7)
     titles = ("φ_th (γ0_I = 1e-3)", "G′₀ at φ = 0.83", "Z at φ = 0.83", "relaxation steps, 0.75 → 0.84")
-    for ax, t in zip(axes, titles):
+    for ax, t in zip(axes[:4], titles):
         ax.set_xscale("log")
         ax.set_xlabel("force_balance_tolerance")
         ax.set_title(t)
