@@ -173,8 +173,6 @@ void canonicalizePreparation(v1::PreparationSpec& p, const Limits& limits, std::
     c.limited("phi_initial", p.phi_initial(), "PreparationSpec.phi_initial");
     c.limited("temperature_threshold", p.temperature_threshold(), "PreparationSpec.temperature_threshold");
     c.limited("max_relax_steps", static_cast<double>(p.max_relax_steps()), "PreparationSpec.max_relax_steps");
-    // The engine's own bound (MODEL.md §7): a relative residual; above 1 nothing is balanced.
-    c.real("force_balance_tolerance", p.force_balance_tolerance(), 0.0, 1.0, true);
     if (targets_from_sweep) {
         if (p.phi_targets_size() != 0)
             c.error("phi_targets", std::to_string(p.phi_targets_size()) + " values", "empty (a sweep sets them from phis)");
