@@ -170,7 +170,9 @@ TEST(Quality, JammedIsAboveItsNoiseFloorAndAGasBelow) {
     const OscillationResult& r = solid.result();
     EXPECT_GT(r.quality.noise_floor, 0.0);
     EXPECT_LT(r.quality.noise_floor, 0.05 * r.storage_modulus);
-    EXPECT_GT(r.cycles[0].noise, 10 * r.cycles[1].noise);
+    // About 5x since the preparation relaxes to force balance (MODEL.md §7); over 10x while the
+    // prepared state still carried the unbalanced forces of its last compression.
+    EXPECT_GT(r.cycles[0].noise, 3 * r.cycles[1].noise);
     EXPECT_FALSE(r.quality.storage_below_noise);
     EXPECT_FALSE(r.quality.loss_below_noise);
     EXPECT_FALSE(r.quality.pressure_below_noise);
