@@ -188,14 +188,17 @@ void JobRunner::progress(const JobRow& job, const std::string& owner, const v1::
     }
 }
 
-std::string JobRunner::finalProgress(uint64_t job_id, bool whole_cycles) const {
-    // The protocols report once more at their end (every step done, fraction 1): that report, not
-    // the last throttled heartbeat, is what a finished job shows ("100 %, step 900/900").
-    v1::Progress p = m_progress.get(job_id).value_or(v1::Progress());
+std::string finishedProgress(v1::Progress p, bool whole_cycles) {
     p.set_fraction(1.0);
     p.set_eta_seconds(0);
     if (whole_cycles) p.set_cycle(p.cycles_total());  // cycles are 0-based while running: all of them are done
     return p.SerializeAsString();
+}
+
+std::string JobRunner::finalProgress(uint64_t job_id, bool whole_cycles) const {
+    // The protocols report once more at their end (every step done, fraction 1): that report, not
+    // the last throttled heartbeat, is what a finished job shows ("100 %, step 900/900").
+    return finishedProgress(m_progress.get(job_id).value_or(v1::Progress()), whole_cycles);
 }
 
 void JobRunner::run(const JobRow& job, JobControl& control, const std::string& owner) {

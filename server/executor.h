@@ -27,6 +27,10 @@ namespace shearjam {
 
 // Latest in-memory progress of running jobs (WatchJob, GetJob); the database gets it throttled
 // with the heartbeats.
+// What a finished job shows: its last progress report with fraction 1 and no ETA (and, for an
+// oscillation, every cycle done). Used by the local runner and for jobs finished by remote workers.
+std::string finishedProgress(shearjam::v1::Progress last, bool whole_cycles);
+
 class ProgressBoard {
 public:
     void set(uint64_t job_id, const shearjam::v1::Progress& p);

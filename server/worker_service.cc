@@ -258,6 +258,15 @@ Status WorkerService::FinishJob(grpc::ServerContext* ctx, const v1::WorkerFinish
             if (!row) return leaseLost(req->job());
             v1::JobSpec spec;
             if (!spec.ParseFromString(row->spec)) throw std::runtime_error("stored spec does not parse");
+            // The worker's last report (every step done); a worker of an older build sends none,
+            // and then its last heartbeat's stands in.
+            v1::Progress last = m_progress.get(id).value_or(v1::Progress());
+            if (!req->final_progress().empty() && !last.ParseFromString(req->final_progress()))
+                return Status(StatusCode::INVALID_ARGUMENT, "final_progress does not parse");
+            const std::string final_progress = finishedProgress(last, spec.has_oscillation());
+            const auto storeProgress = [&](Connection& c) {
+                c.prepare("UPDATE jobs SET progress = ? WHERE id = ?")->bindBlob(1, final_progress).bind(2, id).exec();
+            };
             if (spec.has_oscillation()) {
                 dem::OscillationCheckpoint end = dem::decodeOscillationCheckpoint(req->final_checkpoint());
                 dem::OscillationSpec ospec = toCore(spec.oscillation());
@@ -268,6 +277,7 @@ Status WorkerService::FinishJob(grpc::ServerContext* ctx, const v1::WorkerFinish
                         requireLease(c, req->job());
                         writeOscillationResult(c, id, source, ospec, end.partial, end.world, final_data, req->final_pressure(),
                                                req->final_z());
+                        storeProgress(c);
                     })
                     .get();
                 spdlog::info("job {}: oscillation finished on {}, G' = {:.6g}, G'' = {:.6g}", id, req->job().owner(),
@@ -277,6 +287,7 @@ Status WorkerService::FinishJob(grpc::ServerContext* ctx, const v1::WorkerFinish
                     .write([&](Connection& c) {
                         requireLease(c, req->job());
                         c.prepare("DELETE FROM checkpoints WHERE job_id = ?")->bind(1, id).exec();
+                        storeProgress(c);
                         JobQueue::setTerminal(c, id, JobState::Succeeded, "");
                     })
                     .get();

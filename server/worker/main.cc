@@ -107,14 +107,15 @@ private:
     }
 
     void heartbeat(const dem::Progress& p, bool force) {
+        // Every report is kept (the last one, every step done, goes with FinishJob); only the
+        // heartbeats that carry them are throttled.
+        shearjam::toProto(p, &m_last_progress);
         auto now = std::chrono::steady_clock::now();
         if (!force && now - m_last_heartbeat < m_heartbeat_interval) return;
         m_last_heartbeat = now;
-        v1::Progress pp;
-        shearjam::toProto(p, &pp);
         v1::WorkerHeartbeatRequest req;
         *req.mutable_job() = ref();
-        req.set_progress(pp.SerializeAsString());
+        req.set_progress(m_last_progress.SerializeAsString());
         v1::WorkerHeartbeatReply reply;
         post("Heartbeat", [&](grpc::ClientContext* c) { return m_stub->Heartbeat(c, req, &reply); });
         if (reply.cancel_requested()) m_cancel = true;
@@ -123,6 +124,7 @@ private:
     void finish(v1::WorkerFinishRequest::Outcome outcome, v1::WorkerFinishRequest req = {}) {
         *req.mutable_job() = ref();
         req.set_outcome(outcome);
+        if (outcome == v1::WorkerFinishRequest::SUCCEEDED) req.set_final_progress(m_last_progress.SerializeAsString());
         v1::WorkerAck ack;
         post("FinishJob", [&](grpc::ClientContext* c) { return m_stub->FinishJob(c, req, &ack); });
     }
@@ -130,6 +132,7 @@ private:
     void runJob(const v1::WorkerLeaseReply& lease) {
         m_job = lease.job_id();
         m_cancel = false;
+        m_last_progress.Clear();
         m_heartbeat_interval = std::chrono::milliseconds(std::max<int64_t>(500, lease.heartbeat_interval_ms()));
         m_last_heartbeat = std::chrono::steady_clock::now();
         spdlog::info("job {}: leased (attempt {}){}", m_job, lease.attempt(), lease.checkpoint().empty() ? "" : ", resuming from its checkpoint");
@@ -300,6 +303,7 @@ private:
     bool m_cancel = false;
     std::chrono::milliseconds m_heartbeat_interval{5000};
     std::chrono::steady_clock::time_point m_last_heartbeat;
+    v1::Progress m_last_progress;  // the protocol's latest report for the current job
 };
 
 std::string readFile(const std::string& path) {

@@ -100,6 +100,13 @@ sj() { timeout 150 "$cli" --server "$addr" "${cli_auth[@]}" --no-embedded -q "$@
 # shellcheck disable=SC2054  # the commas are the CLI's list syntax
 small=(--n 64 --phi 0.84,0.86 --gamma0 0.01,0.1 --theta 0 --omega 0.1 --dphi 1e-2 --cycles-initial 2 --cycles-probe 2 --samples-per-cycle 32)
 # a few seconds of stepping: long enough to kill its worker after a checkpoint and before the end.
+# progress_of DB SWEEP: what each finished job of a sweep shows as its progress (cycle, cycles,
+# step; not the rate), one line per job: a job finished by a worker must read like a local one.
+progress_of() {
+  sql "$1" "SELECT job_id FROM sweep_members WHERE sweep_id = $2 ORDER BY job_id" | while read -r j; do
+    echo "job $j $(sj show "$j" --json | tr -d ' \n' | grep -oE '"(fraction|cycle|cycles_total|step)":"?[0-9.]+' | tr '\n' ' ')"
+  done
+}
 # osc_of DB SWEEP: the oscillation job of a one-point sweep
 osc_of() { sql "$1" "SELECT j.id FROM jobs j JOIN sweep_members m ON m.job_id = j.id WHERE m.sweep_id = $2 AND j.kind = 2"; }
 long=(--n 64 --phi 0.86 --gamma0 0.1 --theta 0 --omega 0.01 --dphi 1e-2 --cycles-initial 60 --cycles-probe 10 --samples-per-cycle 32)
@@ -111,6 +118,7 @@ long4=(--n 64 --phi 0.86 --gamma0 0.02 --theta 0 --omega 0.01 --dphi 1e-2 --cycl
 start_daemon local --db "$work/local.db" --workers 2
 a=$(sj submit sweep "${small[@]}"); sj watch "$a" >/dev/null || fail "local sweep $a failed"
 sj results --sweep "$a" --cycles --csv >"$work/local_small.csv"
+progress_of "$work/local.db" "$a" >"$work/local_progress.txt"
 b=$(sj submit sweep "${long[@]}"); sj watch "$b" >/dev/null || fail "local sweep $b failed"
 sj results --sweep "$b" --cycles --csv >"$work/local_long.csv"
 long_osc=$(sql "$work/local.db" "SELECT job_id FROM sweep_members WHERE sweep_id = $b" | while read -r j; do
@@ -133,6 +141,10 @@ a2=$(sj submit sweep "${small[@]}")
 sj watch "$a2" >/dev/null || fail "slurm sweep $a2 failed: $(sj show "$a2")"
 sj results --sweep "$a2" --cycles --csv >"$work/slurm_small.csv"
 diff "$work/local_small.csv" "$work/slurm_small.csv" >&2 || fail "slurm results differ from local ones (diff above)"
+progress_of "$work/slurm.db" "$a2" >"$work/slurm_progress.txt"
+grep -q '"step":"[1-9]' "$work/local_progress.txt" || fail "no step count in the local progress: $(cat "$work/local_progress.txt")"
+diff "$work/local_progress.txt" "$work/slurm_progress.txt" >&2 ||
+  fail "jobs finished by workers show another final progress than local ones (diff above)"
 grep -q "submitted" "$work/slurm.log" || fail "the daemon never ran sbatch"
 owners=$(sql "$work/slurm.db" "SELECT count(*) FROM jobs WHERE kind != 3 AND attempts = 1 AND state = 3")
 [[ "$owners" -eq 5 ]] || fail "expected 5 jobs (1 preparation, 4 oscillations) succeeded in one attempt, got $owners"
