@@ -546,7 +546,11 @@ void toProto(const dem::Progress& p, v1::Progress* out) {
     out->set_step(p.step);
 }
 
-void toProto(const dem::LoopSample& s, v1::LoopSample* out) {
+namespace {
+// The v1 messages and the Workers service's WorkerSample / WorkerCycle have the same fields
+// (worker.proto re-declares them): one body serves both.
+template <class Msg>
+void sampleToProto(const dem::LoopSample& s, Msg* out) {
     out->set_seq(s.seq);
     out->set_cycle(s.cycle);
     out->set_t(s.t);
@@ -555,7 +559,8 @@ void toProto(const dem::LoopSample& s, v1::LoopSample* out) {
     out->set_pressure(s.pressure);
 }
 
-void toProto(const dem::CycleModuli& c, v1::CycleModuli* out) {
+template <class Msg>
+void cycleToProto(const dem::CycleModuli& c, Msg* out) {
     out->set_cycle(c.cycle);
     out->set_probe(c.probe);
     out->set_gamma0(c.gamma0);
@@ -565,6 +570,23 @@ void toProto(const dem::CycleModuli& c, v1::CycleModuli* out) {
     out->set_noise(c.noise);
     out->set_pressure_mean(c.pressure_mean);
     out->set_pressure_spread(c.pressure_spread);
+}
+}  // namespace
+
+void toProto(const dem::LoopSample& s, v1::LoopSample* out) { sampleToProto(s, out); }
+void toProto(const dem::LoopSample& s, v1::WorkerSample* out) { sampleToProto(s, out); }
+void toProto(const dem::CycleModuli& c, v1::CycleModuli* out) { cycleToProto(c, out); }
+void toProto(const dem::CycleModuli& c, v1::WorkerCycle* out) { cycleToProto(c, out); }
+
+dem::LoopSample toCore(const v1::WorkerSample& w) {
+    dem::LoopSample s;
+    s.seq = w.seq();
+    s.cycle = w.cycle();
+    s.t = w.t();
+    s.gamma = w.gamma();
+    s.shear_stress = w.shear_stress();
+    s.pressure = w.pressure();
+    return s;
 }
 
 dem::CycleModuli toCore(const v1::WorkerCycle& c) {

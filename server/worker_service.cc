@@ -177,13 +177,7 @@ Status WorkerService::PostSamples(grpc::ServerContext* ctx, const v1::WorkerSamp
         }
         auto samples = std::make_shared<std::vector<dem::LoopSample>>();
         for (const auto& w : req->samples()) {
-            dem::LoopSample s;
-            s.seq = w.seq();
-            s.cycle = w.cycle();
-            s.t = w.t();
-            s.gamma = w.gamma();
-            s.shear_stress = w.shear_stress();
-            s.pressure = w.pressure();
+            const dem::LoopSample s = toCore(w);
             if (log && s.seq != log->next())
                 return Status(StatusCode::INVALID_ARGUMENT, "sample seq " + std::to_string(s.seq) + " out of order, expected " +
                                                                 std::to_string(log->next()));

@@ -245,26 +245,11 @@ private:
         };
         dem::OscillationCallbacks cb;
         cb.on_sample = [&](const dem::LoopSample& s) {
-            auto* w = batch.add_samples();
-            w->set_seq(s.seq);
-            w->set_cycle(s.cycle);
-            w->set_t(s.t);
-            w->set_gamma(s.gamma);
-            w->set_shear_stress(s.shear_stress);
-            w->set_pressure(s.pressure);
+            shearjam::toProto(s, batch.add_samples());
             if (static_cast<std::size_t>(batch.samples_size()) >= batch_max) flush();
         };
         cb.on_cycle = [&](const dem::CycleModuli& m) {
-            auto* w = batch.add_cycles();
-            w->set_cycle(m.cycle);
-            w->set_probe(m.probe);
-            w->set_gamma0(m.gamma0);
-            w->set_storage_modulus(m.storage_modulus);
-            w->set_loss_modulus(m.loss_modulus);
-            w->set_viscosity(m.viscosity);
-            w->set_noise(m.noise);
-            w->set_pressure_mean(m.pressure_mean);
-            w->set_pressure_spread(m.pressure_spread);
+            shearjam::toProto(m, batch.add_cycles());
             flush();
         };
         cb.on_checkpoint = [&](const dem::OscillationCheckpoint& ck) {
