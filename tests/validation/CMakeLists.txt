@@ -10,3 +10,11 @@ target_compile_options(noise_check PRIVATE -O2)
 add_executable(relaxation_scan relaxation_scan.cc)
 target_link_libraries(relaxation_scan PRIVATE dem_protocols)
 target_compile_options(relaxation_scan PRIVATE -O2)
+
+# The campaign's data pipeline (reproduce_paper.py --tiny through a real daemon, export, resume,
+# figures.py from the data alone) and the committed campaign data redrawn (docs/data/campaign).
+add_test(NAME validation_campaign_pipeline
+  COMMAND /usr/bin/python3 -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/test_campaign_pipeline.py)
+# A hang detector sized for a loaded 2-core machine, not a speed criterion.
+set_tests_properties(validation_campaign_pipeline PROPERTIES TIMEOUT 600 LABELS validation
+  ENVIRONMENT "SHEARJAMD=$<TARGET_FILE:shearjamd>;SHEARJAM_PROTO_PATH=${SHEARJAM_PYTHON_PROTO_DIR};PYTHONPATH=${CMAKE_SOURCE_DIR}/client/python")

@@ -25,6 +25,7 @@ import json
 import math
 import os
 import sys
+import time
 from dataclasses import asdict, dataclass, field, replace
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
@@ -34,8 +35,9 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
 from sj_common import (REPO, close, connect, fetch_loop, fmt_pm, log, mean_std, oscillation_children,  # noqa: E402
-                       add_daemon_args, theta_name, wait_jobs, wall_seconds)
+                       add_daemon_args, theta_name, wait_jobs, wall_seconds, TERMINAL)
 from shearjam import plot  # noqa: E402
+from campaign_data import Archive, already_done, export_sweep, paper_numbers, sweep_key  # noqa: E402
 
 PI = math.pi
 G_TH = plot.G_TH
@@ -120,14 +122,48 @@ FULL = Mode(
 )
 
 
+# The campaign of issue 14 (docs/VALIDATION.md): N = 1000, 5 seeds, the paper's dphi and Nc_I, at the
+# fastest omega the speed-accuracy chart accepts for small amplitudes (1e-2); amplitudes above 1 run
+# at omega = 2.5e-3 so that the peak strain rate gamma0_I omega stays <= 1e-2 (the stability map).
+# Thresholds are the paper's: noise-level moduli are handled by the quality flags (MODEL.md §8).
+CAMPAIGN = Mode(
+    name="campaign", n=1000, seeds=(1, 2, 3, 4, 5), omega=1e-2, dphi=1e-4, nc_i=10, nc_f=2, samples=256,
+    phis=(0.78, 0.79, 0.795, 0.80, 0.805, 0.81, 0.815, 0.82, 0.825, 0.83, 0.84, 0.85),
+    gammas=(1e-3, 0.01, 0.03, 0.06, 0.1, 0.12, 0.2, 0.5, 1.0),
+    large_gammas=(2.0, 4.0), large_omega=2.5e-3, large_thetas=(0.0, PI / 2),
+    thetas=(0.0, PI / 2),
+    theta_scan=tuple(k * PI / 4 for k in range(8)),
+    mus=(0.01, 0.1, 0.2, 0.5), mu_phis=frange(0.76, 0.85, 0.005), mu_gammas=(1e-3, 4.0),
+    nc_list=(1, 3, 20), nc_phis=(0.80, 0.81, 0.82), nc_gammas=(0.03, 0.06, 0.1, 0.2, 0.5, 1.0),
+)
+
+# A few seconds of everything, for the pipeline test (tests/validation/CMakeLists.txt): every group,
+# export, resume and figures.py, at sizes that say nothing about physics.
+TINY = Mode(
+    name="tiny", n=64, seeds=(1, 2), omega=0.1, dphi=1e-3, nc_i=1, nc_f=2, samples=32,
+    phis=(0.78, 0.82, 0.86), gammas=(1e-3, 0.05), large_gammas=(0.2,), large_omega=0.05,
+    large_thetas=(0.0,), thetas=(0.0, PI / 2), theta_scan=(0.0, PI),
+    mus=(0.1,), mu_phis=(0.78, 0.82, 0.86), mu_gammas=(1e-3, 0.2),
+    nc_list=(2,), nc_phis=(0.82,), nc_gammas=(1e-3, 0.05),
+    phi_f=0.82, gamma_f=0.05, gamma_sj=0.05, chain_gammas=(1e-3, 0.05), g_th=1e-3, eta_th=0.1,
+)
+
+MODES = {m.name: m for m in (QUICK, FULL, CAMPAIGN, TINY)}
+
+
 def parse_args(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
     g = p.add_mutually_exclusive_group(required=True)
     g.add_argument("--quick", action="store_true", help="small N, fast omega (runs in ~15 min on 2 cores)")
     g.add_argument("--full", action="store_true", help="the paper's N = 4000, omega = 1e-4 (weeks of CPU)")
+    g.add_argument("--campaign", action="store_true", help="issue 14's N = 1000, 5 seeds (about 7e11 particle-steps)")
+    g.add_argument("--tiny", action="store_true", help="seconds of everything, for testing the pipeline")
     add_daemon_args(p)
     p.add_argument("--out", default=os.path.join(REPO, "docs", "figures"), help="directory for the PNGs")
+    p.add_argument("--data", help="campaign folder: finished sweeps are exported there, sweeps found there "
+                                  "complete (same engine version) are not run again, and the figures are drawn "
+                                  "from it (default: docs/data/campaign/<mode>)")
     p.add_argument("--seeds", help="comma-separated seeds (default: the mode's)")
     p.add_argument("--n", type=int, help="override N")
     p.add_argument("--omega", type=float, help="override omega")
@@ -136,6 +172,8 @@ def parse_args(argv=None):
                    help="which sweep groups to submit: main (Figs. 3-9, 12-14), theta (Fig. 4 inset), "
                         "mu (Fig. 10), nc (Fig. 11)")
     p.add_argument("--estimate", action="store_true", help="print the cost of the mode and exit")
+    p.add_argument("--export-every", type=float, default=10,
+                   help="minutes between exports of the sweeps finished meanwhile (0: only at the end)")
     p.add_argument("--wait-minutes", type=float, default=0,
                    help="stop waiting after this long and plot what has finished (0: wait for everything); "
                         "the rest keeps running in the daemon, and a rerun plots it")
@@ -191,7 +229,12 @@ def steps_per_cycle(mode: Mode, omega: float | None = None) -> int:
     return math.ceil(2 * PI / (omega or mode.omega) / mode.dt)  # MODEL.md §8: a whole number of steps per cycle
 
 
-def estimate(mode: Mode, sweeps: list[Sweep], rate: float) -> None:
+def estimate(mode: Mode, sweeps: list[Sweep], rate: float, folder: str) -> None:
+    done = [w for w in sweeps if os.path.exists(os.path.join(folder, sweep_key(w) + ".json"))
+            and json.load(open(os.path.join(folder, sweep_key(w) + ".json"))).get("complete")]
+    if done:
+        print(f"{len(done)} of {len(sweeps)} sweeps are complete in {folder} (any engine version): left out below")
+        sweeps = [w for w in sweeps if w not in done]
     spc = steps_per_cycle(mode)
     points = sum(len(w.phis) * len(w.gammas) * len(w.thetas) for w in sweeps)
     steps = sum(len(w.phis) * len(w.gammas) * len(w.thetas) * (w.nc_i + mode.nc_f) * steps_per_cycle(mode, w.omega)
@@ -207,6 +250,8 @@ def estimate(mode: Mode, sweeps: list[Sweep], rate: float) -> None:
 
 def submit(client, mode: Mode, sweeps: list[Sweep]) -> None:
     for w in sweeps:
+        if w.job.get("archived"):
+            continue
         prio = {"main": 30, "large": 25, "theta": 20, "mu": 10, "nc": 0}[w.group] - w.seed
         w.job = client.submit_sweep(
             mode.n, w.phis, w.gammas, w.thetas, omega=w.omega, cycles_initial=w.nc_i,
@@ -289,7 +334,8 @@ def seed_curves(ax, rows_by_seed, phi, theta, key, color, label, floor=None):
 
 # ---------------------------------------------------------------- figures
 
-def figures(client, mode: Mode, sweeps: list[Sweep], out: str) -> dict:
+def figures(src, mode: Mode, sweeps: list[Sweep], out: str) -> dict:
+    """Draws every figure from src (campaign_data.LiveSource or Archive) and returns the numbers."""
     os.makedirs(out, exist_ok=True)
     n = mode.n
     phi_f, G_TH, ETA_TH = mode.phi_f, mode.g_th, mode.eta_th  # noqa: N806
@@ -297,12 +343,13 @@ def figures(client, mode: Mode, sweeps: list[Sweep], out: str) -> dict:
     numbers: dict = {"mode": asdict(mode), "figures": []}
     main = {w.seed: w for w in sweeps if w.group == "main"}
     large = {w.seed: w for w in sweeps if w.group == "large"}
-    rows = {s: client.results(sweep_id=w.job["id"]) for s, w in main.items()}
-    pds = {s: client.phase_diagram(w.job["id"], storage_modulus_threshold=mode.g_th, viscosity_threshold=mode.eta_th) for s, w in main.items()}
+    rows = {s: src.results(w) for s, w in main.items()}
+    rows = {s: r for s, r in rows.items() if r}  # a seed with no finished point yet is left out
+    pds = {s: src.phase_diagram(main[s], mode.g_th, mode.eta_th) for s in rows}
     for s, w in large.items():
         if s in rows:
-            lrows = client.results(sweep_id=w.job["id"])
-            pds[s] = merge_large(pds[s], client.phase_diagram(w.job["id"], storage_modulus_threshold=mode.g_th, viscosity_threshold=mode.eta_th), lrows, G_TH, ETA_TH)
+            lrows = src.results(w)
+            pds[s] = merge_large(pds[s], src.phase_diagram(w, mode.g_th, mode.eta_th), lrows, G_TH, ETA_TH)
             rows[s] = rows[s] + lrows
     all_gammas = tuple(sorted(set(mode.gammas) | set(mode.large_gammas)))
     seeds = sorted(rows)
@@ -316,7 +363,9 @@ def figures(client, mode: Mode, sweeps: list[Sweep], out: str) -> dict:
             r = one(rows[s1], phi=phi_f, gamma=g, theta=0.0)
             if r is None:
                 continue
-            fc = client.force_chains({"job_final": r["job_id"]})
+            fc = src.force_chains(r)
+            if fc is None:
+                continue
             fig_path = os.path.join(out, f"fig03{tagc}_force_chains_g{g:g}.png")
             plot.plot_force_chains(fc["positions"], fc["diameters"], fc["box"], fig_path, contacts=fc["contacts"],
                                    gamma=fc["gamma"], n=n,
@@ -336,7 +385,8 @@ def figures(client, mode: Mode, sweeps: list[Sweep], out: str) -> dict:
                title=f"Fig. 4: φ = {phi_f} (shaded: F)")
         ax.legend(fontsize="small")
         ax = fig.add_subplot(1, 2, 2)
-        theta_rows = {w.seed: client.results(sweep_id=w.job["id"]) for w in sweeps if w.group == "theta"}
+        theta_rows = {w.seed: src.results(w) for w in sweeps if w.group == "theta"}
+        theta_rows = {s: tr for s, tr in theta_rows.items() if tr}
         numbers["theta_scan"] = {}
         for s, tr in sorted(theta_rows.items()):
             tr = sorted(tr, key=lambda r: r["theta"])
@@ -357,7 +407,9 @@ def figures(client, mode: Mode, sweeps: list[Sweep], out: str) -> dict:
             r = one(rows[s1], phi=phi_f, gamma=mode.gamma_f, theta=th)
             if r is None:
                 continue
-            samples = fetch_loop(client, r["job_id"])
+            samples = src.loop(r)
+            if not samples:
+                continue
             loop = {k: np.array([x[k] for x in samples]) for k in ("cycle", "gamma", "shear_stress")}
             sel = loop["cycle"] == mode.nc_i - 1
             ax.plot(loop["gamma"][sel], loop["shear_stress"][sel], "-", lw=1.2)
@@ -417,8 +469,9 @@ def figures(client, mode: Mode, sweeps: list[Sweep], out: str) -> dict:
 
         # Fig. 12: the whole loop at (phi_f, GAMMA_SJ), theta = 0.
         r = one(rows[s1], phi=phi_f, gamma=mode.gamma_sj, theta=0.0)
-        if r is not None:
-            p = plot.plot_loop(fetch_loop(client, r["job_id"]),
+        samples = src.loop(r) if r is not None else None
+        if samples:
+            p = plot.plot_loop(samples,
                                os.path.join(out, "fig12_loop_sj.png"), n=n,
                                title=f"Fig. 12: φ = {phi_f}, γ0_I = {mode.gamma_sj}, θ = 0, all cycles; "
                                      f"G′ = {r['storage_modulus']:.2g}")
@@ -446,7 +499,9 @@ def figures(client, mode: Mode, sweeps: list[Sweep], out: str) -> dict:
     if mu_sweeps:
         by_mu: dict = {}
         for w in mu_sweeps:  # the small- and large-amplitude sweeps of one (mu, seed) share one entry
-            pd = client.phase_diagram(w.job["id"], storage_modulus_threshold=mode.g_th, viscosity_threshold=mode.eta_th)
+            pd = src.phase_diagram(w, mode.g_th, mode.eta_th)
+            if not pd["labels"]:
+                continue
             entry = dict(by_mu.setdefault(w.mu, {}).setdefault(w.seed, {"thresholds": []}))
             by_mu[w.mu][w.seed]["thresholds"] = entry["thresholds"] + pd["thresholds"]
         if rows and not any(close(mu, 1.0) for mu in by_mu):  # mu = 1 from the main (+ large) sweeps
@@ -455,6 +510,7 @@ def figures(client, mode: Mode, sweeps: list[Sweep], out: str) -> dict:
         fig = new_fig()
         ax = fig.add_subplot(1, 1, 1)
         numbers["mu"] = {}
+        numbers["mu_seeds"] = {f"{mu:g}": [s for s, _ in v] for mu, v in by_mu.items()}
         mus = sorted(by_mu)
         for key, color, label in (("phi_iso", "k", "φ_iso"), ("phi_sj", "tab:green", "φ_SJ")):
             ms, es = [], []
@@ -478,11 +534,12 @@ def figures(client, mode: Mode, sweeps: list[Sweep], out: str) -> dict:
         fig = new_fig()
         ax = fig.add_subplot(1, 1, 1)
         numbers["nc"] = {}
-        sets = {k: {w.seed: client.results(sweep_id=w.job["id"]) for w in nc_sweeps if w.key == k}
+        sets = {k: {w.seed: rr for w in nc_sweeps if w.key == k and (rr := src.results(w))}
                 for k in sorted({w.key for w in nc_sweeps})}
         sets[mode.nc_i] = {s: [r for r in rr if any(close(r["phi"], p) for p in mode.nc_phis)
                                and any(close(r["gamma0_initial"], g) for g in mode.nc_gammas)
                                and any(close(r["theta"], t) for t in mode.nc_thetas)] for s, rr in rows.items()}
+        numbers["nc_seeds"] = {f"{int(k)}": list(v) for k, v in sets.items()}
         for k in sorted(sets):
             ms, es = [], []
             for phi in mode.nc_phis:
@@ -651,9 +708,39 @@ def print_table(numbers: dict) -> None:
         print(f"gamma0_min, Nc_I = {k}: " + ", ".join(f"phi {p}: {fmt_pm(*x[:3])}" for p, x in v.items()))
 
 
+def run_and_export(client, mode: Mode, todo: list[Sweep], folder: str, info: dict, args) -> dict:
+    """Waits for the submitted sweeps, exporting each to the campaign folder as soon as it has
+    finished (every --export-every minutes), so that a long campaign leaves committed data behind
+    as it goes. When waiting stops early (--wait-minutes), the unfinished sweeps are exported too,
+    marked incomplete: a rerun runs them again (the daemon's deduplication makes that cheap on the
+    same database; on a fresh machine their points are computed again)."""
+    ids = oscillation_children(client, [w.job["id"] for w in todo]) + [w.job["id"] for w in todo]
+    exported: set[str] = set()
+    t0 = time.monotonic()
+    jobs: dict = {}
+    while True:
+        left = 60 * args.wait_minutes - (time.monotonic() - t0) if args.wait_minutes else 0
+        step = 60 * args.export_every if args.export_every else 0
+        budget = min(x for x in (left, step) if x > 0) if (left > 0 or step > 0) else 0
+        jobs = wait_jobs(client, ids, f"{mode.name} sweeps", max_seconds=budget)
+        for w in todo:
+            key = sweep_key(w)
+            if key not in exported and jobs[w.job["id"]]["state"] == "SUCCEEDED":
+                log(f"exported {export_sweep(client, mode, w, folder, info, complete=True)}")
+                exported.add(key)
+        if all(j["state"] in TERMINAL for j in jobs.values()):
+            break
+        if args.wait_minutes and time.monotonic() - t0 >= 60 * args.wait_minutes:
+            break
+    for w in todo:
+        if sweep_key(w) not in exported and client.results(sweep_id=w.job["id"]):
+            log(f"exported (incomplete) {export_sweep(client, mode, w, folder, info, complete=False)}")
+    return jobs
+
+
 def main(argv=None) -> int:
     args = parse_args(argv)
-    mode = QUICK if args.quick else FULL
+    mode = next(m for m in MODES.values() if getattr(args, m.name))
     if args.seeds:
         mode = replace(mode, seeds=tuple(int(s) for s in args.seeds.split(",")), mu_seeds=(), nc_seeds=(),
                        extra_theta_seeds=tuple(int(s) for s in args.seeds.split(",")))
@@ -665,24 +752,33 @@ def main(argv=None) -> int:
         mode = replace(mode, large_omega=args.large_omega)
     groups = set(args.groups.split(","))
     sweeps = plan(mode, groups)
+    folder = args.data or os.path.join(REPO, "docs", "data", "campaign", mode.name)
     if args.estimate:
-        estimate(mode, sweeps, args.rate)
+        estimate(mode, sweeps, args.rate, folder)
         return 0
     client, local = connect(args)
     try:
-        submit(client, mode, sweeps)
-        kids = oscillation_children(client, [w.job["id"] for w in sweeps])
-        jobs = wait_jobs(client, kids + [w.job["id"] for w in sweeps], f"{mode.name} sweeps",
-                         max_seconds=60 * args.wait_minutes)
+        info = client.server_info()
+        for w in sweeps:
+            if already_done(folder, w, info["engine_version"]):
+                w.job = {"id": sweep_key(w), "archived": True}
+        todo = [w for w in sweeps if not w.job.get("archived")]
+        log(f"{len(sweeps) - len(todo)} of {len(sweeps)} sweeps are complete in {folder} "
+            f"(engine {info['engine_version']}): not run again")
+        submit(client, mode, todo)
+        jobs = run_and_export(client, mode, todo, folder, info, args)
         bad = [j for j in jobs.values() if j["state"] in ("FAILED", "CANCELLED") and j["kind"] != "SWEEP"]
-        unfinished = sum(j["state"] not in ("SUCCEEDED", "FAILED", "CANCELLED") for j in jobs.values())
+        unfinished = sum(j["state"] not in TERMINAL for j in jobs.values())
         for j in bad[:10]:
             log(f"job {j['id']} {j['state']}: {j['error']}")
         osc = [j for j in jobs.values() if j["kind"] == "OSCILLATION" and j["state"] == "SUCCEEDED"]
-        log(f"{len(osc)} points; daemon wall time {sum(wall_seconds(j) for j in osc):.0f} job-s in total")
-        numbers = figures(client, mode, sweeps, args.out)
+        steps = sum(int(j["progress"].get("step", 0)) for j in osc)
+        log(f"{len(osc)} points run here; daemon wall time {sum(wall_seconds(j) for j in osc):.0f} job-s, "
+            f"{steps * mode.n:.3g} particle-steps (oscillations only)")
+        numbers = draw(folder, mode, sweeps, args.out)
         numbers["failed_jobs"] = [{"id": j["id"], "state": j["state"], "error": j["error"]} for j in bad]
-        numbers["sweep_ids"] = {f"{w.group}/seed{w.seed}/{w.key:g}": w.job["id"] for w in sweeps}
+        numbers["sweep_ids"] = {sweep_key(w): w.job["id"] for w in sweeps}
+        numbers["particle_steps_this_run"] = steps * mode.n
         path = os.path.join(args.out, f"numbers_{mode.name}.json")
         with open(path, "w") as f:
             json.dump(numbers, f, indent=1, default=float)
@@ -695,6 +791,21 @@ def main(argv=None) -> int:
         client.close()
         if local is not None:
             local.stop()
+
+
+def draw(folder: str, mode: Mode, sweeps: list[Sweep], out: str) -> dict:
+    """The figures and numbers from the campaign folder alone (what figures.py does, too), plus the
+    headline numbers in out/paper_numbers.json."""
+    archive = Archive(folder)
+    numbers = figures(archive, mode, sweeps, out)
+    numbers["engine_versions"] = archive.engine_versions()
+    headline = paper_numbers(numbers, asdict(mode))
+    for v in headline.values():
+        v["engine_versions"] = numbers["engine_versions"]
+    with open(os.path.join(out, "paper_numbers.json"), "w") as f:
+        json.dump(headline, f, indent=1, default=float)
+        f.write("\n")
+    return numbers
 
 
 if __name__ == "__main__":

@@ -145,5 +145,5 @@ def theta_name(theta: float) -> str:
     return f"{theta:.3g}"
 
 
-__all__ = ["shearjam", "Client", "LocalDaemon", "log", "add_daemon_args", "connect", "wait_jobs",
+__all__ = ["shearjam", "Client", "LocalDaemon", "TERMINAL", "log", "add_daemon_args", "connect", "wait_jobs",
            "oscillation_children", "fetch_loop", "wall_seconds", "close", "mean_std", "fmt_pm", "theta_name", "REPO"]

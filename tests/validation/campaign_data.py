@@ -1,0 +1,279 @@
+"""The validation campaign's committed data, and the two places the figures read it from.
+
+A finished sweep of reproduce_paper.py is exported to one JSON file under the campaign folder
+(docs/data/campaign/<mode>/<sweep key>.json). The file is the whole record of that sweep:
+
+    format            FORMAT below
+    key, sweep        the sweep's place in the plan (group, seed, key, phis, gammas, thetas, nc_i, omega, mu)
+    mode              the mode it belongs to (N, dphi, Nc_F, samples, thresholds, ...)
+    provenance        engine version, daemon version and build revision, the sweep's job id and spec
+                      as the daemon stored it (defaults filled in), export time
+    complete          every point of the sweep finished (SUCCEEDED); a partial export says False
+    rows              the QueryResults rows, one per finished point (seed, N, mu, omega, dt included)
+    phase_diagram     GetPhaseDiagram at the mode's thresholds
+    loops             {job id: [[cycle, gamma, sigma], ...]}: the loops the figures draw
+    force_chains      {job id: {...}}: the snapshots of Fig. 3
+
+`LiveSource` (a daemon) and `Archive` (a campaign folder) answer the same four questions, so the
+figures are drawn by one piece of code from either; reproduce_paper.py draws them from the
+archive it has just written, which keeps the committed data the single source of every figure.
+Nothing here computes physics.
+"""
+
+from __future__ import annotations
+
+import glob
+import json
+import os
+import time
+from dataclasses import asdict
+
+import numpy as np
+
+from sj_common import fetch_loop
+
+FORMAT = 1
+
+
+def sweep_key(w) -> str:
+    """A file name for a planned sweep: unique within a mode (group, seed, key, omega, Nc_I, mu)."""
+    return f"{w.group}_s{w.seed}_k{w.key:g}_w{w.omega:g}_nc{w.nc_i}_mu{w.mu:g}"
+
+
+def _round(x, digits=7):
+    return float(f"{x:.{digits}g}")
+
+
+# ---------------------------------------------------------------- the two sources
+
+class LiveSource:
+    """Results straight from a daemon (reproduce_paper.py before it exports)."""
+
+    def __init__(self, client):
+        self.client = client
+
+    def results(self, w) -> list[dict]:
+        return self.client.results(sweep_id=w.job["id"])
+
+    def phase_diagram(self, w, g_th: float, eta_th: float) -> dict:
+        return self.client.phase_diagram(w.job["id"], storage_modulus_threshold=g_th, viscosity_threshold=eta_th)
+
+    def force_chains(self, row) -> dict | None:
+        return self.client.force_chains({"job_final": row["job_id"]})
+
+    def loop(self, row) -> list[dict] | None:
+        return fetch_loop(self.client, row["job_id"])
+
+
+class Archive:
+    """Results from a campaign folder (figures.py, and reproduce_paper.py after exporting)."""
+
+    def __init__(self, folder: str):
+        self.folder = folder
+        self.records: dict[str, dict] = {}
+        for path in sorted(glob.glob(os.path.join(folder, "*.json"))):
+            with open(path) as f:
+                rec = json.load(f)
+            if rec.get("format") != FORMAT:
+                raise ValueError(f"{path}: format {rec.get('format')!r}, this reader knows {FORMAT}")
+            for r in rec["rows"]:
+                r["_key"] = rec["key"]
+            self.records[rec["key"]] = rec
+
+    def record(self, w) -> dict | None:
+        return self.records.get(sweep_key(w))
+
+    def results(self, w) -> list[dict]:
+        rec = self.record(w)
+        return list(rec["rows"]) if rec else []
+
+    def phase_diagram(self, w, g_th: float, eta_th: float) -> dict:
+        rec = self.record(w)
+        if rec is None:
+            return {"labels": [], "dst": [], "thresholds": [], "points_finished": 0, "points_total": 0}
+        pd = rec["phase_diagram"]
+        if (pd["storage_modulus_threshold"], pd["viscosity_threshold"]) != (g_th, eta_th):
+            raise ValueError(f"{rec['key']}: phase diagram stored at G_th = {pd['storage_modulus_threshold']}, "
+                             f"eta_th = {pd['viscosity_threshold']}; the figures ask for {g_th}, {eta_th}")
+        return pd
+
+    def force_chains(self, row) -> dict | None:
+        fc = self.records[row["_key"]]["force_chains"].get(str(row["job_id"]))
+        if fc is None:
+            return None
+        c = fc["contacts"]
+        return dict(fc, positions=np.array(fc["positions"]), diameters=np.array(fc["diameters"]),
+                    contacts={k: np.array(v) for k, v in c.items()})
+
+    def loop(self, row) -> list[dict] | None:
+        samples = self.records[row["_key"]]["loops"].get(str(row["job_id"]))
+        if samples is None:
+            return None
+        return [{"cycle": int(c), "gamma": g, "shear_stress": s} for c, g, s in samples]
+
+    def sweeps(self):
+        """The planned sweeps recorded here, as reproduce_paper.Sweep objects (job = {"id": key})."""
+        from reproduce_paper import Sweep  # the plan's own type; imported late to keep the modules apart
+        out = []
+        for key, rec in sorted(self.records.items()):
+            s = dict(rec["sweep"])
+            for k in ("phis", "gammas", "thetas"):
+                s[k] = tuple(s[k])
+            out.append(Sweep(**s, job={"id": key}))
+        return out
+
+    def engine_versions(self) -> list[str]:
+        return sorted({str(r["provenance"].get("engine_version")) for r in self.records.values()})
+
+    def mode_dict(self) -> dict:
+        modes = {json.dumps(r["mode"], sort_keys=True) for r in self.records.values()}
+        if len(modes) != 1:
+            raise ValueError(f"{self.folder}: {len(modes)} different modes in one campaign folder")
+        return json.loads(modes.pop())
+
+
+# ---------------------------------------------------------------- exporting
+
+def figure_points(mode, w) -> tuple[list, list]:
+    """(phi, gamma0_I, theta) of the loops and force chains that the figures draw from this sweep:
+    only the main sweep of the mode's first seed (Figs. 3, 5 and 12 show one sample)."""
+    if w.group != "main" or w.seed != mode.seeds[0]:
+        return [], []
+    loops = [(mode.phi_f, mode.gamma_f, 0.0), (mode.phi_f, mode.gamma_f, np.pi / 2), (mode.phi_f, mode.gamma_sj, 0.0)]
+    chains = [(mode.phi_f, g, 0.0) for g in mode.chain_gammas]
+    return loops, chains
+
+
+def _match(rows, phi, gamma, theta):
+    from sj_common import close
+    for r in rows:
+        if close(r["phi"], phi) and close(r["gamma0_initial"], gamma) and close(r["theta"], theta):
+            return r
+    return None
+
+
+def export_sweep(client, mode, w, folder: str, info: dict, complete: bool) -> str:
+    """Writes the sweep's record (module docstring) and returns its path. Written to a temporary
+    name and renamed, so an interrupted export never leaves a half file behind."""
+    rows = client.results(sweep_id=w.job["id"])
+    pd = client.phase_diagram(w.job["id"], storage_modulus_threshold=mode.g_th, viscosity_threshold=mode.eta_th)
+    pd = dict(pd, storage_modulus_threshold=mode.g_th, viscosity_threshold=mode.eta_th)
+    for lab in pd["labels"]:
+        lab.pop("phase_enum", None)
+    loop_at, chain_at = figure_points(mode, w)
+    loops, chains = {}, {}
+    for p in loop_at:
+        r = _match(rows, *p)
+        if r is not None:
+            loops[str(r["job_id"])] = [[s["cycle"], _round(s["gamma"]), _round(s["shear_stress"])]
+                                       for s in fetch_loop(client, r["job_id"])]
+    for p in chain_at:
+        r = _match(rows, *p)
+        if r is not None:
+            fc = client.force_chains({"job_final": r["job_id"]})
+            chains[str(r["job_id"])] = {
+                "box": fc["box"], "gamma": fc["gamma"],
+                "positions": [[_round(a, 6), _round(b, 6)] for a, b in fc["positions"]],
+                "diameters": [_round(d, 6) for d in fc["diameters"]],
+                "contacts": {"i": [int(i) for i in fc["contacts"]["i"]], "j": [int(j) for j in fc["contacts"]["j"]],
+                             "force": [_round(x, 4) for x in fc["contacts"]["force"]]}}
+    job = client.get_job(w.job["id"])
+    sweep = {k: v for k, v in asdict(w).items() if k != "job"}
+    rec = {
+        "format": FORMAT,
+        "key": sweep_key(w),
+        "sweep": sweep,
+        "mode": asdict(mode),
+        "provenance": {
+            "engine_version": info.get("engine_version"),
+            "daemon_version": info.get("version"),
+            "git_revision": info.get("git_revision"),
+            "sweep_job_id": w.job["id"],
+            "sweep_spec": job.get("spec"),
+            "exported": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        },
+        "complete": bool(complete),
+        "rows": [{k: v for k, v in r.items() if k != "cycles"} for r in rows],
+        "phase_diagram": pd,
+        "loops": loops,
+        "force_chains": chains,
+    }
+    os.makedirs(folder, exist_ok=True)
+    path = os.path.join(folder, sweep_key(w) + ".json")
+    tmp = path + ".tmp"
+    with open(tmp, "w") as f:
+        json.dump(rec, f, separators=(",", ":"), default=float)
+        f.write("\n")
+    os.replace(tmp, path)
+    return path
+
+
+def already_done(folder: str, w, engine_version: str) -> bool:
+    """Whether the committed data hold this sweep complete, computed by this engine version: then
+    it is not submitted again (the resume rule of reproduce_paper.py)."""
+    path = os.path.join(folder, sweep_key(w) + ".json")
+    if not os.path.exists(path):
+        return False
+    with open(path) as f:
+        rec = json.load(f)
+    same_plan = {k: v for k, v in rec["sweep"].items()} == json.loads(json.dumps(
+        {k: v for k, v in asdict(w).items() if k != "job"}))
+    return bool(rec.get("complete")) and rec["provenance"].get("engine_version") == engine_version and same_plan
+
+
+# ---------------------------------------------------------------- headline numbers
+
+PAPER = {"phi_iso": 0.821, "phi_sj": 0.795}
+
+
+def grid_step(grid, value) -> float | None:
+    """The spacing of the grid interval that holds value (None outside the grid or for nan)."""
+    g = sorted(grid)
+    if value is None or not np.isfinite(value):
+        return None
+    for a, b in zip(g, g[1:]):
+        if a <= value <= b:
+            return round(float(b - a), 12)
+    return None
+
+
+def paper_numbers(numbers: dict, mode: dict) -> dict:
+    """The headline numbers in the layout of docs/data/paper_numbers.json: for each, value, stderr,
+    seeds (those that gave a value), n, omega, dphi, cycles_initial and the paper's value (None where
+    the paper prints only a curve)."""
+    base = {"n": mode["n"], "omega": mode["omega"], "dphi": mode["dphi"], "cycles_initial": mode["nc_i"]}
+    out: dict = {}
+
+    def put(name, entry, seeds, paper=None, grid=None, **extra):
+        m, e, _, vals = entry
+        good = [s for s, v in zip(seeds, vals) if v is not None and np.isfinite(v)]
+        rec = dict(base, value=m if np.isfinite(m) else None, stderr=e if np.isfinite(e) else None,
+                   seeds=good, per_seed=[v for v in vals if v is not None and np.isfinite(v)],
+                   paper=paper, **extra)
+        step = grid_step(grid, m) if grid else None
+        if step is not None:
+            # Each seed's crossing is interpolated inside one grid interval; read as uniform there
+            # (standard deviation step/sqrt(12)) and not averaged down over seeds, since all seeds share
+            # the grid, it adds in quadrature to the seed scatter (docs/VALIDATION.md, "Campaign data").
+            rec["grid_step"] = step
+            se = rec["stderr"] or 0.0
+            rec["uncertainty"] = float(np.hypot(se, step / np.sqrt(12)))
+        out[name] = rec
+
+    phis, mu_phis = mode.get("phis"), mode.get("mu_phis")
+    iso = numbers.get("main_phi_iso_sj")
+    seeds = sorted(int(s) for s in numbers.get("points_main", {}))
+    if iso:
+        put("phi_iso", iso["phi_iso"], seeds, PAPER["phi_iso"], phis, gamma0_initial=iso["gamma_small"])
+        put("phi_sj", iso["phi_sj"], seeds, PAPER["phi_sj"], phis, gamma0_initial=iso["gamma_large"], theta=0.0)
+    for mu, v in numbers.get("mu", {}).items():
+        mu_seeds = list(numbers.get("mu_seeds", {}).get(mu, []))
+        for key in ("phi_iso", "phi_sj"):
+            if key in v:
+                put(f"{key}_mu{mu}", v[key], mu_seeds or seeds, PAPER[key] if float(mu) == 1.0 else None,
+                    phis if float(mu) == 1.0 else mu_phis, mu=float(mu))
+    for nc, per_phi in numbers.get("nc", {}).items():
+        nc_seeds = list(numbers.get("nc_seeds", {}).get(nc, []))
+        for phi, v in per_phi.items():
+            put(f"gamma0_min_nc{nc}_phi{phi}", v, nc_seeds or seeds, None, nc_initial=int(nc), phi=float(phi))
+    return out

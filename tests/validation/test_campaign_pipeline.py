@@ -1,0 +1,126 @@
+"""The campaign's data pipeline, end to end at a size that says nothing about physics (--tiny):
+reproduce_paper.py runs every sweep group through a real shearjamd and exports each finished
+sweep; figures.py redraws everything from the exported files alone; a rerun on a fresh database
+(another machine) runs only what the committed data do not hold for this engine version.
+
+Needs SHEARJAMD and SHEARJAM_PROTO_PATH (set by ctest)."""
+
+from __future__ import annotations
+
+import glob
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+REPRODUCE = os.path.join(HERE, "reproduce_paper.py")
+FIGURES = os.path.join(HERE, "figures.py")
+HEADLINE_FIELDS = {"value", "stderr", "seeds", "n", "omega", "dphi", "cycles_initial", "paper"}
+
+
+def run(*args, cwd):
+    p = subprocess.run([sys.executable, *args], cwd=cwd, capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, f"{args[0]} exited {p.returncode}\n{p.stdout[-3000:]}\n{p.stderr[-3000:]}"
+    return p
+
+
+def tiny(tmp, db, out):
+    run(REPRODUCE, "--tiny", "--db", str(tmp / db), "--data", str(tmp / "data"), "--out", str(tmp / out), cwd=tmp)
+    with open(tmp / out / "numbers_tiny.json") as f:
+        return json.load(f)
+
+
+def records(folder):
+    out = {}
+    for path in sorted(glob.glob(os.path.join(folder, "*.json"))):
+        with open(path) as f:
+            out[os.path.basename(path)] = json.load(f)
+    return out
+
+
+@pytest.fixture(scope="module")
+def first(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("campaign")
+    return tmp, tiny(tmp, "a.db", "live")
+
+
+def test_every_sweep_is_exported_complete_with_its_provenance(first):
+    tmp, numbers = first
+    recs = records(tmp / "data")
+    # --tiny plans 2 seeds x (main, large, theta, 2 mu sweeps, nc) = 12 sweeps
+    assert len(recs) == 12
+    for name, r in recs.items():
+        assert r["complete"], name
+        assert r["rows"], name
+        prov = r["provenance"]
+        assert prov["engine_version"] and prov["sweep_spec"], name
+        seeds = {row["seed"] for row in r["rows"]}
+        assert seeds == {r["sweep"]["seed"]}, name
+    assert numbers["particle_steps_this_run"] > 0
+
+
+def test_headline_numbers_carry_what_a_referee_needs(first):
+    tmp, _ = first
+    with open(tmp / "live" / "paper_numbers.json") as f:
+        headline = json.load(f)
+    for name in ("phi_iso", "phi_sj"):
+        assert HEADLINE_FIELDS <= set(headline[name]), name
+        assert headline[name]["n"] == 64 and headline[name]["dphi"] == 1e-3
+        assert 0.7 < headline[name]["value"] < 0.9
+        assert headline[name]["seeds"] == [1, 2]
+    assert headline["phi_iso"]["paper"] == 0.821 and headline["phi_sj"]["paper"] == 0.795
+
+
+def test_figures_from_the_data_alone_match_the_run(first):
+    tmp, numbers = first
+    run(FIGURES, "--data", str(tmp / "data"), "--out", str(tmp / "replot"), cwd=tmp)
+    with open(tmp / "live" / "paper_numbers.json") as a, open(tmp / "replot" / "paper_numbers.json") as b:
+        assert json.load(a) == json.load(b)
+    drawn = sorted(os.path.basename(p) for p in numbers["figures"])
+    assert len(drawn) >= 12  # Figs. 3-14: force chains, loops, moduli, phase diagrams, thresholds
+    assert sorted(os.path.basename(p) for p in glob.glob(str(tmp / "replot" / "*.png"))) == drawn
+
+
+def test_a_rerun_elsewhere_runs_only_what_the_data_lack(first):
+    tmp, _ = first
+    # Another machine: a fresh database, the same committed data. Nothing runs.
+    again = tiny(tmp, "b.db", "again")
+    assert again["particle_steps_this_run"] == 0
+    # A sweep exported by another engine version, or exported incomplete, runs again (and only it).
+    path = tmp / "data" / "theta_s1_k0_w0.1_nc1_mu1.json"
+    rec = json.loads(path.read_text())
+    rec["provenance"]["engine_version"] = "0.0.0-old"
+    path.write_text(json.dumps(rec))
+    path2 = tmp / "data" / "nc_s2_k2_w0.1_nc2_mu1.json"
+    rec2 = json.loads(path2.read_text())
+    rec2["complete"] = False
+    path2.write_text(json.dumps(rec2))
+    before = records(tmp / "data")
+    third = tiny(tmp, "c.db", "third")
+    after = records(tmp / "data")
+    rerun = {k for k in after if after[k]["provenance"]["exported"] != before[k]["provenance"]["exported"]
+             or after[k]["provenance"]["sweep_job_id"] != before[k]["provenance"]["sweep_job_id"]}
+    assert rerun == {path.name, path2.name}
+    assert after[path.name]["provenance"]["engine_version"] != "0.0.0-old" and after[path2.name]["complete"]
+    assert third["particle_steps_this_run"] > 0
+
+
+COMMITTED = os.path.join(HERE, "..", "..", "docs", "data", "campaign")
+
+
+@pytest.mark.parametrize("folder", sorted(glob.glob(os.path.join(COMMITTED, "*", ""))) or
+                         [pytest.param(None, marks=pytest.mark.skip(reason="no committed campaign data yet"))])
+def test_committed_campaign_data_redraw(folder, tmp_path):
+    """Every committed campaign folder redraws without a daemon; the campaign's own folder gives
+    back the committed docs/data/paper_numbers.json."""
+    run(FIGURES, "--data", folder, "--out", str(tmp_path), cwd=tmp_path)
+    with open(tmp_path / "paper_numbers.json") as f:
+        got = json.load(f)
+    assert HEADLINE_FIELDS <= set(got["phi_iso"])
+    committed = os.path.join(COMMITTED, "..", "paper_numbers.json")
+    if os.path.basename(os.path.normpath(folder)) == "campaign" and os.path.exists(committed):
+        with open(committed) as f:
+            assert got == json.load(f)
