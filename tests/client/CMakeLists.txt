@@ -19,4 +19,10 @@ if(TARGET shearjam AND TARGET shearjamd)
     COMMAND /usr/bin/python3 -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/python)
   set_tests_properties(client_python PROPERTIES TIMEOUT 600
     ENVIRONMENT "SHEARJAMD=$<TARGET_FILE:shearjamd>;SHEARJAM_PROTO_PATH=${SHEARJAM_PYTHON_PROTO_DIR};PYTHONPATH=${CMAKE_SOURCE_DIR}/client/python")
+
+  # Every shell command of README.md and docs/CLIENTS.md, run as written at N = 64 (issue 11.4).
+  add_test(NAME client_docs
+    COMMAND /usr/bin/python3 -m pytest -q -s -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/docs)
+  set_tests_properties(client_docs PROPERTIES TIMEOUT 900
+    ENVIRONMENT "SHEARJAM_SOURCE_DIR=${CMAKE_SOURCE_DIR};SHEARJAM_BUILD_DIR=${CMAKE_BINARY_DIR}")
 endif()

@@ -4,7 +4,7 @@
     /usr/bin/python3 client/python/examples/quick_sweep.py            # submit (or reuse) the sweep, plot it
     /usr/bin/python3 client/python/examples/quick_sweep.py --sweep last  # plot the newest finished sweep
 
-Which daemon: --server if given; else one on 127.0.0.1:50051; else a shearjamd started here on
+Which daemon: --server if given; else one on 127.0.0.1:50051 ($SHEARJAM_DEFAULT_SERVER moves it); else a shearjamd started here on
 ./shearjam.db — the file the `shearjam` CLI's embedded default uses, so a sweep the CLI ran is
 found again (identical specs are deduplicated by the daemon: nothing is recomputed).
 
@@ -57,6 +57,8 @@ def parse_args(argv=None):
     p.add_argument("--db", default="shearjam.db", help="database of the local daemon, if one is started")
     p.add_argument("--out", default="plots", help="directory for the PNGs")
     p.add_argument("--sweep", help="plot this sweep id (or 'last') instead of submitting one")
+    p.add_argument("--plot-partial", action="store_true",
+                   help="if the sweep failed or was cancelled, plot the points that finished (still exit 4)")
     p.add_argument("--n", type=int, default=256)
     p.add_argument("--phi", type=number_list, default=[0.80, 0.82, 0.84])
     p.add_argument("--gamma0", type=number_list, default=[0.01, 0.05, 0.2, 0.5])
@@ -148,6 +150,13 @@ def main(argv=None) -> int:
             stop.set()
             printer.join()
         if sweep["state"] != "SUCCEEDED":
+            # A failed sweep stops the script (exit 4) rather than drawing a partial picture that reads like
+            # the whole one; --plot-partial asks for the points that finished, still exiting 4.
+            if not args.plot_partial:
+                print(f"quick_sweep: sweep {sid} {sweep['state']}: {sweep['error']}\n"
+                      f"  no summary plots drawn; `--sweep {sid} --plot-partial` plots the points that finished",
+                      file=sys.stderr)
+                return 4
             print(f"quick_sweep: sweep {sid} {sweep['state']}: {sweep['error']} — plotting the points that finished",
                   file=sys.stderr)
 

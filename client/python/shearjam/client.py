@@ -8,6 +8,7 @@ names ("SUCCEEDED", "OSCILLATION", "J"); unset `optional` fields become None; id
 
 from __future__ import annotations
 
+import os
 import re
 import time
 import warnings
@@ -24,7 +25,9 @@ from shearjam.v1 import shearjam_pb2_grpc as pb_grpc
 
 from .errors import JobFailed, ShearjamError, from_rpc_error
 
-DEFAULT_ADDRESS = "127.0.0.1:50051"
+# The CLI probes the same address and honours the same variable (client/cli/connection.cc), so that
+# a script and the CLI agree on which daemon is "the default one"; tests on a shared machine move it.
+DEFAULT_ADDRESS = os.environ.get("SHEARJAM_DEFAULT_SERVER") or "127.0.0.1:50051"
 TERMINAL_STATES = ("SUCCEEDED", "FAILED", "CANCELLED")
 
 # ------------------------------------------------------------------ message <-> dict

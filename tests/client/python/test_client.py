@@ -297,3 +297,22 @@ def test_quick_sweep_example_writes_the_plots(daemon, tmp_path):
     assert "G' of sweep" in r.stdout
     for name in ("loop", "moduli", "theta", "phase", "force_chains"):
         _assert_png(str(out / f"{name}.png"))
+
+
+def test_quick_sweep_stops_on_a_failed_sweep(client, daemon, tmp_path):
+    """A sweep that did not succeed stops the example script (issue 11.4): exit 4, a message naming the sweep
+    and its state, and no summary plots that would read like the whole sweep."""
+    import subprocess
+    import sys
+    job = client.submit_sweep(64, phis=[0.80], gamma0_initials=[0.1], thetas=[0.0], seed=17, **SMALL,
+                              omega=0.01, cycles_initial=1000, cycles_probe=1, samples_per_cycle=32)
+    client.cancel(job["id"])
+    with pytest.raises(shearjam.JobFailed):
+        client.wait(job["id"], timeout=60)
+    script = os.path.join(os.path.dirname(__file__), "..", "..", "..", "client", "python", "examples", "quick_sweep.py")
+    out = tmp_path / "plots"
+    r = subprocess.run([sys.executable, script, "--server", daemon.address, "--out", str(out), "--sweep", str(job["id"])],
+                       capture_output=True, text=True, timeout=90)
+    assert r.returncode == 4, (r.returncode, r.stderr)
+    assert f"sweep {job['id']} CANCELLED" in r.stderr and "no summary plots drawn" in r.stderr, r.stderr
+    assert not (out / "moduli.png").exists() and not (out / "phase.png").exists()
