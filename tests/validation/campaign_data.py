@@ -272,6 +272,14 @@ def paper_numbers(numbers: dict, mode: dict) -> dict:
             if key in v:
                 put(f"{key}_mu{mu}", v[key], mu_seeds or seeds, PAPER[key] if float(mu) == 1.0 else None,
                     phis if float(mu) == 1.0 else mu_phis, mu=float(mu))
+    # The theta scan at the fragile point (Fig. 4 inset): G' per theta over seeds. The paper: peaks at
+    # n pi, ~0 near (n + 1/2) pi; mirror symmetry makes theta and theta + pi equally likely.
+    scan = numbers.get("theta_scan", {})
+    for t, (m, e, c) in numbers.get("theta_mean", {}).items():
+        t = float(t)
+        vals = [b for s in sorted(scan, key=int) for a, b in scan[s] if abs(a - t) < 1e-6]
+        put(f"gp_theta{t / np.pi:.3g}pi", (m, e, c, vals), sorted((int(s) for s in scan), key=int), None,
+            theta=t, **numbers.get("theta_point", {}))
     for nc, per_phi in numbers.get("nc", {}).items():
         nc_seeds = list(numbers.get("nc_seeds", {}).get(nc, []))
         for phi, v in per_phi.items():

@@ -356,6 +356,44 @@ def figures(src, mode: Mode, sweeps: list[Sweep], out: str) -> dict:
     numbers["points_main"] = {s: len(r) for s, r in rows.items()}
     written = numbers["figures"]
 
+    # Fig. 4 and inset: G' vs gamma0_I at phi_f for theta = 0, pi/2; G' vs theta at GAMMA_F. The inset
+    # (the theta scan, a sweep group of its own) is drawn also when no main sweep has finished yet.
+    theta_rows = {w.seed: src.results(w) for w in sweeps if w.group == "theta"}
+    theta_rows = {s: tr for s, tr in theta_rows.items() if tr}
+    if rows or theta_rows:
+        fig = new_fig(9.5, 4.2)
+        ax = fig.add_subplot(1, 2, 1)
+        if rows:
+            shade_fragile(ax, [pds[s] for s in seeds], phi_f, all_gammas)
+            seed_curves(ax, rows, phi_f, 0.0, "storage_modulus", "k", "θ = 0", floor=FLOOR)
+            seed_curves(ax, rows, phi_f, PI / 2, "storage_modulus", "tab:red", "θ = π/2", floor=FLOOR)
+            ax.axhline(G_TH, ls="--", color="0.4", lw=0.8, label=f"G_th = {G_TH:g}")
+            ax.legend(fontsize="small")
+        ax.set(xscale="log", yscale="log", xlabel="γ0_I", ylabel="G′ [k_n]",
+               title=f"Fig. 4: φ = {phi_f} (shaded: F)")
+        ax = fig.add_subplot(1, 2, 2)
+        numbers["theta_scan"] = {}
+        for s, tr in sorted(theta_rows.items()):
+            tr = sorted(tr, key=lambda r: r["theta"])
+            th = np.array([r["theta"] for r in tr])
+            gp = np.array([r["storage_modulus"] for r in tr])
+            ax.plot(th / PI, np.maximum(gp, FLOOR), ".-", ms=4, lw=0.6, alpha=0.5, label=f"seed {s}")
+            numbers["theta_scan"][s] = [[float(a), float(b)] for a, b in zip(th, gp)]
+        if theta_rows:
+            thetas = sorted({r["theta"] for tr in theta_rows.values() for r in tr})
+            stats = [mean_std(r["storage_modulus"] for tr in theta_rows.values() for r in pick(tr, theta=t))
+                     for t in thetas]
+            ax.errorbar(np.array(thetas) / PI, [max(m, FLOOR) for m, _, _ in stats],
+                        yerr=[e if np.isfinite(e) else 0 for _, e, _ in stats], fmt="o-", color="k", ms=5,
+                        capsize=2, label="mean ± SE")
+            numbers["theta_mean"] = {f"{t:.6f}": list(st) for t, st in zip(thetas, stats)}
+            numbers["theta_point"] = {"phi": PHI_F, "gamma0_initial": GAMMA_F}
+        ax.axhline(G_TH, ls="--", color="0.4", lw=0.8)
+        ax.set(yscale="log", xlabel="θ / π", ylabel="G′ [k_n]", title=f"inset: φ = {PHI_F}, γ0_I = {GAMMA_F}")
+        ax.legend(fontsize="x-small")
+        fig.suptitle(f"G′ against γ0_I and θ ({tag}; {len(seeds)} seeds; dots: seeds, line: mean)", fontsize=9)
+        written.append(save(fig, out, "fig04_gp_vs_gamma_theta.png"))
+
     if rows:
         s1 = seeds[0]
         # Fig. 3: force chains at phi_f, theta = 0, gamma0_I = 0.1, 0.12, 1.0 (seed s1).
@@ -373,32 +411,6 @@ def figures(src, mode: Mode, sweeps: list[Sweep], out: str) -> dict:
                                          f"{label_at(pds[s1], phi_f, g)}")
             _shrink(fig_path)
             written.append(fig_path)
-
-        # Fig. 4 and inset: G' vs gamma0_I at phi_f for theta = 0, pi/2; G' vs theta at GAMMA_F.
-        fig = new_fig(9.5, 4.2)
-        ax = fig.add_subplot(1, 2, 1)
-        shade_fragile(ax, [pds[s] for s in seeds], phi_f, all_gammas)
-        seed_curves(ax, rows, phi_f, 0.0, "storage_modulus", "k", "θ = 0", floor=FLOOR)
-        seed_curves(ax, rows, phi_f, PI / 2, "storage_modulus", "tab:red", "θ = π/2", floor=FLOOR)
-        ax.axhline(G_TH, ls="--", color="0.4", lw=0.8, label=f"G_th = {G_TH:g}")
-        ax.set(xscale="log", yscale="log", xlabel="γ0_I", ylabel="G′ [k_n]",
-               title=f"Fig. 4: φ = {phi_f} (shaded: F)")
-        ax.legend(fontsize="small")
-        ax = fig.add_subplot(1, 2, 2)
-        theta_rows = {w.seed: src.results(w) for w in sweeps if w.group == "theta"}
-        theta_rows = {s: tr for s, tr in theta_rows.items() if tr}
-        numbers["theta_scan"] = {}
-        for s, tr in sorted(theta_rows.items()):
-            tr = sorted(tr, key=lambda r: r["theta"])
-            th = np.array([r["theta"] for r in tr])
-            gp = np.array([r["storage_modulus"] for r in tr])
-            ax.plot(th / PI, np.maximum(gp, FLOOR), "o-", ms=4, label=f"seed {s}")
-            numbers["theta_scan"][s] = [[float(a), float(b)] for a, b in zip(th, gp)]
-        ax.axhline(G_TH, ls="--", color="0.4", lw=0.8)
-        ax.set(yscale="log", xlabel="θ / π", ylabel="G′ [k_n]", title=f"inset: φ = {PHI_F}, γ0_I = {GAMMA_F}")
-        ax.legend(fontsize="small")
-        fig.suptitle(f"G′ against γ0_I and θ ({tag}; {len(seeds)} seeds; dots: seeds, line: mean)", fontsize=9)
-        written.append(save(fig, out, "fig04_gp_vs_gamma_theta.png"))
 
         # Fig. 5: the last initial cycle at (phi_f, GAMMA_F), theta = 0 and pi/2.
         fig = new_fig(9.5, 4.0)
