@@ -14,18 +14,12 @@ if(SHEARJAM_NATIVE)
 endif()
 
 # dem_protocols: compression, oscillation, moduli, classification on top of dem_core.
-if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/src/protocols.cc)
-  add_library(dem_protocols src/protocols.cc src/placement.cc src/classify.cc)
-  target_link_libraries(dem_protocols PUBLIC dem_core)
-endif()
+add_library(dem_protocols src/protocols.cc src/placement.cc src/classify.cc)
+target_link_libraries(dem_protocols PUBLIC dem_core)
 
 # dem_codec: in-memory encodings of states (native binary, LAMMPS data/dump). Callers do the file I/O.
-if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/codec/CMakeLists.txt)
-  add_subdirectory(codec)
-endif()
+add_subdirectory(codec)
 
 # shearjam-demo: a small preparation + oscillation printed per cycle (README). Examples may print.
-if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/examples/oscillate_demo.cc AND TARGET dem_protocols)
-  add_executable(shearjam-demo examples/oscillate_demo.cc)
-  target_link_libraries(shearjam-demo PRIVATE dem_protocols)
-endif()
+add_executable(shearjam-demo examples/oscillate_demo.cc)
+target_link_libraries(shearjam-demo PRIVATE dem_protocols)

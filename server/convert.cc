@@ -1,10 +1,11 @@
 #include "convert.h"
 
+#include "dem/num.h"
+
 #include <google/protobuf/io/coded_stream.h>
 #include <google/protobuf/io/zero_copy_stream_impl_lite.h>
 
 #include <algorithm>
-#include <charconv>
 #include <cmath>
 #include <cstdio>
 #include <iterator>
@@ -17,13 +18,7 @@ namespace {
 
 constexpr double kTwoPi = 2.0 * M_PI;
 
-// Shortest text that reads back to the same double ("0.1", not "0.10000000000000001").
-std::string num(double v) {
-    char buf[64];
-    const auto r = std::to_chars(buf, buf + sizeof buf, v);
-    return std::string(buf, r.ptr);
-}
-std::string num(int64_t v) { return std::to_string(v); }
+using dem::num;
 
 // Engine fields the sweep checks through OscillationParams; the core names them without a prefix.
 constexpr const char* kOscillationParamFields[] = {"gamma0_probe", "omega", "cycles_initial", "cycles_probe",
@@ -403,17 +398,6 @@ std::string canonicalBytes(const google::protobuf::Message& m) {
         m.SerializeToCodedStream(&cos);
     }
     return out;
-}
-
-std::string specHash(const std::string& bytes) {
-    uint64_t h = 1469598103934665603ULL;  // FNV-1a 64 offset basis
-    for (unsigned char ch : bytes) {
-        h ^= ch;
-        h *= 1099511628211ULL;
-    }
-    char buf[17];
-    std::snprintf(buf, sizeof buf, "%016llx", static_cast<unsigned long long>(h));
-    return buf;
 }
 
 v1::PreparationSpec sweepPreparation(const v1::SweepSpec& sweep) {

@@ -9,6 +9,7 @@
 #include "dem/config.h"
 #include "dem/protocols.h"
 #include "dem/world.h"
+#include "spec_hash.h"
 #include "shearjam/v1/shearjam.pb.h"
 #include "shearjam/v1/worker.pb.h"
 
@@ -63,9 +64,8 @@ std::vector<dem::FieldError> validateRange(const v1::Range& r, const std::string
 std::vector<dem::FieldError> validateImport(v1::ImportStateRequest& req);
 std::vector<dem::FieldError> validateThresholds(v1::GetPhaseDiagramRequest& req);
 
-// Deterministic bytes of a message, and their hash (hex FNV-1a 64): the deduplication key.
+// Deterministic bytes of a message; their specHash (spec_hash.h) is the deduplication key.
 std::string canonicalBytes(const google::protobuf::Message& m);
-std::string specHash(const std::string& canonical_bytes);
 
 // Sweep expansion: the preparation (phi_targets = the sweep's phis, sorted) and one oscillation
 // spec per (phi, gamma0_I, theta), in that nesting order. Their source is

@@ -4,6 +4,8 @@
 
 #include <algorithm>
 
+#include "spec_hash.h"
+
 namespace shearjam {
 
 const char* const kJobColumns =
@@ -126,18 +128,8 @@ SubmitOutcome JobQueue::submit(const SubmitPlan& plan) {
         for (std::size_t k = 0; k < plan.jobs.size(); ++k) {
             const NewJob& nj = plan.jobs[k];
             std::string spec = nj.spec(o.ids);
-            std::string hash = [&] {
-                // FNV-1a 64 of the canonical bytes (convert.cc specHash, repeated here to keep the
-                // queue free of protobuf): the index narrows, the byte comparison decides.
-                uint64_t h = 1469598103934665603ULL;
-                for (unsigned char ch : spec) {
-                    h ^= ch;
-                    h *= 1099511628211ULL;
-                }
-                char buf[17];
-                std::snprintf(buf, sizeof buf, "%016llx", static_cast<unsigned long long>(h));
-                return std::string(buf);
-            }();
+            // The index narrows, the byte comparison decides.
+            std::string hash = specHash(spec);
             // The dependencies belong to the dedup key: the same spec after other jobs is another
             // job (docs/CLIENTS.md "Deduplication").
             std::vector<uint64_t> deps = nj.depends_on;

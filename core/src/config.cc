@@ -1,17 +1,11 @@
 #include "dem/config.h"
 
 #include <cmath>
-#include <sstream>
+
+#include "dem/num.h"
 
 namespace dem {
 namespace {
-
-std::string show(double v) {
-    std::ostringstream s;
-    s.precision(17);
-    s << v;
-    return s.str();
-}
 
 // Appends an error unless lo <= v <= hi (and v is finite). Inclusive/exclusive bounds are
 // spelled out in `allowed` so the message says exactly what is accepted.
@@ -19,8 +13,8 @@ void requireRange(std::vector<FieldError>& out, const char* field, double v, dou
                   bool hi_open) {
     bool ok = std::isfinite(v) && (lo_open ? v > lo : v >= lo) && (hi_open ? v < hi : v <= hi);
     if (ok) return;
-    std::string allowed = std::string(lo_open ? "(" : "[") + show(lo) + ", " + show(hi) + (hi_open ? ")" : "]");
-    out.push_back({field, show(v), allowed});
+    std::string allowed = std::string(lo_open ? "(" : "[") + num(lo) + ", " + num(hi) + (hi_open ? ")" : "]");
+    out.push_back({field, num(v), allowed});
 }
 
 }  // namespace

@@ -6,17 +6,16 @@
 // engine does (which step, which strain schedule, when the relaxation stops) is a function of
 // integer counters kept in the checkpoints, never of wall time or of how a run was split.
 #include <algorithm>
-#include <charconv>
 #include <chrono>
 #include <cmath>
 #include <limits>
 #include <sstream>
 #include <stdexcept>
 #include <string>
-#include <type_traits>
 #include <utility>
 
 #include "dem/protocols.h"
+#include "dem/num.h"
 
 namespace dem {
 namespace {
@@ -30,17 +29,6 @@ constexpr uint64_t kStopCheckSteps = 1000;
 // Progress is reported at most this often (wall clock), plus once at the end.
 constexpr double kProgressInterval = 1.0;  // seconds
 constexpr uint64_t kNoStep = std::numeric_limits<uint64_t>::max();
-
-// Shortest decimal text that reads back to the same double (for error messages).
-std::string num(double v) {
-    char buf[32];
-    auto r = std::to_chars(buf, buf + sizeof buf, v);
-    return std::string(buf, r.ptr);
-}
-template <class T>
-std::string num(T v) requires std::is_integral_v<T> {
-    return std::to_string(v);
-}
 
 // Adds an error for `field` unless `ok`. NaN fails every comparison, so `ok` written as a
 // range test (lo <= v && v <= hi) rejects it as well.

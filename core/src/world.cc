@@ -13,6 +13,7 @@
 #include <tuple>
 #include <utility>
 
+#include "dem/num.h"
 #include "world_impl.h"
 
 namespace dem {
@@ -459,13 +460,6 @@ StressTensor World::Impl::advance() {
 }
 
 namespace {
-
-std::string num(double v) {
-    std::ostringstream s;
-    s.precision(17);
-    s << v;
-    return s.str();
-}
 
 void requireValid(const WorldState& s) {
     const auto errors = validate(s);

@@ -18,6 +18,7 @@
 #include <unistd.h>
 
 #include "dem/codec.h"
+#include "dem/fnv1a.h"
 
 namespace dem {
 namespace {
@@ -133,15 +134,7 @@ std::size_t countHistory(const WorldState& s) {
     return c;
 }
 
-// FNV-1a 64, written independently of the codec, to re-seal deliberately edited blobs.
-uint64_t fnv1a64(std::string_view bytes) {
-    uint64_t h = 0xcbf29ce484222325ull;
-    for (unsigned char c : bytes) {
-        h ^= c;
-        h *= 0x100000001b3ull;
-    }
-    return h;
-}
+// Re-seals a deliberately edited blob, so that the decoder gets past the checksum to the check under test.
 void reseal(std::string& blob) {
     const uint64_t h = fnv1a64(std::string_view(blob).substr(0, blob.size() - 8));
     for (int b = 0; b < 8; ++b) blob[blob.size() - 8 + b] = static_cast<char>((h >> (8 * b)) & 0xff);
@@ -197,6 +190,19 @@ TEST(StateCodec, LayoutMatchesStateFormatDoc) {
     uint64_t l_bits = 0;
     std::memcpy(&l_bits, blob.data() + sectionBody(blob, "CLCK"), 8);
     EXPECT_EQ(l_bits, bits(s.L));
+}
+
+TEST(StateCodec, ChecksumIsStandardFnv1a64) {
+    // STATE_FORMAT.md promises FNV-1a 64, so other tools can verify a blob: the published test
+    // vectors (Fowler/Noll/Vo), then the trailer of a real blob over its header and payload.
+    EXPECT_EQ(fnv1a64(""), 0xcbf29ce484222325ull);
+    EXPECT_EQ(fnv1a64("a"), 0xaf63dc4c8601ec8cull);
+    EXPECT_EQ(fnv1a64("foobar"), 0x85944171f73967e8ull);
+    EXPECT_EQ(fnv1a64("bar", fnv1a64("foo")), fnv1a64("foobar"));  // a running hash continues
+    const std::string blob = encodeState(awkwardState());
+    uint64_t stored = 0;
+    std::memcpy(&stored, blob.data() + blob.size() - 8, 8);  // little-endian host
+    EXPECT_EQ(stored, fnv1a64(std::string_view(blob).substr(0, blob.size() - 8)));
 }
 
 TEST(StateCodec, RestoredRunContinuesBitForBit) {

@@ -7,6 +7,7 @@
 #include <map>
 #include <set>
 
+#include "dem/fnv1a.h"
 #include "dem/world.h"
 
 namespace dem {
@@ -134,13 +135,12 @@ TEST(LeesEdwards, PairAcrossTheBoundaryFeelsTheBulkForce) {
         for (int c = 0; c < 3; ++c) EXPECT_NEAR(byId(edge, id)[c], byId(bulk, id)[c], 1e-11);
 }
 
-uint64_t fnv1a(const void* data, std::size_t n, uint64_t h = 1469598103934665603ull) {
-    const auto* b = static_cast<const unsigned char*>(data);
-    for (std::size_t k = 0; k < n; ++k) h = (h ^ b[k]) * 1099511628211ull;
-    return h;
+uint64_t fnv1a(const void* data, std::size_t n, uint64_t h) {
+    return fnv1a64(std::string_view(static_cast<const char*>(data), n), h);
 }
 
 uint64_t stateHash(const WorldState& s) {
+    // The seed is not FNV's offset basis (a digit short): the golden hashes below were taken with it.
     uint64_t h = 1469598103934665603ull;
     const Particles& p = s.particles;
     for (const auto* v : {&p.x, &p.y, &p.cx, &p.cy, &p.w}) h = fnv1a(v->data(), v->size() * sizeof(double), h);

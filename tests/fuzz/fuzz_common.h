@@ -9,6 +9,8 @@
 #include <string>
 #include <string_view>
 
+#include "dem/fnv1a.h"
+
 namespace fuzz {
 
 // A broken promise of the code under test (not a rejected input): report and abort, so that
@@ -16,16 +18,6 @@ namespace fuzz {
 [[noreturn]] inline void violated(const char* what, const std::string& detail = {}) {
     std::fprintf(stderr, "fuzz property violated: %s%s%s\n", what, detail.empty() ? "" : ": ", detail.c_str());
     std::abort();
-}
-
-// FNV-1a 64 as the native state trailer uses it (docs/STATE_FORMAT.md).
-inline uint64_t fnv1a64(std::string_view bytes) {
-    uint64_t h = 0xcbf29ce484222325ull;
-    for (unsigned char c : bytes) {
-        h ^= c;
-        h *= 0x100000001b3ull;
-    }
-    return h;
 }
 
 // A random mutation almost never keeps the checksum right, so the decoder would stop at the
@@ -36,7 +28,7 @@ inline std::string withValidFraming(std::string_view in) {
     if (b.size() < 32) return b;
     const uint64_t payload = b.size() - 32;
     for (int k = 0; k < 8; ++k) b[16 + k] = static_cast<char>((payload >> (8 * k)) & 0xffu);
-    const uint64_t sum = fnv1a64(std::string_view(b).substr(0, b.size() - 8));
+    const uint64_t sum = dem::fnv1a64(std::string_view(b).substr(0, b.size() - 8));
     for (int k = 0; k < 8; ++k) b[b.size() - 8 + k] = static_cast<char>((sum >> (8 * k)) & 0xffu);
     return b;
 }

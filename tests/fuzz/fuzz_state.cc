@@ -1,5 +1,5 @@
 // Fuzz target: native state decoding (dem::decodeState, decodePreparationCheckpoint,
-// decodeOscillationCheckpoint). The promise under test (core/codec/src/codec.cc): any bytes
+// decodeOscillationCheckpoint). The promise under test (core/codec/src/native.cc): any bytes
 // either throw dem::CodecError or give a state that World accepts and steps; nothing reads
 // outside the input, nothing else is thrown, and an accepted blob re-encodes to the same bytes
 // (older blobs without the spin-damping flag or, for preparation checkpoints, the RLAX section:
