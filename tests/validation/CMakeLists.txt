@@ -18,3 +18,7 @@ add_test(NAME validation_campaign_pipeline
 # A hang detector sized for a loaded 2-core machine, not a speed criterion.
 set_tests_properties(validation_campaign_pipeline PROPERTIES TIMEOUT 600 LABELS validation
   ENVIRONMENT "SHEARJAMD=$<TARGET_FILE:shearjamd>;SHEARJAM_PROTO_PATH=${SHEARJAM_PYTHON_PROTO_DIR};PYTHONPATH=${CMAKE_SOURCE_DIR}/client/python")
+
+add_executable(spin_damping_pair spin_damping_pair.cc)
+target_link_libraries(spin_damping_pair PRIVATE dem_protocols)
+target_compile_options(spin_damping_pair PRIVATE -O2)

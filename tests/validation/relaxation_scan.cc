@@ -4,8 +4,13 @@
 //
 //   relaxation_scan --n 256 --seeds 1,2,3,4,5 --tol 1e-2 [--tth 1e-8] [--dphi 1e-4] [--check 10]
 //                   [--minimize 1] [--phis 0.79:0.84:0.005] [--gamma0 1e-3] [--omega 0.01]
-//                   [--ci 4] [--cp 2] [--osc 1]
+//                   [--ci 4] [--cp 2] [--osc 1] [--progress 0]
+//
+// --progress K > 0 writes one line to stderr every K compression increments (phi, steps so far,
+// wall and CPU seconds), so that a preparation too long to finish still reports its rate and how
+// far it got (docs/BENCHMARKS.md, "Preparation cost").
 #include <chrono>
+#include <ctime>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -43,7 +48,8 @@ int main(int argc, char** argv) {
     std::map<std::string, std::string> a = {{"n", "256"},     {"seeds", "1"},    {"tol", "1e-2"},  {"tth", "1e-8"},
                                             {"dphi", "1e-4"}, {"check", "10"},   {"minimize", "1"}, {"phis", "0.79:0.84:0.005"},
                                             {"gamma0", "1e-3"}, {"omega", "0.01"}, {"ci", "4"},      {"cp", "2"},
-                                            {"osc", "1"},     {"phi0", "0.75"}, {"header", "1"}};
+                                            {"osc", "1"},     {"phi0", "0.75"}, {"header", "1"},
+                                            {"progress", "0"}};
     for (int i = 1; i + 1 < argc; i += 2) {
         if (std::strncmp(argv[i], "--", 2) != 0 || !a.count(argv[i] + 2)) {
             std::fprintf(stderr, "unknown option %s\n", argv[i]);
@@ -53,7 +59,9 @@ int main(int argc, char** argv) {
     }
     if (a["header"] == "1")
         std::printf("n,seed,dphi,tth,tol,check,minimize,phi,pressure,z,z_nr,rattlers,relax_steps,relax_steps_total,"
-                    "relax_steps_max,temperature,force_residual,prep_seconds,storage_modulus,loss_modulus\n");
+                    "relax_steps_max,temperature,force_residual,prep_seconds,storage_modulus,loss_modulus,"
+                    "prep_cpu_seconds\n");
+    const int progress = std::stoi(a["progress"]);
     for (double seed : parseList(a["seeds"])) {
         dem::PreparationSpec spec;
         spec.n = std::stoul(a["n"]);
@@ -69,15 +77,27 @@ int main(int argc, char** argv) {
             dem::WorldState state;
             dem::RelaxationRecord rec;
             double seconds;
+            double cpu_seconds;  // process CPU time: on a shared machine wall time alone says little
         };
         std::map<double, Row> rows;
         dem::RelaxationRecord last;
         const auto t0 = std::chrono::steady_clock::now();
+        const std::clock_t c0 = std::clock();
+        const auto wall = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(); };
+        const auto cpu = [&] { return static_cast<double>(std::clock() - c0) / CLOCKS_PER_SEC; };
+        long increments = 0;
         dem::PreparationCallbacks cb;
-        cb.on_increment = [&](const dem::CompressionIncrement& c) { last = c.relaxation; };
-        cb.on_prepared = [&](double phi, const dem::WorldState& s) {
-            rows[phi] = Row{s, last, std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count()};
+        cb.on_increment = [&](const dem::CompressionIncrement& c) {
+            last = c.relaxation;
+            if (progress > 0 && ++increments % progress == 0) {
+                std::fprintf(stderr, "progress n=%zu seed=%llu phi=%.4f steps_total=%llu steps_max=%llu wall=%.1f cpu=%.1f\n",
+                             spec.n, static_cast<unsigned long long>(spec.seed), c.phi,
+                             static_cast<unsigned long long>(c.relaxation.steps_total),
+                             static_cast<unsigned long long>(c.relaxation.steps_max), wall(), cpu());
+                std::fflush(stderr);
+            }
         };
+        cb.on_prepared = [&](double phi, const dem::WorldState& s) { rows[phi] = Row{s, last, wall(), cpu()}; };
         dem::prepare(spec, cb, nullptr);
         for (auto& [phi, r] : rows) {
             dem::World w(r.state);
@@ -96,13 +116,13 @@ int main(int argc, char** argv) {
                 gp = run.result().storage_modulus;
                 gpp = run.result().loss_modulus;
             }
-            std::printf("%zu,%llu,%g,%g,%g,%d,%d,%.4f,%.6e,%.5f,%.5f,%zu,%llu,%llu,%llu,%.3e,%.3e,%.2f,%.6e,%.6e\n", spec.n,
+            std::printf("%zu,%llu,%g,%g,%g,%d,%d,%.4f,%.6e,%.5f,%.5f,%zu,%llu,%llu,%llu,%.3e,%.3e,%.2f,%.6e,%.6e,%.2f\n", spec.n,
                         static_cast<unsigned long long>(spec.seed), spec.dphi, spec.temperature_threshold,
                         spec.force_balance_tolerance, spec.check_interval, spec.minimize_placement ? 1 : 0, phi,
                         m.pressure, m.z, m.z_nonrattler, m.rattlers, static_cast<unsigned long long>(r.rec.steps),
                         static_cast<unsigned long long>(r.rec.steps_total),
                         static_cast<unsigned long long>(r.rec.steps_max), r.rec.temperature, r.rec.force_residual,
-                        r.seconds, gp, gpp);
+                        r.seconds, gp, gpp, r.cpu_seconds);
             std::fflush(stdout);
         }
     }

@@ -4,7 +4,9 @@
 Reads the CSV rows of tests/validation/relaxation_scan (docs/data/relaxation_*.csv), prints one
 markdown table row per criterion (mean +- standard deviation over seeds) and writes
 docs/relaxation.png. phi_th is the issue-17 definition: the smallest phi of the grid from which
-G' > 1e-3 at every larger phi of the grid (gamma0_I = 1e-3).
+G' > 1e-3 at every larger phi of the grid (gamma0_I = 1e-3). The grid is 0.79, 0.795, ..., 0.84 for
+every criterion: rows beyond 0.84 (the N = 1000 seeds 4 and 5 run on to 0.85 to time the whole
+0.75 -> 0.85 preparation) are left out here, so that every criterion is judged on the same grid.
 
     /usr/bin/python3 tests/validation/relaxation_summary.py docs/data/relaxation_*.csv
 """
@@ -14,6 +16,7 @@ import statistics
 import sys
 
 KEY = ("n", "tol", "tth", "dphi", "check", "minimize")
+PHI_MAX = 0.84  # the common grid's last point
 
 
 def phi_th(rows):
@@ -27,7 +30,8 @@ def phi_th(rows):
 def per_seed(rows, phi=0.83):
     groups = collections.defaultdict(list)
     for r in rows:
-        groups[tuple(r[k] for k in KEY)].append(r)
+        if float(r["phi"]) <= PHI_MAX + 1e-9:
+            groups[tuple(r[k] for k in KEY)].append(r)
     out = {}
     for key, rs in groups.items():
         seeds = {}
