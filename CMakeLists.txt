@@ -25,9 +25,19 @@ find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 add_compile_options(-Wall -Wextra -ffp-contract=off)
 
 add_subdirectory(core)
+add_subdirectory(version)
 add_subdirectory(proto)
 add_subdirectory(server)
 add_subdirectory(client)
+
+# --version of the programs: release, engine version and git revision (version/).
+foreach(program shearjamd shearjam shearjam-worker)
+  if(TARGET ${program})
+    target_link_libraries(${program} PRIVATE shearjam_version)
+  endif()
+endforeach()
+
+include(cmake/ShearjamInstall.cmake)
 
 if(SHEARJAM_BUILD_TESTS)
   enable_testing()

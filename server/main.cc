@@ -7,6 +7,7 @@
 #include <thread>
 
 #include "server.h"
+#include "shearjam_version.h"
 
 int main(int argc, char** argv) {
     shearjam::ServerOptions o;
@@ -70,7 +71,7 @@ int main(int argc, char** argv) {
     app.add_option("--log-level", log_level, "trace, debug, info, warn, error")
         ->capture_default_str()
         ->check(CLI::IsMember({"trace", "debug", "info", "warn", "error", "critical", "off"}));
-    app.set_version_flag("--version", std::string("shearjamd ") + SHEARJAM_VERSION + " (engine " + SHEARJAM_ENGINE_VERSION + ")");
+    app.set_version_flag("--version", shearjam::versionLine("shearjamd"));
     try {
         app.parse(argc, argv);
     } catch (const CLI::ParseError& e) {

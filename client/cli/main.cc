@@ -9,6 +9,7 @@
 
 #include "commands.h"
 #include "exit_codes.h"
+#include "shearjam_version.h"
 #include "values.h"
 
 using namespace shearjam::cli;
@@ -26,7 +27,7 @@ int main(int argc, char** argv) {
     CLI::App app{"shearjam: oscillatory shear of 2D frictional disks (Otsuki & Hayakawa 2020) on a shearjamd daemon",
                  "shearjam"};
     app.footer(kFooter);
-    app.set_version_flag("--version", "shearjam 0.1.0");
+    app.set_version_flag("--version", shearjam::versionLine("shearjam"));
     app.require_subcommand(1);
     // Global flags may come after the subcommand too (`shearjam list --server H:P`).
     app.fallthrough();

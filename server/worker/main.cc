@@ -23,6 +23,7 @@
 #include "convert.h"
 #include "dem/codec.h"
 #include "dem/protocols.h"
+#include "shearjam_version.h"
 #include "shearjam/v1/shearjam.pb.h"
 #include "shearjam/v1/worker.grpc.pb.h"
 
@@ -318,6 +319,7 @@ int main(int argc, char** argv) {
         ->capture_default_str()->check(CLI::Range(0, 86400));
     app.add_option("--owner", owner, "lease owner (default slurm/<SLURM_JOB_ID>_<SLURM_ARRAY_TASK_ID> or slurm/<host>/<pid>)");
     app.add_option("--log-level", log_level, "trace, debug, info, warn, error")->capture_default_str();
+    app.set_version_flag("--version", shearjam::versionLine("shearjam-worker"));
     CLI11_PARSE(app, argc, argv);
     spdlog::set_level(spdlog::level::from_str(log_level));
 

@@ -53,6 +53,8 @@ SKIPPED = [
     (r"^cmake -S \. -B build\b", "configures the build folder that this test is part of"),
     (r"^cmake --build build\b", "builds the build folder that this test runs from (built before ctest runs)"),
     (r"^ctest\b", "runs the test suite, which contains this test"),
+    (r"^/usr/bin/python3 -m pip install .*--break-system-packages", "installs into this machine's system Python; "
+     "ctest `install` (tests/install/test_install.py) runs the same pip install in a temporary venv"),
 ]
 
 # (regex on one step, shell run after it in the same shell, what it checks): a step whose effect is
