@@ -208,9 +208,10 @@ def export_sweep(client, mode, w, folder: str, info: dict, complete: bool) -> st
     return path
 
 
-def already_done(folder: str, w, engine_version: str) -> bool:
-    """Whether the committed data hold this sweep complete, computed by this engine version: then
-    it is not submitted again (the resume rule of reproduce_paper.py)."""
+def already_done(folder: str, w, mode, engine_version: str | None) -> bool:
+    """Whether the committed data hold this sweep complete, for the same plan and mode, computed by
+    this engine version (None: any): then it is not submitted again (the resume rule of
+    reproduce_paper.py)."""
     path = os.path.join(folder, sweep_key(w) + ".json")
     if not os.path.exists(path):
         return False
@@ -218,7 +219,10 @@ def already_done(folder: str, w, engine_version: str) -> bool:
         rec = json.load(f)
     same_plan = {k: v for k, v in rec["sweep"].items()} == json.loads(json.dumps(
         {k: v for k, v in asdict(w).items() if k != "job"}))
-    return bool(rec.get("complete")) and rec["provenance"].get("engine_version") == engine_version and same_plan
+    same_mode = rec["mode"] == json.loads(json.dumps(asdict(mode)))
+    same_engine = engine_version is None or rec["provenance"].get("engine_version") == engine_version
+    return (bool(rec.get("complete")) and same_engine
+            and same_plan and same_mode)
 
 
 # ---------------------------------------------------------------- headline numbers

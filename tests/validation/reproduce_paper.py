@@ -90,6 +90,9 @@ class Mode:
     # of the probe at small N and fast omega (docs/VALIDATION.md); the quick mode uses larger ones.
     g_th: float = G_TH
     eta_th: float = ETA_TH
+    # More probe cycles, up to this many in all, while a result is unconverged (MODEL.md §8: the
+    # first probe cycle still rings from the switch, so its drift to the second says little). 0: never.
+    max_cycles_probe: int = 0
 
 
 def frange(a: float, b: float, step: float) -> tuple:
@@ -135,6 +138,7 @@ CAMPAIGN = Mode(
     theta_scan=tuple(k * PI / 4 for k in range(8)),
     mus=(0.01, 0.1, 0.2, 0.5), mu_phis=frange(0.76, 0.85, 0.005), mu_gammas=(1e-3, 4.0),
     nc_list=(1, 3, 20), nc_phis=(0.80, 0.81, 0.82), nc_gammas=(0.03, 0.06, 0.1, 0.2, 0.5, 1.0),
+    max_cycles_probe=4,
 )
 
 # A few seconds of everything, for the pipeline test (tests/validation/CMakeLists.txt): every group,
@@ -144,7 +148,7 @@ TINY = Mode(
     phis=(0.78, 0.82, 0.86), gammas=(1e-3, 0.05), large_gammas=(0.2,), large_omega=0.05,
     large_thetas=(0.0,), thetas=(0.0, PI / 2), theta_scan=(0.0, PI),
     mus=(0.1,), mu_phis=(0.78, 0.82, 0.86), mu_gammas=(1e-3, 0.2),
-    nc_list=(2,), nc_phis=(0.82,), nc_gammas=(1e-3, 0.05),
+    nc_list=(2,), nc_phis=(0.82,), nc_gammas=(1e-3, 0.05), max_cycles_probe=3,
     phi_f=0.82, gamma_f=0.05, gamma_sj=0.05, chain_gammas=(1e-3, 0.05), g_th=1e-3, eta_th=0.1,
 )
 
@@ -230,8 +234,7 @@ def steps_per_cycle(mode: Mode, omega: float | None = None) -> int:
 
 
 def estimate(mode: Mode, sweeps: list[Sweep], rate: float, folder: str) -> None:
-    done = [w for w in sweeps if os.path.exists(os.path.join(folder, sweep_key(w) + ".json"))
-            and json.load(open(os.path.join(folder, sweep_key(w) + ".json"))).get("complete")]
+    done = [w for w in sweeps if already_done(folder, w, mode, engine_version=None)]
     if done:
         print(f"{len(done)} of {len(sweeps)} sweeps are complete in {folder} (any engine version): left out below")
         sweeps = [w for w in sweeps if w not in done]
@@ -246,6 +249,10 @@ def estimate(mode: Mode, sweeps: list[Sweep], rate: float, folder: str) -> None:
           f"{steps * mode.n:.3g} particle-steps")
     print(f"  at {rate:.3g} particle-steps/s per core: {core_s / 3600:.3g} core-hours "
           f"({core_s / 86400 / 2:.3g} days on 2 cores), preparation not counted")
+    if mode.max_cycles_probe > mode.nc_f:
+        worst = sum(len(w.phis) * len(w.gammas) * len(w.thetas) * (w.nc_i + mode.max_cycles_probe)
+                    * steps_per_cycle(mode, w.omega) for w in sweeps)
+        print(f"  up to {worst * mode.n:.3g} particle-steps if every point runs all {mode.max_cycles_probe} probe cycles")
 
 
 def submit(client, mode: Mode, sweeps: list[Sweep]) -> None:
@@ -256,6 +263,7 @@ def submit(client, mode: Mode, sweeps: list[Sweep]) -> None:
         w.job = client.submit_sweep(
             mode.n, w.phis, w.gammas, w.thetas, omega=w.omega, cycles_initial=w.nc_i,
             cycles_probe=mode.nc_f, samples_per_cycle=w.samples, dphi=mode.dphi, seed=w.seed, mu=w.mu,
+            max_cycles_probe=mode.max_cycles_probe or None,
             priority=prio)
         log(f"sweep {w.job['id']} ({w.group}, seed {w.seed}, key {w.key:g}, omega {w.omega:g}): "
             f"{len(w.phis) * len(w.gammas) * len(w.thetas)} points"
@@ -361,17 +369,17 @@ def figures(src, mode: Mode, sweeps: list[Sweep], out: str) -> dict:
     theta_rows = {w.seed: src.results(w) for w in sweeps if w.group == "theta"}
     theta_rows = {s: tr for s, tr in theta_rows.items() if tr}
     if rows or theta_rows:
-        fig = new_fig(9.5, 4.2)
-        ax = fig.add_subplot(1, 2, 1)
+        fig = new_fig(9.5, 4.2) if rows else new_fig()
         if rows:
+            ax = fig.add_subplot(1, 2, 1)
             shade_fragile(ax, [pds[s] for s in seeds], phi_f, all_gammas)
             seed_curves(ax, rows, phi_f, 0.0, "storage_modulus", "k", "θ = 0", floor=FLOOR)
             seed_curves(ax, rows, phi_f, PI / 2, "storage_modulus", "tab:red", "θ = π/2", floor=FLOOR)
             ax.axhline(G_TH, ls="--", color="0.4", lw=0.8, label=f"G_th = {G_TH:g}")
             ax.legend(fontsize="small")
-        ax.set(xscale="log", yscale="log", xlabel="γ0_I", ylabel="G′ [k_n]",
-               title=f"Fig. 4: φ = {phi_f} (shaded: F)")
-        ax = fig.add_subplot(1, 2, 2)
+            ax.set(xscale="log", yscale="log", xlabel="γ0_I", ylabel="G′ [k_n]",
+                   title=f"Fig. 4: φ = {phi_f} (shaded: F)")
+        ax = fig.add_subplot(1, 2, 2) if rows else fig.add_subplot(1, 1, 1)
         numbers["theta_scan"] = {}
         for s, tr in sorted(theta_rows.items()):
             tr = sorted(tr, key=lambda r: r["theta"])
@@ -391,7 +399,8 @@ def figures(src, mode: Mode, sweeps: list[Sweep], out: str) -> dict:
         ax.axhline(G_TH, ls="--", color="0.4", lw=0.8)
         ax.set(yscale="log", xlabel="θ / π", ylabel="G′ [k_n]", title=f"inset: φ = {PHI_F}, γ0_I = {GAMMA_F}")
         ax.legend(fontsize="x-small")
-        fig.suptitle(f"G′ against γ0_I and θ ({tag}; {len(seeds)} seeds; dots: seeds, line: mean)", fontsize=9)
+        fig.suptitle(f"G′ against γ0_I and θ ({tag}; {len(seeds) or len(theta_rows)} seeds; dots: seeds, "
+                     f"line: mean)", fontsize=9)
         written.append(save(fig, out, "fig04_gp_vs_gamma_theta.png"))
 
     if rows:
@@ -772,7 +781,7 @@ def main(argv=None) -> int:
     try:
         info = client.server_info()
         for w in sweeps:
-            if already_done(folder, w, info["engine_version"]):
+            if already_done(folder, w, mode, info["engine_version"]):
                 w.job = {"id": sweep_key(w), "archived": True}
         todo = [w for w in sweeps if not w.job.get("archived")]
         log(f"{len(sweeps) - len(todo)} of {len(sweeps)} sweeps are complete in {folder} "

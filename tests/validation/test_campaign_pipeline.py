@@ -89,7 +89,7 @@ def test_a_rerun_elsewhere_runs_only_what_the_data_lack(first):
     # Another machine: a fresh database, the same committed data. Nothing runs.
     again = tiny(tmp, "b.db", "again")
     assert again["particle_steps_this_run"] == 0
-    # A sweep exported by another engine version, or exported incomplete, runs again (and only it).
+    # A sweep exported by another engine version, or incomplete, or by another mode runs again (only those).
     path = tmp / "data" / "theta_s1_k0_w0.1_nc1_mu1.json"
     rec = json.loads(path.read_text())
     rec["provenance"]["engine_version"] = "0.0.0-old"
@@ -98,12 +98,16 @@ def test_a_rerun_elsewhere_runs_only_what_the_data_lack(first):
     rec2 = json.loads(path2.read_text())
     rec2["complete"] = False
     path2.write_text(json.dumps(rec2))
+    path3 = tmp / "data" / "mu_s1_k0.1_w0.1_nc1_mu0.1.json"
+    rec3 = json.loads(path3.read_text())
+    rec3["mode"]["max_cycles_probe"] = 0  # exported by a plan with other probe settings
+    path3.write_text(json.dumps(rec3))
     before = records(tmp / "data")
     third = tiny(tmp, "c.db", "third")
     after = records(tmp / "data")
     rerun = {k for k in after if after[k]["provenance"]["exported"] != before[k]["provenance"]["exported"]
              or after[k]["provenance"]["sweep_job_id"] != before[k]["provenance"]["sweep_job_id"]}
-    assert rerun == {path.name, path2.name}
+    assert rerun == {path.name, path2.name, path3.name}
     assert after[path.name]["provenance"]["engine_version"] != "0.0.0-old" and after[path2.name]["complete"]
     assert third["particle_steps_this_run"] > 0
 
@@ -119,7 +123,7 @@ def test_committed_campaign_data_redraw(folder, tmp_path):
     run(FIGURES, "--data", folder, "--out", str(tmp_path), cwd=tmp_path)
     with open(tmp_path / "paper_numbers.json") as f:
         got = json.load(f)
-    assert HEADLINE_FIELDS <= set(got["phi_iso"])
+    assert got and all(HEADLINE_FIELDS <= set(v) for v in got.values())
     committed = os.path.join(COMMITTED, "..", "paper_numbers.json")
     if os.path.basename(os.path.normpath(folder)) == "campaign" and os.path.exists(committed):
         with open(committed) as f:
