@@ -173,7 +173,8 @@ def parse_args(argv=None):
     p.add_argument("--omega", type=float, help="override omega")
     p.add_argument("--large-omega", type=float, help="override the omega of the large amplitudes")
     p.add_argument("--groups", default="main,theta,mu,nc",
-                   help="which sweep groups to submit: main (Figs. 3-9, 12-14), theta (Fig. 4 inset), "
+                   help="which sweep groups to submit: main (Figs. 3-9, 12-14), iso (only main's smallest "
+                        "amplitude: phi_iso; ignored with main), theta (Fig. 4 inset), "
                         "mu (Fig. 10), nc (Fig. 11)")
     p.add_argument("--estimate", action="store_true", help="print the cost of the mode and exit")
     p.add_argument("--export-every", type=float, default=10,
@@ -207,6 +208,11 @@ def plan(mode: Mode, groups: set[str]) -> list[Sweep]:
     out = []
     w, wl = mode.omega, mode.large_omega
     for s in mode.seeds:
+        if "iso" in groups and "main" not in groups:
+            # Only the smallest amplitude of the main sweep: G'0(phi), so phi_iso (Fig. 9's limit), at a
+            # tenth of the main sweep's cost. The main sweep, run later, finds these points done.
+            out.append(Sweep("iso", s, 0, mode.phis, (min(mode.gammas),), mode.thetas, mode.nc_i, w,
+                             samples=mode.samples))
         if "main" in groups:
             th = mode.thetas + (mode.extra_thetas if s in mode.extra_theta_seeds else ())
             out.append(Sweep("main", s, 0, mode.phis, mode.gammas, tuple(sorted(th)), mode.nc_i, w,
@@ -259,7 +265,7 @@ def submit(client, mode: Mode, sweeps: list[Sweep]) -> None:
     for w in sweeps:
         if w.job.get("archived"):
             continue
-        prio = {"main": 30, "large": 25, "theta": 20, "mu": 10, "nc": 0}[w.group] - w.seed
+        prio = {"iso": 35, "main": 30, "large": 25, "theta": 20, "mu": 10, "nc": 0}[w.group] - w.seed
         w.job = client.submit_sweep(
             mode.n, w.phis, w.gammas, w.thetas, omega=w.omega, cycles_initial=w.nc_i,
             cycles_probe=mode.nc_f, samples_per_cycle=w.samples, dphi=mode.dphi, seed=w.seed, mu=w.mu,
@@ -349,7 +355,9 @@ def figures(src, mode: Mode, sweeps: list[Sweep], out: str) -> dict:
     phi_f, G_TH, ETA_TH = mode.phi_f, mode.g_th, mode.eta_th  # noqa: N806
     tag = f"N = {n}, ω = {mode.omega:g}, Nc = {mode.nc_i}+{mode.nc_f}"
     numbers: dict = {"mode": asdict(mode), "figures": []}
-    main = {w.seed: w for w in sweeps if w.group == "main"}
+    # The main sweep of each seed, or where it has not finished, its smallest-amplitude part ("iso").
+    main = {w.seed: w for w in sweeps if w.group == "iso" and src.results(w)}
+    main.update({w.seed: w for w in sweeps if w.group == "main" and src.results(w)})
     large = {w.seed: w for w in sweeps if w.group == "large"}
     rows = {s: src.results(w) for s, w in main.items()}
     rows = {s: r for s, r in rows.items() if r}  # a seed with no finished point yet is left out
