@@ -7,6 +7,9 @@ find_package(gRPC CONFIG REQUIRED)
 add_library(shearjam_server
   auth.cc
   convert.cc
+  convert_records.cc
+  records_jobs.cc
+  records_results.cc
   store.cc
   queue.cc
   sample_log.cc

@@ -15,6 +15,11 @@
 
 namespace shearjam {
 
+struct StateRecord;
+struct CycleRecord;
+struct ResultRecord;
+struct ValueRange;
+
 // v1:: below is the nested namespace shearjam::v1 itself (an alias of the same name is ill-formed; clang rejects it).
 
 // Configurable limits (shearjamd flags), with safe defaults.
@@ -99,6 +104,14 @@ void toProto(const dem::PhaseLabel& l, v1::PhaseLabel* out);
 void toProto(const dem::DstPoint& d, v1::DstPoint* out);
 void toProto(const dem::ThresholdPoint& t, v1::ThresholdPoint* out);
 v1::Phase toProto(dem::Phase p);
+
+// The records layer's rows (records.h; convert_records.cc). A state's info takes the decoded
+// state for the fields that live in its bytes (box side, strain, contact, engine), or null.
+void toProto(const StateRecord& s, const dem::WorldState* w, v1::StateInfo* out);
+void toProto(const StateRecord& s, v1::PreparedStateInfo* out);
+void toProto(const CycleRecord& c, v1::CycleModuli* out);  // NULL columns stay unset
+void toProto(const ResultRecord& r, v1::ResultRow* out);
+ValueRange toRecords(const v1::Range& r);
 
 // Area fraction of a state: sum pi d^2/4 / L^2 (docs/MODEL.md §1).
 double areaFraction(const dem::WorldState& s);

@@ -60,38 +60,27 @@ struct PostedWriteFailure {
     }
 };
 
-// The prepared (or imported) state an oscillation starts from, with the metadata of its results row.
 SourceState loadSource(Store& store, const v1::OscillationSpec& spec) {
     auto r = store.read();
-    SourceState s;
-    std::string data;
-    uint64_t origin_job = 0;
+    std::optional<StateRecord> state;
     if (spec.has_preparation()) {
-        auto q = r->prepare("SELECT data, phi, job_id FROM states WHERE job_id = ? AND origin = 1 AND abs(phi - ?) <= 1e-12");
-        q->bind(1, spec.preparation().job_id()).bind(2, spec.preparation().phi());
-        if (!q->step())
+        state = records::preparedState(*r, spec.preparation().job_id(), spec.preparation().phi(), true);
+        if (!state)
             throw std::runtime_error("preparation job " + std::to_string(spec.preparation().job_id()) +
                                      " has no prepared state at phi = " + std::to_string(spec.preparation().phi()));
-        data = q->getBlob(0);
-        s.phi = q->getDouble(1);
-        origin_job = static_cast<uint64_t>(q->getInt(2));
     } else {
-        auto q = r->prepare("SELECT data, phi, job_id FROM states WHERE id = ?");
-        q->bind(1, spec.state_id());
-        if (!q->step()) throw std::runtime_error("state " + std::to_string(spec.state_id()) + " does not exist");
-        data = q->getBlob(0);
-        s.phi = q->getDouble(1);
-        origin_job = static_cast<uint64_t>(q->getInt(2));
+        state = records::stateById(*r, spec.state_id(), true);
+        if (!state) throw std::runtime_error("state " + std::to_string(spec.state_id()) + " does not exist");
     }
-    s.world = dem::decodeState(data);
+    SourceState s;
+    s.phi = state->phi;
+    s.world = dem::decodeState(state->data);
     s.n = s.world.particles.size();
     s.mu = s.world.contact.mu;
-    if (origin_job != 0) {
-        auto q = r->prepare("SELECT spec FROM jobs WHERE id = ?");
-        q->bind(1, origin_job);
-        if (q->step()) {
+    if (state->job_id != 0) {
+        if (auto bytes = records::jobSpec(*r, state->job_id)) {
             v1::JobSpec js;
-            if (js.ParseFromString(q->getBlob(0)) && js.has_preparation()) s.seed = js.preparation().seed();
+            if (js.ParseFromString(*bytes) && js.has_preparation()) s.seed = js.preparation().seed();
         }
     }
     return s;
@@ -99,79 +88,60 @@ SourceState loadSource(Store& store, const v1::OscillationSpec& spec) {
 
 std::optional<std::string> loadCheckpoint(Store& store, uint64_t job_id) {
     auto r = store.read();
-    auto q = r->prepare("SELECT data FROM checkpoints WHERE job_id = ?");
-    q->bind(1, job_id);
-    if (!q->step()) return std::nullopt;
-    return q->getBlob(0);
+    return records::checkpoint(*r, job_id);
 }
 
-void upsertCheckpoint(Connection& c, uint64_t job_id, const std::string& data, uint64_t next_seq) {
-    auto q = c.prepare(
-        "INSERT INTO checkpoints(job_id, data, next_seq, updated_ms) VALUES (?, ?, ?, ?) "
-        "ON CONFLICT(job_id) DO UPDATE SET data = excluded.data, next_seq = excluded.next_seq, updated_ms = excluded.updated_ms");
-    q->bind(1, job_id).bindBlob(2, data).bind(3, next_seq).bind(4, nowUnixMs()).exec();
-}
-
-void insertState(Connection& c, int origin, uint64_t job_id, double phi, const dem::WorldState& st, double pressure,
-                 double z, const std::string& data, const dem::RelaxationRecord* relaxation) {
-    // ON CONFLICT keeps the id: a resumed preparation re-emits the same state (same bytes).
-    auto q = c.prepare(
-        "INSERT INTO states(origin, job_id, phi, phi_actual, n, pressure, z, data, created_ms, relax_steps, "
-        "relax_steps_total, relax_steps_max, relax_temperature, relax_force_residual) "
-        "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?) "
-        "ON CONFLICT(job_id, origin, phi) WHERE job_id != 0 DO UPDATE SET data = excluded.data, "
-        "phi_actual = excluded.phi_actual, pressure = excluded.pressure, z = excluded.z, "
-        "relax_steps = excluded.relax_steps, relax_steps_total = excluded.relax_steps_total, "
-        "relax_steps_max = excluded.relax_steps_max, relax_temperature = excluded.relax_temperature, "
-        "relax_force_residual = excluded.relax_force_residual");
-    q->bind(1, origin).bind(2, job_id).bind(3, phi).bind(4, areaFraction(st)).bind(5, static_cast<uint64_t>(st.particles.size()));
-    q->bind(6, pressure).bind(7, z).bindBlob(8, data).bind(9, nowUnixMs());
-    const dem::RelaxationRecord r = relaxation ? *relaxation : dem::RelaxationRecord{};
-    q->bind(10, r.steps).bind(11, r.steps_total).bind(12, r.steps_max).bind(13, r.temperature).bind(14, r.force_residual);
-    q->exec();
-}
-
-void insertCycle(Connection& c, uint64_t job_id, const dem::CycleModuli& m) {
-    auto q = c.prepare(
-        "INSERT OR REPLACE INTO cycle_moduli(job_id, cycle, probe, gamma0, storage_modulus, loss_modulus, viscosity, "
-        "noise, pressure_mean, pressure_spread) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)");
-    q->bind(1, job_id).bind(2, m.cycle).bind(3, m.probe ? 1 : 0).bind(4, m.gamma0).bind(5, m.storage_modulus);
-    q->bind(6, m.loss_modulus).bind(7, m.viscosity).bind(8, m.noise).bind(9, m.pressure_mean);
-    q->bind(10, m.pressure_spread).exec();
+void saveRunState(Connection& c, StateOrigin origin, uint64_t job_id, double phi, const dem::WorldState& st,
+                  double pressure, double z, const std::string& data, const dem::RelaxationRecord* relaxation) {
+    StateRecord s;
+    s.origin = origin;
+    s.job_id = job_id;
+    s.phi = phi;
+    s.phi_actual = areaFraction(st);
+    s.n = st.particles.size();
+    s.pressure = pressure;
+    s.z = z;
+    s.data = data;
+    if (relaxation) s.relaxation = *relaxation;
+    records::saveState(c, s);
 }
 
 void writeOscillationResult(Connection& c, uint64_t job_id, const SourceState& source, const dem::OscillationSpec& spec,
                             const dem::OscillationResult& r, const dem::WorldState& final_state,
-                            const std::string& final_data, double final_pressure, double final_z) {
+                            const std::string& final_data, double final_pressure, double final_z,
+                            const std::string& final_progress) {
     const dem::Measurements& a = r.after_switch;
+    ResultRecord row;
+    row.job_id = job_id;
+    row.n = source.n;
+    row.seed = source.seed;
+    row.mu = source.mu;
+    row.phi = source.phi;
+    row.gamma0_initial = spec.gamma0_initial;
+    row.gamma0_probe = spec.gamma0_probe;
+    row.theta = spec.theta;
+    row.omega = spec.omega;
+    row.storage_modulus = r.storage_modulus;
+    row.loss_modulus = r.loss_modulus;
+    row.viscosity = r.viscosity;
+    row.stress_anisotropy = a.stress_anisotropy;
+    row.fabric_anisotropy = a.fabric_anisotropy;
+    row.z = a.z;
+    row.z_nonrattler = a.z_nonrattler;
+    row.pressure = a.pressure;
+    row.shear_stress = a.shear_stress;
+    row.steps = r.steps;
+    row.dt = r.dt;
     // The quality follows from the cycles with the spec's tolerance (a remote worker's result
     // arrives as a decoded checkpoint, which does not carry it).
-    const dem::ModulusQuality qual = dem::assessQuality(r, spec.drift_tolerance);
-    const int64_t flags = (qual.storage_below_noise ? 1 : 0) | (qual.loss_below_noise ? 2 : 0) |
-                          (qual.pressure_below_noise ? 4 : 0) | (qual.unconverged ? 8 : 0);
-    auto q = c.prepare(
-        "INSERT OR REPLACE INTO results(job_id, n, seed, mu, phi, gamma0_initial, gamma0_probe, theta, omega, "
-        "storage_modulus, loss_modulus, viscosity, stress_anisotropy, fabric_anisotropy, z, z_nonrattler, "
-        "pressure, shear_stress, steps, dt, noise_floor, pressure_noise_floor, drift_storage, drift_loss, quality_flags) "
-        "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)");
-    q->bind(1, job_id).bind(2, source.n).bind(3, source.seed).bind(4, source.mu).bind(5, source.phi);
-    q->bind(6, spec.gamma0_initial).bind(7, spec.gamma0_probe).bind(8, spec.theta).bind(9, spec.omega);
-    q->bind(10, r.storage_modulus).bind(11, r.loss_modulus).bind(12, r.viscosity);
-    q->bind(13, a.stress_anisotropy).bind(14, a.fabric_anisotropy).bind(15, a.z).bind(16, a.z_nonrattler);
-    q->bind(17, a.pressure).bind(18, a.shear_stress).bind(19, r.steps).bind(20, r.dt);
-    q->bind(21, qual.noise_floor).bind(22, qual.pressure_noise_floor);
-    if (qual.drift_storage) q->bind(23, *qual.drift_storage);
-    else q->bindNull(23);
-    if (qual.drift_loss) q->bind(24, *qual.drift_loss);
-    else q->bindNull(24);
-    q->bind(25, flags).exec();
+    row.quality = dem::assessQuality(r, spec.drift_tolerance);
+    records::saveResult(c, row);
     // The per-cycle rows are rewritten from the result: identical to what on_cycle wrote,
     // and complete even for cycles reported by an earlier attempt.
-    c.prepare("DELETE FROM cycle_moduli WHERE job_id = ?")->bind(1, job_id).exec();
-    for (const auto& m : r.cycles) insertCycle(c, job_id, m);
-    insertState(c, 3, job_id, areaFraction(final_state), final_state, final_pressure, final_z, final_data);
-    c.prepare("DELETE FROM checkpoints WHERE job_id = ?")->bind(1, job_id).exec();
-    JobQueue::setTerminal(c, job_id, JobState::Succeeded, "");
+    records::dropCycles(c, job_id);
+    for (const auto& m : r.cycles) records::saveCycle(c, job_id, m);
+    saveRunState(c, StateOrigin::Final, job_id, areaFraction(final_state), final_state, final_pressure, final_z, final_data);
+    JobQueue::endRun(c, job_id, JobState::Succeeded, "", &final_progress);
 }
 
 JobRunner::JobRunner(JobQueue& queue, SampleHub& hub, ProgressBoard& progress, RunnerOptions options)
@@ -263,12 +233,12 @@ void JobRunner::runPreparation(const JobRow& job, const v1::PreparationSpec& psp
         double p = last_pressure, z = last_z;
         const dem::RelaxationRecord relax = last_relaxation;
         auto copy = std::make_shared<dem::WorldState>(st);
-        m_store.post([=, id = job.id](Connection& c) { insertState(c, 1, id, phi, *copy, p, z, *data, &relax); },
+        m_store.post([=, id = job.id](Connection& c) { saveRunState(c, StateOrigin::Prepared, id, phi, *copy, p, z, *data, &relax); },
                      [wf](std::exception_ptr e) { wf->record(e); });
     };
     cb.on_checkpoint = [&](const dem::PreparationCheckpoint& pos) {
         auto data = std::make_shared<std::string>(dem::encodeCheckpoint(pos));
-        m_store.post([=, id = job.id](Connection& c) { upsertCheckpoint(c, id, *data, 0); },
+        m_store.post([=, id = job.id](Connection& c) { records::saveCheckpoint(c, id, *data, 0); },
                      [wf](std::exception_ptr e) { wf->record(e); });
     };
     cb.on_progress = [&](const dem::Progress& p) {
@@ -288,11 +258,7 @@ void JobRunner::runPreparation(const JobRow& job, const v1::PreparationSpec& psp
     if (status == dem::RunStatus::Finished) {
         const std::string final_progress = finalProgress(job.id, false);
         m_store
-            .write([&](Connection& c) {
-                c.prepare("DELETE FROM checkpoints WHERE job_id = ?")->bind(1, job.id).exec();
-                c.prepare("UPDATE jobs SET progress = ? WHERE id = ?")->bindBlob(1, final_progress).bind(2, job.id).exec();
-                JobQueue::setTerminal(c, job.id, JobState::Succeeded, "");
-            })
+            .write([&](Connection& c) { JobQueue::endRun(c, job.id, JobState::Succeeded, "", &final_progress); })
             .get();
         spdlog::info("job {}: preparation finished", job.id);
     } else {
@@ -319,9 +285,7 @@ void JobRunner::runOscillation(const JobRow& job, const v1::OscillationSpec& osp
     // Samples written after the checkpoint by the interrupted attempt are regenerated (the run is
     // deterministic); dropping them keeps the stored sequence exactly what this attempt produces.
     m_store
-        .write([&](Connection& c) {
-            c.prepare("DELETE FROM loop_samples WHERE job_id = ? AND seq >= ?")->bind(1, job.id).bind(2, first_seq).exec();
-        })
+        .write([&](Connection& c) { records::dropSamplesFrom(c, job.id, first_seq); })
         .get();
 
     auto wf = std::make_shared<PostedWriteFailure>();
@@ -334,16 +298,7 @@ void JobRunner::runOscillation(const JobRow& job, const v1::OscillationSpec& osp
         batch->reserve(m_options.sample_batch);
         uint64_t through = out->back().seq + 1;
         m_store.post(
-            [out, id = job.id](Connection& c) {
-                auto q = c.prepare(
-                    "INSERT OR REPLACE INTO loop_samples(job_id, seq, cycle, t, gamma, shear_stress, pressure) "
-                    "VALUES (?, ?, ?, ?, ?, ?, ?)");
-                for (const auto& s : *out) {
-                    q->bind(1, id).bind(2, s.seq).bind(3, s.cycle).bind(4, s.t).bind(5, s.gamma);
-                    q->bind(6, s.shear_stress).bind(7, s.pressure).exec();
-                    q->reset();
-                }
-            },
+            [out, id = job.id](Connection& c) { records::saveSamples(c, id, *out); },
             [log, through, wf](std::exception_ptr e) {
                 if (!e) log->markCommitted(through);
                 wf->record(e);
@@ -359,14 +314,14 @@ void JobRunner::runOscillation(const JobRow& job, const v1::OscillationSpec& osp
     };
     cb.on_cycle = [&](const dem::CycleModuli& m) {
         flushSamples();
-        m_store.post([m, id = job.id](Connection& c) { insertCycle(c, id, m); },
+        m_store.post([m, id = job.id](Connection& c) { records::saveCycle(c, id, m); },
                      [wf](std::exception_ptr e) { wf->record(e); });
     };
     cb.on_checkpoint = [&](const dem::OscillationCheckpoint& ck) {
         // Samples before the checkpoint are queued before it: they commit no later than it does.
         flushSamples();
         auto data = std::make_shared<std::string>(dem::encodeCheckpoint(ck));
-        m_store.post([=, id = job.id, next = ck.next_seq](Connection& c) { upsertCheckpoint(c, id, *data, next); },
+        m_store.post([=, id = job.id, next = ck.next_seq](Connection& c) { records::saveCheckpoint(c, id, *data, next); },
                      [wf](std::exception_ptr e) { wf->record(e); });
     };
     cb.on_progress = [&](const dem::Progress& p) {
@@ -407,8 +362,7 @@ void JobRunner::runOscillation(const JobRow& job, const v1::OscillationSpec& osp
         const std::string final_progress = finalProgress(job.id, true);
         m_store
             .write([&](Connection& c) {
-                c.prepare("UPDATE jobs SET progress = ? WHERE id = ?")->bindBlob(1, final_progress).bind(2, job.id).exec();
-                writeOscillationResult(c, job.id, source, spec, r, final_state, final_data, fm.pressure, fm.z);
+                writeOscillationResult(c, job.id, source, spec, r, final_state, final_data, fm.pressure, fm.z, final_progress);
             })
             .get();
         spdlog::info("job {}: oscillation finished, G' = {:.6g}, G'' = {:.6g}", job.id, r.storage_modulus, r.loss_modulus);

@@ -1,8 +1,8 @@
 // Running jobs. An Executor leases runnable jobs from the JobQueue and runs them with a JobRunner:
 // the LocalExecutor with worker threads in this process. The SlurmExecutor (slurm_executor.h)
 // starts remote workers whose calls (worker_service.h) go through the same queue calls (lease,
-// heartbeat, setTerminal, requeue) and the same row writers below; the lease owner names who
-// holds a job.
+// heartbeat, setTerminal, requeue) and the same row writers below (on records.h); the lease
+// owner names who holds a job.
 #pragma once
 
 #include <atomic>
@@ -67,18 +67,16 @@ struct SourceState {
 // The prepared (or imported) state an oscillation starts from, with the metadata of its results row.
 SourceState loadSource(Store& store, const shearjam::v1::OscillationSpec& spec);
 std::optional<std::string> loadCheckpoint(Store& store, uint64_t job_id);
-void upsertCheckpoint(Connection& c, uint64_t job_id, const std::string& data, uint64_t next_seq);
-// origin: 1 prepared, 3 final (the states table).
+// A prepared or final state of a run (its phi_actual and n from `st`).
 // `relaxation`: how a prepared state was relaxed (null for final states).
-void insertState(Connection& c, int origin, uint64_t job_id, double phi, const dem::WorldState& st, double pressure,
-                 double z, const std::string& data, const dem::RelaxationRecord* relaxation = nullptr);
-// The results row, the per-cycle rows, the final state; deletes the checkpoint; SUCCEEDED.
-// One cycle's moduli and noise (INSERT OR REPLACE: an earlier attempt may have written it).
-void insertCycle(Connection& c, uint64_t job_id, const dem::CycleModuli& m);
-
+void saveRunState(Connection& c, StateOrigin origin, uint64_t job_id, double phi, const dem::WorldState& st,
+                  double pressure, double z, const std::string& data, const dem::RelaxationRecord* relaxation = nullptr);
+// The results row, the per-cycle rows, the final state; drops the checkpoint, stores the final
+// progress; SUCCEEDED.
 void writeOscillationResult(Connection& c, uint64_t job_id, const SourceState& source, const dem::OscillationSpec& spec,
                             const dem::OscillationResult& r, const dem::WorldState& final_state,
-                            const std::string& final_data, double final_pressure, double final_z);
+                            const std::string& final_data, double final_pressure, double final_z,
+                            const std::string& final_progress);
 
 class JobRunner {
 public:

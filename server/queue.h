@@ -18,33 +18,10 @@
 #include <string>
 #include <vector>
 
+#include "records.h"
 #include "store.h"
 
 namespace shearjam {
-
-// Numeric values equal to shearjam.v1.JobState / JobKind.
-enum class JobState : int { Queued = 1, Running = 2, Succeeded = 3, Failed = 4, Cancelled = 5 };
-enum class JobKind : int { Preparation = 1, Oscillation = 2, Sweep = 3 };
-
-inline bool isTerminal(JobState s) { return s == JobState::Succeeded || s == JobState::Failed || s == JobState::Cancelled; }
-
-struct JobRow {
-    uint64_t id = 0;
-    JobKind kind = JobKind::Preparation;
-    JobState state = JobState::Queued;
-    std::string spec;  // canonical serialized shearjam.v1.JobSpec
-    std::string spec_hash, engine_version;
-    int priority = 0;
-    uint64_t parent_id = 0;
-    int attempts = 0;
-    std::string error;
-    int64_t created_ms = 0, started_ms = 0, finished_ms = 0;
-    std::string progress;  // serialized shearjam.v1.Progress (may be empty)
-    std::string lease_owner;
-    int64_t lease_heartbeat_ms = 0, lease_expires_ms = 0;
-    bool cancel_requested = false;
-    std::vector<uint64_t> depends_on;
-};
 
 // One job of a submission. Indices refer to earlier entries of the same plan.
 struct NewJob {
@@ -77,14 +54,6 @@ public:
     using std::runtime_error::runtime_error;
 };
 
-struct JobFilter {
-    std::vector<JobState> states;
-    std::vector<JobKind> kinds;
-    uint64_t parent_id = 0;
-    uint64_t after_id = 0;
-    int limit = 100;
-};
-
 class JobQueue {
 public:
     JobQueue(Store& store, std::string engine_version, uint32_t max_queue);
@@ -98,8 +67,12 @@ public:
     // Renews a lease; false if the job is no longer leased to `owner`.
     void heartbeat(uint64_t id, const std::string& owner, std::chrono::milliseconds ttl, const std::string& progress);
 
-    // Transitions, for composing with other writes in one writer transaction.
+    // Transitions, for composing with other writes in one writer transaction. setTerminal also
+    // moves the job's sweeps and fails its queued dependents; endRun is a run's end as the
+    // runners write it (the checkpoint dropped with it, the stored progress replaced when given).
     static void setTerminal(Connection& c, uint64_t id, JobState state, const std::string& error);
+    static void endRun(Connection& c, uint64_t id, JobState state, const std::string& error,
+                       const std::string* final_progress = nullptr);
 
     // A run's end (FAILED or CANCELLED; a cancel also drops the checkpoint), written as an
     // essential write (store.h). If even that cannot be written (the disk is full beyond the
@@ -153,8 +126,5 @@ private:
     uint64_t m_version = 0;
     std::map<uint64_t, PendingEnd> m_pending_ends;  // guarded by m_mutex
 };
-
-JobRow readJobRow(Statement& s);  // from a "SELECT <kJobColumns> FROM jobs" row
-extern const char* const kJobColumns;
 
 }  // namespace shearjam

@@ -7,6 +7,7 @@
 #include <thread>
 
 #include "dem/codec.h"
+#include "records.h"
 
 namespace shearjam {
 
@@ -61,83 +62,28 @@ bool parseToken(const std::string& token, uint64_t& after, const char* field, St
 
 int pageSize(int32_t requested, int32_t fallback) { return requested == 0 ? fallback : requested; }
 
-struct StateRow {
-    uint64_t id = 0;
-    int origin = 0;
-    uint64_t job_id = 0;
-    uint64_t n = 0;
-    double phi = 0;
-    std::string name;
-    dem::RelaxationRecord relaxation;  // prepared states only
-    std::string data;
-};
-
-const char* const kStateColumns =
-    "id, origin, job_id, n, phi, name, relax_steps, relax_steps_total, relax_steps_max, relax_temperature, "
-    "relax_force_residual";
-
-dem::RelaxationRecord readRelaxation(Statement& q, int first) {
-    return dem::RelaxationRecord{static_cast<uint64_t>(q.getInt(first)), static_cast<uint64_t>(q.getInt(first + 1)),
-                                 static_cast<uint64_t>(q.getInt(first + 2)), q.getDouble(first + 3),
-                                 q.getDouble(first + 4)};
-}
-
-StateRow readStateRow(Statement& q, bool with_data) {
-    StateRow s;
-    s.id = static_cast<uint64_t>(q.getInt(0));
-    s.origin = static_cast<int>(q.getInt(1));
-    s.job_id = static_cast<uint64_t>(q.getInt(2));
-    s.n = static_cast<uint64_t>(q.getInt(3));
-    s.phi = q.getDouble(4);
-    s.name = q.getText(5);
-    s.relaxation = readRelaxation(q, 6);
-    if (with_data) s.data = q.getBlob(11);
-    return s;
-}
-
-void stateInfo(const StateRow& s, const dem::WorldState* w, v1::StateInfo* out) {
-    out->set_state_id(s.id);
-    out->set_origin(static_cast<v1::StateOrigin>(s.origin));
-    out->set_job_id(s.job_id);
-    out->set_n(s.n);
-    out->set_phi(s.phi);
-    out->set_name(s.name);
-    if (s.origin == 1) toProto(s.relaxation, out->mutable_relaxation());
-    if (w) {
-        out->set_box_side(w->L);
-        out->set_strain(w->shear.strain(w->time));
-        out->set_time(w->time);
-        toProto(w->contact, out->mutable_contact());
-        toProto(w->engine, out->mutable_engine());
-    }
-}
-
 // Finds the state a StateRef names, with its bytes.
-Status resolveState(Connection& c, const v1::StateRef& ref, StateRow& out) {
-    std::string sql = std::string("SELECT ") + kStateColumns + ", data FROM states WHERE ";
+Status resolveState(Connection& c, const v1::StateRef& ref, StateRecord& out) {
     switch (ref.ref_case()) {
         case v1::StateRef::kStateId: {
-            auto q = c.prepare(sql + "id = ?");
-            q->bind(1, ref.state_id());
-            if (!q->step()) return Status(StatusCode::NOT_FOUND, "state.state_id = " + std::to_string(ref.state_id()) + " does not exist");
-            out = readStateRow(*q, true);
+            auto s = records::stateById(c, ref.state_id(), true);
+            if (!s) return Status(StatusCode::NOT_FOUND, "state.state_id = " + std::to_string(ref.state_id()) + " does not exist");
+            out = std::move(*s);
             return Status::OK;
         }
         case v1::StateRef::kPrepared: {
-            auto q = c.prepare(sql + "job_id = ? AND origin = 1 AND abs(phi - ?) <= 1e-12");
-            q->bind(1, ref.prepared().job_id()).bind(2, ref.prepared().phi());
-            if (!q->step())
+            auto s = records::preparedState(c, ref.prepared().job_id(), ref.prepared().phi(), true);
+            if (!s)
                 return Status(StatusCode::NOT_FOUND, "state.prepared: job " + std::to_string(ref.prepared().job_id()) +
                                                          " has no prepared state at phi = " + std::to_string(ref.prepared().phi()));
-            out = readStateRow(*q, true);
+            out = std::move(*s);
             return Status::OK;
         }
         case v1::StateRef::kJobFinal: {
-            auto q = c.prepare(sql + "job_id = ? AND origin = 3");
-            q->bind(1, ref.job_final());
-            if (!q->step())
+            auto s = records::finalState(c, ref.job_final(), true);
+            if (!s)
                 return Status(StatusCode::NOT_FOUND, "state.job_final: job " + std::to_string(ref.job_final()) + " has no final state");
-            out = readStateRow(*q, true);
+            out = std::move(*s);
             return Status::OK;
         }
         default:
@@ -180,13 +126,10 @@ void ShearJamService::jobToProto(const JobRow& row, v1::Job* out) {
     if (row.kind == JobKind::Sweep) {
         // A sweep's progress counts its finished members.
         int total = 0, finished = 0;
-        auto q = r->prepare(
-            "SELECT m.job_id, j.state FROM sweep_members m JOIN jobs j ON j.id = m.job_id WHERE m.sweep_id = ? ORDER BY m.job_id");
-        q->bind(1, row.id);
-        while (q->step()) {
-            out->add_children(static_cast<uint64_t>(q->getInt(0)));
+        for (const auto& m : records::sweepMembers(*r, row.id)) {
+            out->add_children(m.id);
             ++total;
-            if (isTerminal(static_cast<JobState>(q->getInt(1)))) ++finished;
+            if (isTerminal(m.state)) ++finished;
         }
         auto* p = out->mutable_progress();
         p->set_cycle(finished);
@@ -194,29 +137,11 @@ void ShearJamService::jobToProto(const JobRow& row, v1::Job* out) {
         p->set_fraction(total > 0 ? static_cast<double>(finished) / total : 1.0);
     }
     if (row.kind == JobKind::Preparation) {
-        auto q = r->prepare(
-            "SELECT id, phi, n, pressure, z, relax_steps, relax_steps_total, relax_steps_max, relax_temperature, "
-            "relax_force_residual FROM states WHERE job_id = ? AND origin = 1 ORDER BY phi");
-        q->bind(1, row.id);
-        while (q->step()) {
-            auto* s = out->add_prepared();
-            s->set_state_id(static_cast<uint64_t>(q->getInt(0)));
-            s->set_phi(q->getDouble(1));
-            s->set_n(static_cast<uint64_t>(q->getInt(2)));
-            s->set_pressure(q->getDouble(3));
-            s->set_z(q->getDouble(4));
-            toProto(readRelaxation(*q, 5), s->mutable_relaxation());
-        }
+        for (const auto& s : records::preparedStates(*r, row.id)) toProto(s, out->add_prepared());
     }
     if (row.kind == JobKind::Oscillation) {
-        {
-            auto q = r->prepare("SELECT id FROM states WHERE job_id = ? AND origin = 3");
-            q->bind(1, row.id);
-            if (q->step()) out->set_final_state_id(static_cast<uint64_t>(q->getInt(0)));
-        }
-        auto q = r->prepare("SELECT max(seq) FROM loop_samples WHERE job_id = ?");
-        q->bind(1, row.id);
-        if (q->step() && !q->isNull(0)) out->set_samples_stored(static_cast<uint64_t>(q->getInt(0)) + 1);
+        if (auto s = records::finalState(*r, row.id, false)) out->set_final_state_id(s->id);
+        if (auto n = records::samplesStored(*r, row.id)) out->set_samples_stored(*n);
     }
 }
 
@@ -300,9 +225,7 @@ Status ShearJamService::SubmitJob(grpc::ServerContext* ctx, const v1::SubmitJobR
                                   "spec.oscillation.preparation.job_id = " + std::to_string(row->id) + " has failed or was cancelled");
                 implicit_deps.push_back(row->id);
             } else {
-                auto q = r->prepare("SELECT n FROM states WHERE id = ?");
-                q->bind(1, o.state_id());
-                if (!q->step())
+                if (!records::stateById(*r, o.state_id(), false))
                     return invalid("spec.oscillation.state_id", std::to_string(o.state_id()), "the id of a stored state");
                 // The state's preparation (if running) must finish first: it is stored when emitted.
             }
@@ -502,22 +425,14 @@ Status ShearJamService::StreamLoop(grpc::ServerContext* ctx, const v1::StreamLoo
             std::vector<dem::LoopSample> page;
             {
                 auto r = m_ctx.store.read();
-                auto q = r->prepare(
-                    "SELECT seq, cycle, t, gamma, shear_stress, pressure FROM loop_samples "
-                    "WHERE job_id = ? AND seq >= ? ORDER BY seq LIMIT ?");
-                q->bind(1, job_id).bind(2, cursor).bind(3, static_cast<int64_t>(kPage));
-                while (q->step()) {
-                    dem::LoopSample s;
-                    s.seq = static_cast<uint64_t>(q->getInt(0));
-                    if (s.seq != cursor + page.size()) break;  // a hole (being rewritten by a resumed run): wait
-                    s.cycle = static_cast<int>(q->getInt(1));
-                    s.t = q->getDouble(2);
-                    s.gamma = q->getDouble(3);
-                    s.shear_stress = q->getDouble(4);
-                    s.pressure = q->getDouble(5);
-                    page.push_back(s);
-                }
+                page = records::samples(*r, job_id, cursor, static_cast<int>(kPage));
             }
+            // A hole (being rewritten by a resumed run): send up to it, then wait.
+            for (std::size_t k = 0; k < page.size(); ++k)
+                if (page[k].seq != cursor + k) {
+                    page.resize(k);
+                    break;
+                }
             if (!writeBatch(page)) return -1;
             return static_cast<long>(page.size());
         };
@@ -590,97 +505,24 @@ Status ShearJamService::QueryResults(grpc::ServerContext* ctx, const v1::QueryRe
                 return invalid("sweep_id", std::to_string(req->sweep_id()), "the id of a sweep job");
         }
 
-        std::string sql =
-            "SELECT r.job_id, j.parent_id, r.n, r.seed, r.mu, r.phi, r.gamma0_initial, r.gamma0_probe, r.theta, r.omega, "
-            "r.storage_modulus, r.loss_modulus, r.viscosity, r.stress_anisotropy, r.fabric_anisotropy, r.z, r.z_nonrattler, "
-            "r.pressure, r.shear_stress, r.steps, r.dt, r.noise_floor, r.pressure_noise_floor, r.drift_storage, "
-            "r.drift_loss, r.quality_flags FROM results r JOIN jobs j ON j.id = r.job_id WHERE r.job_id > ?";
-        std::vector<double> binds;
-        for (const auto& c : cols) {
-            if (c.range.has_min()) {
-                sql += std::string(" AND r.") + c.name + " >= ?";
-                binds.push_back(c.range.min());
-            }
-            if (c.range.has_max()) {
-                sql += std::string(" AND r.") + c.name + " <= ?";
-                binds.push_back(c.range.max());
-            }
-        }
-        if (req->sweep_id()) sql += " AND r.job_id IN (SELECT job_id FROM sweep_members WHERE sweep_id = ?)";
-        sql += " ORDER BY r.job_id LIMIT ?";
+        ResultFilter f;
+        f.after_job_id = after;
+        f.sweep_id = req->sweep_id();
+        f.phi = toRecords(req->phi());
+        f.gamma0_initial = toRecords(req->gamma0_initial());
+        f.theta = toRecords(req->theta());
+        f.mu = toRecords(req->mu());
+        f.n = toRecords(req->n());
+        f.omega = toRecords(req->omega());
         int limit = pageSize(req->page_size(), 1000);
+        f.limit = limit + 1;
         auto r = m_ctx.store.read();
-        {
-            auto q = r->prepare(sql);
-            int k = 1;
-            q->bind(k++, after);
-            for (double b : binds) q->bind(k++, b);
-            if (req->sweep_id()) q->bind(k++, req->sweep_id());
-            q->bind(k++, limit + 1);
-            int rows = 0;
-            while (q->step()) {
-                if (++rows > limit) {
-                    out->set_next_page_token(std::to_string(out->rows(out->rows_size() - 1).job_id()));
-                    break;
-                }
-                auto* row = out->add_rows();
-                row->set_job_id(static_cast<uint64_t>(q->getInt(0)));
-                row->set_sweep_id(static_cast<uint64_t>(q->getInt(1)));
-                row->set_n(static_cast<uint64_t>(q->getInt(2)));
-                row->set_seed(static_cast<uint64_t>(q->getInt(3)));
-                row->set_mu(q->getDouble(4));
-                row->set_phi(q->getDouble(5));
-                row->set_gamma0_initial(q->getDouble(6));
-                row->set_gamma0_probe(q->getDouble(7));
-                row->set_theta(q->getDouble(8));
-                row->set_omega(q->getDouble(9));
-                row->set_storage_modulus(q->getDouble(10));
-                row->set_loss_modulus(q->getDouble(11));
-                row->set_viscosity(q->getDouble(12));
-                row->set_stress_anisotropy(q->getDouble(13));
-                row->set_fabric_anisotropy(q->getDouble(14));
-                row->set_z(q->getDouble(15));
-                row->set_z_nonrattler(q->getDouble(16));
-                row->set_pressure(q->getDouble(17));
-                row->set_shear_stress(q->getDouble(18));
-                row->set_steps(static_cast<uint64_t>(q->getInt(19)));
-                row->set_dt(q->getDouble(20));
-                if (!q->isNull(21)) {  // NULL: a result stored before quality was measured
-                    dem::ModulusQuality qual;
-                    qual.noise_floor = q->getDouble(21);
-                    qual.pressure_noise_floor = q->getDouble(22);
-                    if (!q->isNull(23)) qual.drift_storage = q->getDouble(23);
-                    if (!q->isNull(24)) qual.drift_loss = q->getDouble(24);
-                    const int64_t flags = q->getInt(25);
-                    qual.storage_below_noise = flags & 1;
-                    qual.loss_below_noise = flags & 2;
-                    qual.pressure_below_noise = flags & 4;
-                    qual.unconverged = flags & 8;
-                    toProto(qual, row->mutable_quality());
-                    // tau/P of a pressure at noise level is noise over noise (MODEL.md §8).
-                    if (qual.pressure_below_noise) row->clear_stress_anisotropy();
-                }
-            }
-        }
+        auto rows = records::results(*r, f);
+        for (std::size_t k = 0; k < rows.size() && k < static_cast<std::size_t>(limit); ++k) toProto(rows[k], out->add_rows());
+        if (rows.size() > static_cast<std::size_t>(limit)) out->set_next_page_token(std::to_string(rows[static_cast<std::size_t>(limit) - 1].job_id));
         if (req->include_cycles()) {
-            for (auto& row : *out->mutable_rows()) {
-                auto q = r->prepare(
-                    "SELECT cycle, probe, gamma0, storage_modulus, loss_modulus, viscosity, noise, pressure_mean, "
-                    "pressure_spread FROM cycle_moduli WHERE job_id = ? ORDER BY cycle");
-                q->bind(1, row.job_id());
-                while (q->step()) {
-                    auto* c = row.add_cycles();
-                    c->set_cycle(static_cast<int32_t>(q->getInt(0)));
-                    c->set_probe(q->getInt(1) != 0);
-                    c->set_gamma0(q->getDouble(2));
-                    c->set_storage_modulus(q->getDouble(3));
-                    c->set_loss_modulus(q->getDouble(4));
-                    c->set_viscosity(q->getDouble(5));
-                    if (!q->isNull(6)) c->set_noise(q->getDouble(6));
-                    if (!q->isNull(7)) c->set_pressure_mean(q->getDouble(7));
-                    if (!q->isNull(8)) c->set_pressure_spread(q->getDouble(8));
-                }
-            }
+            for (auto& row : *out->mutable_rows())
+                for (const auto& c : records::cycles(*r, row.job_id())) toProto(c, row.add_cycles());
         }
         return Status::OK;
     });
@@ -693,14 +535,14 @@ Status ShearJamService::GetState(grpc::ServerContext* ctx, const v1::GetStateReq
         if (req->format() < 0 || req->format() > v1::STATE_FORMAT_LAMMPS_DUMP)
             return invalid("format", std::to_string(req->format()),
                            "STATE_FORMAT_NATIVE, STATE_FORMAT_LAMMPS_DATA or STATE_FORMAT_LAMMPS_DUMP");
-        StateRow s;
+        StateRecord s;
         {
             auto r = m_ctx.store.read();
             Status st = resolveState(*r, req->state(), s);
             if (!st.ok()) return st;
         }
         dem::WorldState w = dem::decodeState(s.data);
-        stateInfo(s, &w, out->mutable_info());
+        toProto(s, &w, out->mutable_info());
         if (req->format() == v1::STATE_FORMAT_LAMMPS_DATA)
             out->set_lammps_data(dem::toLammpsData(w));
         else if (req->format() == v1::STATE_FORMAT_LAMMPS_DUMP)
@@ -719,40 +561,32 @@ Status ShearJamService::ListStates(grpc::ServerContext* ctx, const v1::ListState
         Status st;
         if (!parseToken(req->page_token(), after, "page_token", st)) return st;
         int limit = pageSize(req->page_size(), 100);
-        auto r = m_ctx.store.read();
-        std::string sql = std::string("SELECT ") + kStateColumns + ", data FROM states WHERE id > ?" +
-                          (req->job_id() ? " AND job_id = ?" : "") + " ORDER BY id LIMIT ?";
-        auto q = r->prepare(sql);
-        int k = 1;
-        q->bind(k++, after);
-        if (req->job_id()) q->bind(k++, req->job_id());
-        q->bind(k++, limit + 1);
-        int rows = 0;
-        while (q->step()) {
-            if (++rows > limit) {
-                out->set_next_page_token(std::to_string(out->states(out->states_size() - 1).state_id()));
-                break;
-            }
+        std::vector<StateRecord> rows;
+        {
+            auto r = m_ctx.store.read();
+            rows = records::listStates(*r, after, req->job_id(), limit + 1, true);
+        }
+        for (std::size_t k = 0; k < rows.size() && k < static_cast<std::size_t>(limit); ++k) {
             // Every field, as GetState gives it (box side, strain, contact and engine parameters
             // live in the encoded state): a list that showed zeros there would mislead.
-            StateRow row = readStateRow(*q, true);
-            dem::WorldState w = dem::decodeState(row.data);
-            stateInfo(row, &w, out->add_states());
+            dem::WorldState w = dem::decodeState(rows[k].data);
+            toProto(rows[k], &w, out->add_states());
         }
+        if (rows.size() > static_cast<std::size_t>(limit)) out->set_next_page_token(std::to_string(rows[static_cast<std::size_t>(limit) - 1].id));
         return Status::OK;
     });
 }
 
 Status ShearJamService::GetForceChains(grpc::ServerContext* ctx, const v1::GetForceChainsRequest* req, v1::GetForceChainsResponse* out) {
     return guarded(m_ctx, ctx, "GetForceChains", [&]() -> Status {
-        StateRow s;
+        StateRecord s;
         {
             auto r = m_ctx.store.read();
             Status st = resolveState(*r, req->state(), s);
             if (!st.ok()) return st;
         }
         dem::WorldState w = dem::decodeState(s.data);
-        stateInfo(s, &w, out->mutable_info());
+        toProto(s, &w, out->mutable_info());
         dem::World world(w, 1);
         const auto& p = world.particles();
         for (std::size_t k = 0; k < p.size(); ++k) {
@@ -785,18 +619,17 @@ Status ShearJamService::ImportState(grpc::ServerContext* ctx, const v1::ImportSt
         double phi = areaFraction(w);
         dem::World world(w, 1);  // also proves the state is usable
         const dem::Measurements m = world.measure();
-        uint64_t id = m_ctx.store
-                          .write([&](Connection& c) {
-                              auto q = c.prepare(
-                                  "INSERT INTO states(origin, job_id, phi, phi_actual, n, name, pressure, z, data, created_ms) "
-                                  "VALUES (2, 0, ?, ?, ?, ?, ?, ?, ?, ?)");
-                              q->bind(1, phi).bind(2, phi).bind(3, static_cast<uint64_t>(w.particles.size())).bind(4, req.name());
-                              q->bind(5, m.pressure).bind(6, m.z).bindBlob(7, data).bind(8, nowUnixMs()).exec();
-                              return static_cast<uint64_t>(c.lastInsertRowid());
-                          })
-                          .get();
-        StateRow s{id, 2, 0, w.particles.size(), phi, req.name(), {}};
-        stateInfo(s, &w, out->mutable_info());
+        StateRecord s;
+        s.origin = StateOrigin::Imported;
+        s.phi = s.phi_actual = phi;
+        s.n = w.particles.size();
+        s.name = req.name();
+        s.pressure = m.pressure;
+        s.z = m.z;
+        s.data = std::move(data);
+        s.id = m_ctx.store.write([&](Connection& c) { return records::saveState(c, s); }).get();
+        const uint64_t id = s.id;
+        toProto(s, &w, out->mutable_info());
         spdlog::info("ImportState: state {} ({} disks, phi = {:.6f})", id, w.particles.size(), phi);
         return Status::OK;
     });
@@ -816,31 +649,8 @@ Status ShearJamService::GetPhaseDiagram(grpc::ServerContext* ctx, const v1::GetP
         uint32_t total = 0;
         {
             auto r = m_ctx.store.read();
-            {
-                auto q = r->prepare(
-                    "SELECT count(*) FROM sweep_members m JOIN jobs j ON j.id = m.job_id WHERE m.sweep_id = ? AND j.kind = 2");
-                q->bind(1, req.sweep_id());
-                q->step();
-                total = static_cast<uint32_t>(q->getInt(0));
-            }
-            auto q = r->prepare(
-                "SELECT r.phi, r.gamma0_initial, r.theta, r.storage_modulus, r.viscosity, r.quality_flags FROM results r "
-                "JOIN sweep_members m ON m.job_id = r.job_id WHERE m.sweep_id = ? ORDER BY r.phi, r.gamma0_initial, r.theta");
-            q->bind(1, req.sweep_id());
-            while (q->step()) {
-                dem::ModulusPoint p;
-                p.phi = q->getDouble(0);
-                p.gamma0_initial = q->getDouble(1);
-                p.theta = q->getDouble(2);
-                p.storage_modulus = q->getDouble(3);
-                p.viscosity = q->getDouble(4);
-                // Quality flags (MODEL.md §8): a below-noise G' counts as below G_th. NULL: unknown.
-                const int64_t flags = q->isNull(5) ? 0 : q->getInt(5);
-                p.storage_below_noise = flags & 1;
-                p.loss_below_noise = flags & 2;
-                p.unconverged = flags & 8;
-                points.push_back(p);
-            }
+            total = static_cast<uint32_t>(records::sweepOscillationCount(*r, req.sweep_id()));
+            points = records::sweepModuli(*r, req.sweep_id());
         }
         out->set_points_total(total);
         out->set_points_finished(static_cast<uint32_t>(points.size()));

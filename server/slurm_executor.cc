@@ -95,19 +95,12 @@ std::vector<std::string> SlurmExecutor::sbatchCommand(int n) const {
 
 int SlurmExecutor::runnableCount() {
     auto r = m_queue.store().read();
-    auto q = r->prepare(
-        "SELECT count(*) FROM jobs j WHERE j.state = 1 AND j.kind != 3 AND j.cancel_requested = 0 "
-        "AND NOT EXISTS (SELECT 1 FROM job_deps d JOIN jobs p ON p.id = d.depends_on WHERE d.job_id = j.id AND p.state != 3)");
-    q->step();
-    return static_cast<int>(q->getInt(0));
+    return static_cast<int>(records::runnableCount(*r));
 }
 
 int SlurmExecutor::leasedCount() {
     auto r = m_queue.store().read();
-    auto q = r->prepare("SELECT count(*) FROM jobs WHERE state = 2 AND lease_owner LIKE ?");
-    q->bind(1, std::string(WorkerService::kOwnerPrefix) + "%");
-    q->step();
-    return static_cast<int>(q->getInt(0));
+    return static_cast<int>(records::leasedCount(*r, WorkerService::kOwnerPrefix));
 }
 
 void SlurmExecutor::pollSlurm() {

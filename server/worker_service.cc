@@ -53,16 +53,12 @@ WorkerService::WorkerService(JobQueue& queue, SampleHub& hub, ProgressBoard& pro
       m_wake(std::move(wake)) {}
 
 void WorkerService::requireLease(Connection& c, const v1::WorkerJobRef& ref) {
-    auto q = c.prepare("SELECT 1 FROM jobs WHERE id = ? AND state = 2 AND lease_owner = ?");
-    q->bind(1, ref.job_id()).bind(2, ref.owner());
-    if (!q->step()) throw LeaseLost("lease lost");
+    if (!records::holdsLease(c, ref.job_id(), ref.owner())) throw LeaseLost("lease lost");
 }
 
 Status WorkerService::checkLease(const v1::WorkerJobRef& ref) {
     auto r = m_store.read();
-    auto q = r->prepare("SELECT 1 FROM jobs WHERE id = ? AND state = 2 AND lease_owner = ?");
-    q->bind(1, ref.job_id()).bind(2, ref.owner());
-    if (!q->step()) return leaseLost(ref);
+    if (!records::holdsLease(*r, ref.job_id(), ref.owner())) return leaseLost(ref);
     return Status::OK;
 }
 
@@ -119,11 +115,7 @@ Status WorkerService::LeaseJob(grpc::ServerContext* ctx, const v1::WorkerLeaseRe
                 if (!reply->checkpoint().empty()) first_seq = dem::decodeOscillationCheckpoint(reply->checkpoint()).next_seq;
                 reply->set_first_seq(first_seq);
                 // The interrupted attempt's samples after the checkpoint are regenerated (as locally).
-                m_store
-                    .write([&](Connection& c) {
-                        c.prepare("DELETE FROM loop_samples WHERE job_id = ? AND seq >= ?")->bind(1, job->id).bind(2, first_seq).exec();
-                    })
-                    .get();
+                m_store.write([&](Connection& c) { records::dropSamplesFrom(c, job->id, first_seq); }).get();
                 auto log = m_hub.open(job->id, first_seq);
                 std::lock_guard lock(m_mutex);
                 m_logs[job->id] = log;
@@ -189,15 +181,8 @@ Status WorkerService::PostSamples(grpc::ServerContext* ctx, const v1::WorkerSamp
         // Posted, not awaited: the same writer-queue order as a local run's samples.
         m_store.post(
             [samples, cycles, id](Connection& c) {
-                auto q = c.prepare(
-                    "INSERT OR REPLACE INTO loop_samples(job_id, seq, cycle, t, gamma, shear_stress, pressure) "
-                    "VALUES (?, ?, ?, ?, ?, ?, ?)");
-                for (const auto& s : *samples) {
-                    q->bind(1, id).bind(2, s.seq).bind(3, s.cycle).bind(4, s.t).bind(5, s.gamma);
-                    q->bind(6, s.shear_stress).bind(7, s.pressure).exec();
-                    q->reset();
-                }
-                for (const auto& m : *cycles) insertCycle(c, id, toCore(m));
+                records::saveSamples(c, id, *samples);
+                for (const auto& m : *cycles) records::saveCycle(c, id, toCore(m));
             },
             [log, through](std::exception_ptr e) {
                 if (!e && log && through > 0) log->markCommitted(through);
@@ -215,7 +200,7 @@ Status WorkerService::PostCheckpoint(grpc::ServerContext* ctx, const v1::WorkerC
         m_store
             .write([&](Connection& c) {
                 requireLease(c, req->job());
-                upsertCheckpoint(c, req->job().job_id(), req->data(), req->next_seq());
+                records::saveCheckpoint(c, req->job().job_id(), req->data(), req->next_seq());
             })
             .get();
         return Status::OK;
@@ -233,7 +218,8 @@ Status WorkerService::PostState(grpc::ServerContext* ctx, const v1::WorkerStateR
                 requireLease(c, req->job());
                 const dem::RelaxationRecord relax{req->relax_steps(), req->relax_steps_total(), req->relax_steps_max(),
                                                   req->relax_temperature(), req->relax_force_residual()};
-                insertState(c, 1, req->job().job_id(), req->phi(), st, req->pressure(), req->z(), req->state(), &relax);
+                saveRunState(c, StateOrigin::Prepared, req->job().job_id(), req->phi(), st, req->pressure(), req->z(),
+                             req->state(), &relax);
             })
             .get();
         return Status::OK;
@@ -258,9 +244,6 @@ Status WorkerService::FinishJob(grpc::ServerContext* ctx, const v1::WorkerFinish
             if (!req->final_progress().empty() && !last.ParseFromString(req->final_progress()))
                 return Status(StatusCode::INVALID_ARGUMENT, "final_progress does not parse");
             const std::string final_progress = finishedProgress(last, spec.has_oscillation());
-            const auto storeProgress = [&](Connection& c) {
-                c.prepare("UPDATE jobs SET progress = ? WHERE id = ?")->bindBlob(1, final_progress).bind(2, id).exec();
-            };
             if (spec.has_oscillation()) {
                 dem::OscillationCheckpoint end = dem::decodeOscillationCheckpoint(req->final_checkpoint());
                 dem::OscillationSpec ospec = toCore(spec.oscillation());
@@ -270,8 +253,7 @@ Status WorkerService::FinishJob(grpc::ServerContext* ctx, const v1::WorkerFinish
                     .write([&](Connection& c) {
                         requireLease(c, req->job());
                         writeOscillationResult(c, id, source, ospec, end.partial, end.world, final_data, req->final_pressure(),
-                                               req->final_z());
-                        storeProgress(c);
+                                               req->final_z(), final_progress);
                     })
                     .get();
                 spdlog::info("job {}: oscillation finished on {}, G' = {:.6g}, G'' = {:.6g}", id, req->job().owner(),
@@ -280,9 +262,7 @@ Status WorkerService::FinishJob(grpc::ServerContext* ctx, const v1::WorkerFinish
                 m_store
                     .write([&](Connection& c) {
                         requireLease(c, req->job());
-                        c.prepare("DELETE FROM checkpoints WHERE job_id = ?")->bind(1, id).exec();
-                        storeProgress(c);
-                        JobQueue::setTerminal(c, id, JobState::Succeeded, "");
+                        JobQueue::endRun(c, id, JobState::Succeeded, "", &final_progress);
                     })
                     .get();
                 spdlog::info("job {}: preparation finished on {}", id, req->job().owner());
@@ -296,8 +276,7 @@ Status WorkerService::FinishJob(grpc::ServerContext* ctx, const v1::WorkerFinish
             m_store
                 .write([&](Connection& c) {
                     requireLease(c, req->job());
-                    c.prepare("DELETE FROM checkpoints WHERE job_id = ?")->bind(1, id).exec();
-                    JobQueue::setTerminal(c, id, failed ? JobState::Failed : JobState::Cancelled, msg);
+                    JobQueue::endRun(c, id, failed ? JobState::Failed : JobState::Cancelled, msg);
                 })
                 .get();
             spdlog::info("job {}: {}", id, msg);

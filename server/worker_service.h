@@ -1,7 +1,7 @@
 // shearjam.v1.Workers (proto/shearjam/v1/worker.proto): the daemon side of remote workers
 // (shearjam-worker, started by the SlurmExecutor). A worker leases a job through the same
-// JobQueue::lease as a local worker thread, and what it posts is written with the same functions
-// as a local run (executor.h: upsertCheckpoint, insertState, writeOscillationResult), so a job's
+// JobQueue::lease as a local worker thread, and what it posts is written with the same calls
+// as a local run (records.h; executor.h: saveRunState, writeOscillationResult), so a job's
 // rows do not depend on where it ran. Every call after LeaseJob is checked against the lease: a
 // worker whose lease expired (and whose job was requeued) gets FAILED_PRECONDITION and drops it.
 #pragma once
