@@ -28,6 +28,7 @@ add_subdirectory(core)
 add_subdirectory(version)
 add_subdirectory(proto)
 add_subdirectory(server)
+add_subdirectory(server/http)
 add_subdirectory(client)
 
 # --version of the programs: release, engine version and git revision (version/).
@@ -36,6 +37,7 @@ foreach(program shearjamd shearjam shearjam-worker)
     target_link_libraries(${program} PRIVATE shearjam_version)
   endif()
 endforeach()
+target_link_libraries(shearjamd PRIVATE shearjam_dashboard)  # --http (server/http/)
 
 include(cmake/ShearjamInstall.cmake)
 

@@ -9,12 +9,14 @@ pkgs=(
   libgrpc++-dev protobuf-compiler-grpc libprotobuf-dev
   libeigen3-dev libsqlite3-dev sqlite3 libspdlog-dev libcli11-dev
   libgtest-dev libgmock-dev libbenchmark-dev
+  libcpp-httplib-dev  # shearjamd --http
   python3-grpcio python3-protobuf python3-numpy python3-matplotlib python3-pytest
   file  # cpack -G DEB finds the ELF files for dpkg-shlibdeps with it (docs/DEPLOY.md)
 )
 if [ "${1:-}" = "--test" ]; then
   # venv, pip, setuptools, wheel: the install test builds the pip-installable client offline
-  pkgs+=(slurm-wlm munge lammps python3-venv python3-pip python3-setuptools python3-wheel)
+  # chromium: the dashboard's browser tests (label browser)
+  pkgs+=(slurm-wlm munge lammps python3-venv python3-pip python3-setuptools python3-wheel chromium)
 fi
 missing=()
 for p in "${pkgs[@]}"; do

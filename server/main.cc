@@ -6,6 +6,7 @@
 #include <cstdio>
 #include <thread>
 
+#include "http/dashboard.h"
 #include "server.h"
 #include "shearjam_version.h"
 
@@ -35,6 +36,9 @@ int main(int argc, char** argv) {
     app.add_option("--disk-reserve-kib", reserve_kib,
                    "space kept in <db>.reserve and freed when the disk fills, so that running jobs' ends are still written (0: none)")
         ->capture_default_str()->check(CLI::Range(uint64_t{0}, uint64_t{1} << 30));
+    std::string http;
+    app.add_option("--http", http,
+                   "HOST:PORT to serve the dashboard on (off by default; the same token, TLS and loopback rules as gRPC)");
     app.add_option("--token-file", o.security.token_file,
                    "file holding the bearer token every call must send (authorization: Bearer <token>)")
         ->check(CLI::ExistingFile);
@@ -100,17 +104,34 @@ int main(int argc, char** argv) {
     sigaddset(&set, SIGINT);
     pthread_sigmask(SIG_BLOCK, &set, nullptr);  // inherited by every thread started below
 
+    if (!http.empty()) {
+        try {  // refused before the database is opened, as --listen is
+            shearjam::Dashboard::checkOptions(shearjam::DashboardOptions{http, o.security});
+        } catch (const std::exception& e) {
+            std::fprintf(stderr, "%s\n", e.what());
+            return 2;
+        }
+    }
+
     shearjam::Server server(o);
+    std::unique_ptr<shearjam::Dashboard> dashboard;
     try {
         server.start();
+        if (!http.empty()) {
+            dashboard = std::make_unique<shearjam::Dashboard>(server.inProcessChannel(),
+                                                              shearjam::DashboardOptions{http, o.security});
+            dashboard->start();
+        }
     } catch (const std::exception& e) {
         spdlog::critical("cannot start: {}", e.what());
+        server.stop();
         return 1;
     }
     std::thread signals([&] {
         int sig = 0;
         sigwait(&set, &sig);
         spdlog::info("signal {}: stopping (checkpointing running jobs)", sig);
+        if (dashboard) dashboard->stop();  // its live streams first: they read through the service
         server.stop();
     });
     server.wait();

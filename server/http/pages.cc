@@ -1,0 +1,326 @@
+#include "http/pages.h"
+
+namespace shearjam {
+
+namespace {
+
+std::string escape(const std::string& s) {
+    std::string out;
+    for (char c : s) {
+        switch (c) {
+            case '&': out += "&amp;"; break;
+            case '<': out += "&lt;"; break;
+            case '>': out += "&gt;"; break;
+            case '"': out += "&quot;"; break;
+            case '\'': out += "&#39;"; break;
+            default: out += c;
+        }
+    }
+    return out;
+}
+
+const char* kStyle = R"CSS(
+body { font: 14px/1.4 system-ui, sans-serif; margin: 1.5em; color: #222; }
+h1 { font-size: 1.3em; } h2 { font-size: 1.1em; margin-top: 1.5em; }
+table { border-collapse: collapse; } td, th { padding: 2px 8px; border-bottom: 1px solid #ddd; text-align: right; }
+th { background: #f4f4f4; } pre { background: #f8f8f8; padding: 8px; max-height: 24em; overflow: auto; }
+#error { color: #b00; white-space: pre-wrap; } nav a { margin-right: 1em; }
+td.cell { text-align: center; font-weight: bold; min-width: 3em; }
+td.phase-J { background: #cfe8ff; } td.phase-SJ { background: #d8f5d0; } td.phase-F { background: #ffe6c2; }
+td.phase-UJ { background: #eee; }
+svg text { font-size: 11px; } .muted { color: #777; }
+)CSS";
+
+std::string layout(const std::string& title, const std::string& body, const std::string& script) {
+    return "<!doctype html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>" + escape(title) +
+           " · shearjamd</title><style>" + kStyle + "</style></head><body>\n<nav><a href=\"/\">queue</a></nav>\n<h1>" +
+           escape(title) + "</h1>\n<div id=\"error\"></div>\n" + body +
+           "\n<script src=\"/static/app.js\"></script>\n<script>" + script + "</script>\n</body></html>\n";
+}
+
+}  // namespace
+
+std::string queuePage() {
+    return layout("queue",
+                  "<p id=\"count\" class=\"muted\">loading…</p>\n"
+                  "<table id=\"jobs\"><thead><tr><th>id</th><th>kind</th><th>state</th><th>done</th>"
+                  "<th>cycle</th><th>ETA</th><th>parent</th><th></th></tr></thead><tbody></tbody></table>\n"
+                  "<p class=\"muted\">Refreshed every 2 s. Cancel asks the daemon (CancelJob); a sweep cancels its "
+                  "unfinished points.</p>",
+                  "queueMain();");
+}
+
+std::string jobPage(uint64_t id) {
+    const std::string n = std::to_string(id);
+    return layout("job " + n,
+                  "<p>state <b id=\"state\">…</b> · <span id=\"progress\"></span></p>\n"
+                  "<h2>σ(γ) loop</h2><p id=\"loop-status\" class=\"muted\">waiting for samples…</p>\n"
+                  "<svg id=\"loop\" width=\"640\" height=\"420\" data-points=\"0\" data-samples=\"0\"></svg>\n"
+                  "<h2>moduli</h2><div id=\"result\" class=\"muted\">when the job has finished</div>\n"
+                  "<h2>provenance</h2><table id=\"provenance\"></table>\n"
+                  "<h2>spec (every default filled in)</h2><pre id=\"spec\"></pre>",
+                  "jobMain(\"" + n + "\");");
+}
+
+std::string sweepPage(uint64_t id) {
+    const std::string n = std::to_string(id);
+    return layout("sweep " + n,
+                  "<p>state <b id=\"state\">…</b> · <span id=\"points\"></span></p>\n"
+                  "<h2>phase diagram</h2><p class=\"muted\">J jammed, SJ shear jammed, F fragile, UJ unjammed; "
+                  "* rests on an unconverged point; θ of the grid: <span id=\"grid-theta\"></span></p>\n"
+                  "<table id=\"phase\"></table>\n"
+                  "<h2>G′(γ0_I)</h2><svg id=\"moduli\" width=\"640\" height=\"420\" data-points=\"0\"></svg>\n"
+                  "<p class=\"muted\">open triangles: below the noise floor (drawn at the floor); open squares: "
+                  "negative (drawn at |G′|).</p>",
+                  "sweepMain(\"" + n + "\");");
+}
+
+std::string loginPage(const std::string& message, const std::string& next) {
+    return layout("sign in",
+                  (message.empty() ? "" : "<p id=\"auth-error\" style=\"color:#b00\">" + escape(message) + "</p>\n") +
+                      "<form method=\"post\" action=\"/login\"><input type=\"hidden\" name=\"next\" value=\"" +
+                      escape(next) +
+                      "\"><label>token <input type=\"password\" name=\"token\" autocomplete=\"current-password\">"
+                      "</label> <button>sign in</button></form>\n<p class=\"muted\">The token of the daemon's "
+                      "--token-file. It is kept in a cookie for this browser session only.</p>",
+                  "");
+}
+
+std::string errorPage(int status, const std::string& title, const std::string& message) {
+    return layout(title, "<p id=\"http-error\" data-status=\"" + std::to_string(status) + "\">" + std::to_string(status) +
+                             ": " + escape(message) + "</p>",
+                  "");
+}
+
+const std::string& appScript() {
+    static const std::string js = R"JS("use strict";
+const $ = (id) => document.getElementById(id);
+const SVGNS = "http://www.w3.org/2000/svg";
+const TERMINAL = ["SUCCEEDED", "FAILED", "CANCELLED"];
+const short = (e) => String(e).replace(/^(JOB_STATE_|JOB_KIND_|PHASE_|TYPE_)/, "");
+const esc = (s) => String(s).replace(/[&<>"']/g, (c) => ({"&": "&amp;", "<": "&lt;", ">": "&gt;", '"': "&quot;", "'": "&#39;"}[c]));
+const num = (x, d = 4) => (x === undefined || x === null) ? "" : Number(x).toPrecision(d);
+function showError(e) { $("error").textContent = String(e && e.message ? e.message : e); }
+async function api(path, opts) {
+  const r = await fetch(path, Object.assign({credentials: "same-origin"}, opts || {}));
+  const body = await r.json().catch(() => ({error: r.statusText}));
+  if (!r.ok) throw new Error(r.status + ": " + (body.error || r.statusText));
+  return body;
+}
+function eta(s) {
+  if (!s || s <= 0) return "";
+  s = Math.round(s);
+  return s >= 3600 ? Math.floor(s / 3600) + " h " + Math.round((s % 3600) / 60) + " min"
+       : s >= 60 ? Math.floor(s / 60) + " min " + (s % 60) + " s" : s + " s";
+}
+const when = (ms) => Number(ms) > 0 ? new Date(Number(ms)).toISOString().replace("T", " ").slice(0, 19) + " UTC" : "";
+
+// ---- plots: plain SVG, axes with units; on log axes negative values are marked at |y|, never dropped
+function node(tag, attrs, parent) {
+  const e = document.createElementNS(SVGNS, tag);
+  for (const k in attrs) e.setAttribute(k, attrs[k]);
+  if (parent) parent.appendChild(e);
+  return e;
+}
+function ticks(lo, hi, log) {
+  if (log) {
+    const out = [];
+    for (let p = Math.floor(Math.log10(lo)); p <= Math.ceil(Math.log10(hi)); p++) out.push(Math.pow(10, p));
+    return out.filter((t) => t >= lo * 0.999 && t <= hi * 1.001);
+  }
+  const step = Math.pow(10, Math.floor(Math.log10((hi - lo) / 4 || 1)));
+  const k = [1, 2, 5, 10].find((m) => (hi - lo) / (m * step) <= 6) * step;
+  const out = [];
+  for (let t = Math.ceil(lo / k) * k; t <= hi + 1e-12 * Math.abs(hi); t += k) out.push(t);
+  return out;
+}
+// series: [{points: [[x, y, mark]], line: bool, color, label}]; mark: "" | "neg" | "below"
+function plot(svg, series, opt) {
+  while (svg.firstChild) svg.removeChild(svg.firstChild);
+  const W = Number(svg.getAttribute("width")), H = Number(svg.getAttribute("height"));
+  const m = {l: 70, r: 120, t: 10, b: 45};
+  const fx = opt.logx ? Math.log10 : (x) => x, fy = opt.logy ? Math.log10 : (y) => y;
+  const all = series.flatMap((s) => s.points).filter((p) => isFinite(fx(p[0])) && isFinite(fy(p[1])));
+  svg.dataset.points = String(all.length);
+  if (!all.length) { node("text", {x: W / 2, y: H / 2, "text-anchor": "middle"}, svg).textContent = "no data yet"; return; }
+  let [x0, x1] = [Math.min(...all.map((p) => p[0])), Math.max(...all.map((p) => p[0]))];
+  let [y0, y1] = [Math.min(...all.map((p) => p[1])), Math.max(...all.map((p) => p[1]))];
+  if (x0 === x1) { x0 = opt.logx ? x0 / 2 : x0 - 1; x1 = opt.logx ? x1 * 2 : x1 + 1; }
+  if (y0 === y1) { y0 = opt.logy ? y0 / 2 : y0 - 1; y1 = opt.logy ? y1 * 2 : y1 + 1; }
+  const X = (x) => m.l + (fx(x) - fx(x0)) / (fx(x1) - fx(x0)) * (W - m.l - m.r);
+  const Y = (y) => H - m.b - (fy(y) - fy(y0)) / (fy(y1) - fy(y0)) * (H - m.t - m.b);
+  node("rect", {x: m.l, y: m.t, width: W - m.l - m.r, height: H - m.t - m.b, fill: "none", stroke: "#888"}, svg);
+  for (const t of ticks(x0, x1, opt.logx)) {
+    node("line", {x1: X(t), x2: X(t), y1: H - m.b, y2: H - m.b + 4, stroke: "#888"}, svg);
+    node("text", {x: X(t), y: H - m.b + 16, "text-anchor": "middle"}, svg).textContent = Number(t.toPrecision(3)).toString();
+  }
+  for (const t of ticks(y0, y1, opt.logy)) {
+    node("line", {x1: m.l - 4, x2: m.l, y1: Y(t), y2: Y(t), stroke: "#888"}, svg);
+    node("text", {x: m.l - 6, y: Y(t) + 4, "text-anchor": "end"}, svg).textContent = Number(t.toPrecision(3)).toString();
+  }
+  node("text", {x: (W - m.r + m.l) / 2, y: H - 8, "text-anchor": "middle"}, svg).textContent = opt.xlabel;
+  node("text", {x: 14, y: (H - m.b) / 2, transform: `rotate(-90 14 ${(H - m.b) / 2})`, "text-anchor": "middle"}, svg).textContent = opt.ylabel;
+  series.forEach((s, i) => {
+    const pts = s.points.filter((p) => isFinite(fx(p[0])) && isFinite(fy(p[1])));
+    if (s.line && pts.length > 1)
+      node("polyline", {class: "series", points: pts.map((p) => X(p[0]).toFixed(1) + "," + Y(p[1]).toFixed(1)).join(" "),
+                        fill: "none", stroke: s.color, "stroke-width": 1.2, opacity: s.opacity || 1}, svg);
+    for (const p of s.line ? [] : pts) {
+      const [cx, cy] = [X(p[0]), Y(p[1])];
+      if (p[2] === "below") node("path", {class: "point below", d: `M${cx - 4},${cy - 3}L${cx + 4},${cy - 3}L${cx},${cy + 4}Z`, fill: "white", stroke: s.color}, svg);
+      else if (p[2] === "neg") node("rect", {class: "point neg", x: cx - 3.5, y: cy - 3.5, width: 7, height: 7, fill: "white", stroke: s.color}, svg);
+      else node("circle", {class: "point", cx, cy, r: 3.5, fill: s.color}, svg);
+    }
+    if (s.label) {
+      node("rect", {x: W - m.r + 10, y: m.t + 8 + 16 * i, width: 10, height: 3, fill: s.color}, svg);
+      node("text", {x: W - m.r + 24, y: m.t + 12 + 16 * i}, svg).textContent = s.label;
+    }
+  });
+}
+const COLORS = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2", "#17becf"];
+
+// ---- the queue
+async function refreshQueue() {
+  try {
+    const d = await api("/api/jobs");
+    const jobs = d.jobs || [];
+    $("jobs").tBodies[0].innerHTML = jobs.slice().reverse().map((j) => {
+      const st = short(j.state), kind = short(j.kind), p = j.progress || {};
+      const link = kind === "SWEEP" ? "/sweep/" + j.id : "/job/" + j.id;
+      return `<tr class="job" data-id="${j.id}" data-state="${st}"><td><a href="${link}">${j.id}</a></td>` +
+        `<td>${esc(kind.toLowerCase())}</td><td class="state">${esc(st)}</td><td>${(100 * (p.fraction || 0)).toFixed(1)}%</td>` +
+        `<td>${p.cycles_total ? p.cycle + "/" + p.cycles_total : ""}</td><td>${TERMINAL.includes(st) ? "" : eta(p.eta_seconds)}</td>` +
+        `<td>${j.parent_id !== "0" ? j.parent_id : ""}</td>` +
+        `<td>${TERMINAL.includes(st) ? "" : `<button data-cancel="${j.id}">cancel</button>`}</td></tr>`;
+    }).join("");
+    $("count").textContent = `${jobs.length} jobs, ${jobs.filter((j) => !TERMINAL.includes(short(j.state))).length} unfinished`;
+    $("error").textContent = "";
+  } catch (e) { showError(e); }
+}
+function queueMain() {
+  document.addEventListener("click", async (ev) => {
+    const id = ev.target.dataset ? ev.target.dataset.cancel : undefined;
+    if (!id || !window.confirm("cancel job " + id + "?")) return;
+    try { await api(`/api/jobs/${id}/cancel`, {method: "POST"}); } catch (e) { showError(e); }
+    refreshQueue();
+  });
+  refreshQueue();
+  setInterval(refreshQueue, 2000);
+}
+
+// ---- one job: spec, provenance, progress (WatchJob), the loop (StreamLoop), moduli
+function renderJob(job) {
+  const p = job.progress || {};
+  $("state").textContent = short(job.state) + (job.error ? ": " + job.error : "");
+  $("progress").textContent = `${(100 * (p.fraction || 0)).toFixed(1)}%` + (p.cycles_total ? `, cycle ${p.cycle}/${p.cycles_total}` : "") +
+    `, step ${p.step}` + (TERMINAL.includes(short(job.state)) ? "" : (p.eta_seconds > 0 ? ", ETA " + eta(p.eta_seconds) : ""));
+  $("spec").textContent = JSON.stringify(job.spec, null, 2);
+  const rows = [["kind", short(job.kind).toLowerCase()], ["spec hash", job.spec_hash], ["engine", job.engine_version],
+    ["created", when(job.created_unix_ms)], ["started", when(job.started_unix_ms)], ["finished", when(job.finished_unix_ms)],
+    ["attempts", job.attempts], ["parent sweep", job.parent_id !== "0" ? `<a href="/sweep/${job.parent_id}">${job.parent_id}</a>` : ""],
+    ["depends on", (job.depends_on || []).join(", ")], ["priority", job.priority], ["samples stored", job.samples_stored]];
+  $("provenance").innerHTML = rows.map(([k, v]) => `<tr><th>${k}</th><td style="text-align:left">${String(v).startsWith("<a") ? v : esc(v)}</td></tr>`).join("");
+}
+async function loadModuli(job) {
+  try {
+    const d = await api("/api/results?cycles=1" + (job.parent_id !== "0" ? "&sweep=" + job.parent_id : ""));
+    const row = (d.rows || []).find((r) => r.job_id === job.id);
+    if (!row) { $("result").textContent = "no result stored for this job"; return; }
+    const q = row.quality || {};
+    const flag = (b, text) => b ? ` <b>${text}</b>` : "";
+    $("result").innerHTML = `<p id="result-row">G′ = ${num(row.storage_modulus)} k<sub>n</sub>${flag(q.storage_below_noise, "below noise")}, ` +
+      `G″ = ${num(row.loss_modulus)} k<sub>n</sub>${flag(q.loss_below_noise, "below noise")}, η = ${num(row.viscosity)}, ` +
+      `noise floor ${num(q.noise_floor, 2)}${flag(q.unconverged, "unconverged")}</p>` +
+      `<table id="cycles"><thead><tr><th>cycle</th><th>probe</th><th>γ0</th><th>G′ [k<sub>n</sub>]</th><th>G″ [k<sub>n</sub>]</th><th>noise</th></tr></thead><tbody>` +
+      (row.cycles || []).map((c) => `<tr><td>${c.cycle}</td><td>${c.probe ? "yes" : ""}</td><td>${num(c.gamma0, 3)}</td>` +
+        `<td>${num(c.storage_modulus)}${c.storage_modulus < 0 ? " (negative)" : ""}</td><td>${num(c.loss_modulus)}${c.loss_modulus < 0 ? " (negative)" : ""}</td>` +
+        `<td>${num(c.noise, 2)}</td></tr>`).join("") + "</tbody></table>";
+  } catch (e) { showError(e); }
+}
+function followLoop(id) {
+  const pts = [];
+  let last = -1, ended = false, timer = null;
+  const draw = () => {
+    timer = null;
+    const byCycle = new Map();
+    for (const p of pts) { if (!byCycle.has(p[2])) byCycle.set(p[2], []); byCycle.get(p[2]).push(p); }
+    const cycles = [...byCycle.keys()].sort((a, b) => a - b);
+    // The cycles of the current amplitude only: a probe cycle (gamma0_F ~ 1e-4) beside the initial
+    // cycles' loops would be a dot at the origin.
+    const amp = (c) => Math.max(...byCycle.get(c).map((p) => Math.abs(p[0])));
+    const now = cycles.length ? amp(cycles[cycles.length - 1]) : 0;
+    const shown = cycles.filter((c) => amp(c) <= 3 * now && amp(c) >= now / 3);
+    const stride = Math.max(1, Math.ceil(shown.reduce((n, c) => n + byCycle.get(c).length, 0) / 6000));
+    plot($("loop"), shown.map((c, i) => ({points: byCycle.get(c).filter((_, k) => k % stride === 0), line: true,
+      color: i === shown.length - 1 ? "#d62728" : "#1f77b4", opacity: i === shown.length - 1 ? 1 : 0.35,
+      label: i === shown.length - 1 ? "cycle " + c : (i === 0 ? "earlier cycles" : "")})),
+      {xlabel: "γ (shear strain)", ylabel: "σxy [kn]"});
+    $("loop").dataset.samples = String(pts.length);
+    $("loop-status").textContent = `${pts.length} samples` + (ended ? " (stream ended)" : " (live)") +
+      (shown.length < cycles.length ? `; drawn: the ${shown.length} cycle(s) at the current amplitude` : "");
+  };
+  const open = () => {
+    const es = new EventSource(`/events/loop/${id}?from=${last + 1}`);
+    es.onmessage = (m) => { const s = JSON.parse(m.data); last = Number(s.seq); pts.push([s.gamma, s.shear_stress, s.cycle]); if (!timer) timer = setTimeout(draw, 250); };
+    es.addEventListener("end", (m) => { ended = true; es.close(); const e = JSON.parse(m.data); if (e.code !== 0) showError("loop: " + e.error); draw(); });
+    es.onerror = () => { if (!ended) { es.close(); setTimeout(open, 1000); } };  // resume gap-free after the last sample
+  };
+  open();
+}
+async function jobMain(id) {
+  try {
+    const job = await api(`/api/jobs/${id}`);
+    renderJob(job);
+    const osc = short(job.kind) === "OSCILLATION";
+    if (osc) followLoop(id); else $("loop-status").textContent = "only oscillation jobs have a loop";
+    if (TERMINAL.includes(short(job.state))) { if (osc) loadModuli(job); return; }
+    const es = new EventSource(`/events/job/${id}`);
+    es.onmessage = (m) => { const e = JSON.parse(m.data); renderJob(e.job); if (TERMINAL.includes(short(e.job.state)) && osc) loadModuli(e.job); };
+    es.addEventListener("end", () => es.close());
+  } catch (e) { showError(e); }
+}
+
+// ---- a sweep: the phase grid filling in, G'(gamma0_I) per phi
+async function sweepMain(id) {
+  const refresh = async () => {
+    try {
+      const [job, d, res] = await Promise.all([api(`/api/jobs/${id}`), api(`/api/phase/${id}`), api(`/api/results?sweep=${id}`)]);
+      $("state").textContent = short(job.state) + (job.error ? ": " + job.error : "");
+      $("points").textContent = `${d.points_finished}/${d.points_total} points finished`;
+      const labels = d.labels || [];
+      const phis = [...new Set(labels.map((l) => l.phi))].sort((a, b) => a - b);
+      const gammas = [...new Set(labels.map((l) => l.gamma0_initial))].sort((a, b) => b - a);
+      const cell = new Map(labels.map((l) => [l.phi + "/" + l.gamma0_initial, l]));
+      $("phase").innerHTML = `<thead><tr><th>γ0_I \\ φ</th>${phis.map((p) => `<th>${p}</th>`).join("")}</tr></thead><tbody>` +
+        gammas.map((g) => `<tr><th>${g}</th>` + phis.map((p) => {
+          const l = cell.get(p + "/" + g);
+          return l ? `<td class="cell phase-${esc(l.name)}" data-phase="${esc(l.name)}">${esc(l.name)}${l.unconverged ? "*" : ""}</td>` : `<td class="cell">.</td>`;
+        }).join("") + "</tr>").join("") + "</tbody>";
+      const rows = res.rows || [];
+      const thetas = [...new Set(rows.map((r) => r.theta))].sort((a, b) => a - b);
+      $("grid-theta").textContent = thetas.length ? "the classification combines every θ; G′ below at θ = " + thetas[0] : "";
+      const byPhi = new Map();
+      for (const r of rows.filter((r) => r.theta === thetas[0])) {
+        const q = r.quality || {};
+        const y = q.storage_below_noise ? q.noise_floor : Math.abs(r.storage_modulus);
+        const mark = q.storage_below_noise ? "below" : (r.storage_modulus < 0 ? "neg" : "");
+        if (!byPhi.has(r.phi)) byPhi.set(r.phi, []);
+        byPhi.get(r.phi).push([r.gamma0_initial, y, mark]);
+      }
+      const series = [...byPhi.keys()].sort((a, b) => a - b).flatMap((phi, i) => {
+        const pts = byPhi.get(phi).sort((a, b) => a[0] - b[0]);
+        return [{points: pts.filter((p) => !p[2]), line: true, color: COLORS[i % COLORS.length], label: "φ = " + phi},
+                {points: pts, line: false, color: COLORS[i % COLORS.length]}];
+      });
+      plot($("moduli"), series, {xlabel: "γ0_I (initial strain amplitude)", ylabel: "G′ [kn]", logx: true, logy: true});
+      $("error").textContent = "";
+      if (!TERMINAL.includes(short(job.state))) setTimeout(refresh, 3000);
+    } catch (e) { showError(e); setTimeout(refresh, 5000); }
+  };
+  refresh();
+}
+)JS";
+    return js;
+}
+
+}  // namespace shearjam

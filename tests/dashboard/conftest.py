@@ -1,0 +1,85 @@
+"""Fixtures of the dashboard tests: a real shearjamd with --http on free loopback ports and a
+temporary database, one with a token and one without, and a small finished sweep on each.
+
+ctest sets SHEARJAMD, SHEARJAM_PROTO_PATH, PYTHONPATH (client/python) and SHEARJAM_BUILD_DIR.
+"""
+
+import os
+import subprocess
+import sys
+import time
+import urllib.request
+
+import pytest
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, os.path.abspath(os.path.join(HERE, "..", "..", "client", "python")))
+
+TOKEN = "dashboard-test-token-1234"
+
+
+class HttpDaemon:
+    def __init__(self, root, token: str | None):
+        from shearjam.daemon import free_port
+        self.root = str(root)
+        self.port = free_port()
+        self.http_port = free_port()
+        self.address = f"127.0.0.1:{self.port}"
+        self.base = f"http://127.0.0.1:{self.http_port}"
+        self.token = token
+        args = [os.environ["SHEARJAMD"], "--listen", self.address, "--db", os.path.join(self.root, "d.db"),
+                "--workers", "2", "--http", f"127.0.0.1:{self.http_port}"]
+        if token:
+            path = os.path.join(self.root, "token")
+            with open(path, "w") as f:
+                f.write(token + "\n")
+            os.chmod(path, 0o600)
+            args += ["--token-file", path]
+        self.log_path = os.path.join(self.root, "shearjamd.log")
+        self.log = open(self.log_path, "wb")
+        self.proc = subprocess.Popen(args, stdout=self.log, stderr=subprocess.STDOUT)
+        from shearjam.client import wait_for_server
+        self.client = wait_for_server(self.address, timeout=30, token=token)
+        deadline = time.monotonic() + 30
+        while True:  # the HTTP port binds right after the gRPC one; wait for it, not a fixed time
+            try:
+                urllib.request.urlopen(self.base + "/login", timeout=2).read()
+                break
+            except OSError:
+                assert self.proc.poll() is None, open(self.log_path).read()
+                assert time.monotonic() < deadline, "the dashboard never answered"
+                time.sleep(0.05)
+
+    def small_sweep(self, seed: int):
+        import math
+        job = self.client.submit_sweep(64, phis=[0.80, 0.84], gamma0_initials=[0.01, 0.1], thetas=[0.0, math.pi / 2],
+                                       dphi=1e-2, omega=0.1, cycles_initial=2, cycles_probe=1, samples_per_cycle=32,
+                                       seed=seed)
+        return self.client.wait(job["id"], timeout=300)
+
+    def stop(self) -> int:
+        self.client.close()
+        self.proc.terminate()
+        try:
+            rc = self.proc.wait(60)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            rc = self.proc.wait()
+        self.log.close()
+        return rc
+
+
+@pytest.fixture(scope="session")
+def open_daemon(tmp_path_factory):
+    d = HttpDaemon(tmp_path_factory.mktemp("open"), token=None)
+    d.sweep = d.small_sweep(seed=5)
+    yield d
+    assert d.stop() == 0, open(d.log_path).read()[-3000:]
+
+
+@pytest.fixture(scope="session")
+def token_daemon(tmp_path_factory):
+    d = HttpDaemon(tmp_path_factory.mktemp("token"), token=TOKEN)
+    d.sweep = d.small_sweep(seed=6)
+    yield d
+    assert d.stop() == 0, open(d.log_path).read()[-3000:]

@@ -1,0 +1,79 @@
+"""The dashboard's pages in a real browser (Debian's chromium, headless): each page is loaded
+against a daemon with a small finished sweep, its scripts run (--virtual-time-budget lets the
+fetches and the event streams finish), and the DOM they leave is checked for what a person would
+see: the job list, a loop with points, the phase grid's cells; also the login page a missing
+token gets and the page of a bad job id. One screenshot per page goes to
+<build>/dashboard-screenshots/."""
+
+import os
+import re
+import shutil
+import subprocess
+
+import pytest
+
+CHROMIUM = shutil.which("chromium")
+SHOTS = os.path.join(os.environ.get("SHEARJAM_BUILD_DIR", "."), "dashboard-screenshots")
+
+
+def browse(url, tmp_path, shot=None):
+    """The DOM after the page's scripts ran; a screenshot to SHOTS/<shot>.png if named."""
+    assert CHROMIUM, "chromium not found: .ci/deps.sh --test installs it"
+    base = [CHROMIUM, "--headless=new", "--no-sandbox", "--disable-gpu", "--no-first-run",
+            f"--user-data-dir={tmp_path / 'profile'}", "--virtual-time-budget=10000", "--window-size=1000,1100"]
+    r = subprocess.run(base + ["--dump-dom", url], capture_output=True, text=True, timeout=180)
+    assert r.returncode == 0, r.stderr[-2000:]
+    if shot:
+        os.makedirs(SHOTS, exist_ok=True)
+        png = os.path.join(SHOTS, shot + ".png")
+        s = subprocess.run(base + [f"--screenshot={png}", url], capture_output=True, text=True, timeout=180)
+        assert s.returncode == 0 and os.path.getsize(png) > 5000, s.stderr[-2000:]
+    return r.stdout
+
+
+def error_text(dom):
+    m = re.search(r'<div id="error">(.*?)</div>', dom, re.S)
+    return m.group(1) if m else None
+
+
+def test_queue_page_lists_the_jobs(open_daemon, tmp_path):
+    dom = browse(open_daemon.base + "/", tmp_path, "queue")
+    rows = re.findall(r'<tr class="job" data-id="(\d+)" data-state="(\w+)"', dom)
+    jobs = open_daemon.client.list_jobs()
+    assert sorted(int(i) for i, _ in rows) == sorted(j["id"] for j in jobs)
+    assert dict((int(i), s) for i, s in rows)[open_daemon.sweep["id"]] == "SUCCEEDED"
+    assert error_text(dom) == ""
+
+
+def test_job_page_draws_the_loop_with_its_points(open_daemon, tmp_path):
+    osc = open_daemon.client.list_jobs(parent_id=open_daemon.sweep["id"], kinds=["OSCILLATION"])[0]
+    dom = browse(open_daemon.base + f"/job/{osc['id']}", tmp_path, "job")
+    assert error_text(dom) == "", error_text(dom)
+    svg = re.search(r'<svg id="loop"[^>]*data-points="(\d+)" data-samples="(\d+)"', dom)
+    assert int(svg.group(2)) == osc["samples_stored"] == 96  # every sample arrived through the stream
+    # Drawn: the last cycle, the probe (gamma0_F), alone at its amplitude: 32 points, one line.
+    assert int(svg.group(1)) == 32 and len(re.findall(r'<polyline class="series"', dom)) == 1
+    assert "96 samples (stream ended); drawn: the 1 cycle(s) at the current amplitude" in dom
+    assert "σxy [kn]" in dom and "γ (shear strain)" in dom  # axes carry their units
+    assert re.search(r'id="result-row">G′ = ', dom) and len(re.findall(r"<tr><td>\d+</td>", dom)) == 3
+    assert osc["spec_hash"] in dom  # provenance
+
+
+def test_sweep_page_fills_the_phase_grid(open_daemon, tmp_path):
+    sid = open_daemon.sweep["id"]
+    dom = browse(open_daemon.base + f"/sweep/{sid}", tmp_path, "sweep")
+    assert error_text(dom) == "", error_text(dom)
+    cells = re.findall(r'<td class="cell phase-(\w+)" data-phase="(\w+)">', dom)
+    labels = open_daemon.client.phase_diagram(sid)["labels"]
+    assert len(cells) == len(labels) == 4  # 2 phi x 2 gamma0_I
+    assert sorted(c[1] for c in cells) == sorted(l["phase"] for l in labels)
+    assert "8/8 points finished" in dom
+    plotted = int(re.search(r'<svg id="moduli"[^>]*data-points="(\d+)"', dom).group(1))
+    assert plotted > 0 and "G′ [kn]" in dom
+
+
+def test_login_page_for_a_missing_token_and_a_page_for_a_bad_job(token_daemon, open_daemon, tmp_path):
+    dom = browse(token_daemon.base + "/", tmp_path, "login")
+    assert 'id="auth-error"' in dom and "needs the daemon's token" in dom and 'name="token"' in dom
+    dom = browse(open_daemon.base + "/job/99999", tmp_path, "bad_job")
+    assert re.search(r'id="http-error" data-status="404">404: ', dom) and "99999" in dom

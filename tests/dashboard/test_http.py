@@ -1,0 +1,184 @@
+"""shearjamd --http over plain HTTP: the token rules, error pages with proper statuses, the JSON
+that pages read (the API's own data), the live loop as server-sent events, cancel, one daemon per
+port, and the refusals before the database is opened."""
+
+import json
+import os
+import subprocess
+import urllib.error
+import urllib.parse
+import urllib.request
+
+import pytest
+
+from conftest import TOKEN
+
+
+class NoRedirect(urllib.request.HTTPRedirectHandler):
+    def redirect_request(self, *args, **kwargs):
+        return None
+
+
+OPENER = urllib.request.build_opener(NoRedirect)
+
+
+def get(url, headers=None, data=None, method=None):
+    """(status, headers, body) without raising on 4xx/5xx or following redirects."""
+    req = urllib.request.Request(url, headers=headers or {}, data=data, method=method)
+    try:
+        with OPENER.open(req, timeout=60) as r:
+            return r.status, r.headers, r.read().decode()
+    except urllib.error.HTTPError as e:
+        return e.code, e.headers, e.read().decode()
+
+
+def bearer(token):
+    return {"Authorization": f"Bearer {token}"}
+
+
+def test_missing_and_wrong_token_get_a_login_page_and_401(token_daemon):
+    status, headers, body = get(token_daemon.base + "/")
+    assert status == 401 and "Bearer" in headers["WWW-Authenticate"]
+    assert "needs the daemon&#39;s token" in body and 'name="token"' in body
+    status, _, body = get(token_daemon.base + "/", bearer("not-the-token"))
+    assert status == 401 and "wrong token" in body
+    status, _, body = get(token_daemon.base + "/api/jobs", bearer("not-the-token"))
+    assert status == 401 and "wrong token" in json.loads(body)["error"]
+    status, _, _ = get(token_daemon.base + f"/events/loop/{token_daemon.sweep['children'][1]}")
+    assert status == 401
+    status, _, body = get(token_daemon.base + "/", bearer(TOKEN))
+    assert status == 200 and 'id="jobs"' in body
+
+
+def test_login_form_keeps_the_token_in_a_session_cookie(token_daemon):
+    form = urllib.parse.urlencode({"token": "wrong", "next": "/"}).encode()
+    status, _, body = get(token_daemon.base + "/login", data=form)
+    assert status == 401 and "wrong token" in body
+    form = urllib.parse.urlencode({"token": TOKEN, "next": "//evil.example/"}).encode()
+    status, headers, _ = get(token_daemon.base + "/login", data=form)
+    assert status == 303 and headers["Location"] == "/"  # never a redirect off this site
+    cookie = headers["Set-Cookie"]
+    assert "HttpOnly" in cookie and "SameSite=Strict" in cookie and "Expires" not in cookie and "Max-Age" not in cookie
+    status, _, body = get(token_daemon.base + "/api/jobs", {"Cookie": cookie.split(";")[0]})
+    assert status == 200 and json.loads(body)["jobs"]
+
+
+def test_bad_job_ids_get_a_clear_page_and_status(open_daemon):
+    status, _, body = get(open_daemon.base + "/job/99999")
+    assert status == 404 and 'data-status="404"' in body and "99999" in body
+    status, _, body = get(open_daemon.base + "/job/abc")
+    assert status == 400 and "not a job id" in body and "abc" in body
+    prep = open_daemon.sweep["children"][0]
+    status, _, body = get(open_daemon.base + f"/sweep/{prep}")
+    assert status == 404 and "is not a sweep" in body
+    status, _, body = get(open_daemon.base + "/no/such/page")
+    assert status == 404 and "no page at /no/such/page" in body
+    status, _, body = get(open_daemon.base + "/api/jobs/99999")
+    assert status == 404 and "99999" in json.loads(body)["error"]
+
+
+def test_json_is_the_apis_data(open_daemon):
+    c = open_daemon.client
+    sid = open_daemon.sweep["id"]
+    _, _, body = get(open_daemon.base + "/api/jobs")
+    ids = [int(j["id"]) for j in json.loads(body)["jobs"]]
+    assert ids == [j["id"] for j in c.list_jobs()]
+    _, _, body = get(open_daemon.base + f"/api/results?sweep={sid}&cycles=1")
+    rows = json.loads(body)["rows"]
+    api_rows = c.results(sweep_id=sid, include_cycles=True)
+    assert len(rows) == len(api_rows) == 8
+    by_job = {r["job_id"]: r for r in api_rows}
+    for r in rows:
+        assert r["storage_modulus"] == by_job[int(r["job_id"])]["storage_modulus"]
+        assert len(r["cycles"]) == 3
+    _, _, body = get(open_daemon.base + f"/api/phase/{sid}")
+    d = json.loads(body)
+    assert d["points_finished"] == d["points_total"] == 8
+    assert sorted(l["name"] for l in d["labels"]) == sorted(l["phase"] for l in c.phase_diagram(sid)["labels"])
+
+
+def sse_events(url):
+    """The events of a finished stream: [(event name, data dict)]."""
+    out, name, data = [], "message", []
+    with urllib.request.urlopen(url, timeout=60) as r:
+        assert r.headers["Content-Type"].startswith("text/event-stream")
+        for raw in r:
+            line = raw.decode().rstrip("\n")
+            if line.startswith("event: "):
+                name = line[7:]
+            elif line.startswith("data: "):
+                data.append(line[6:])
+            elif line == "" and data:
+                out.append((name, json.loads("\n".join(data))))
+                name, data = "message", []
+    return out
+
+
+def test_loop_events_replay_every_sample_gap_free_then_end(open_daemon):
+    osc = next(j for j in open_daemon.client.list_jobs(parent_id=open_daemon.sweep["id"], kinds=["OSCILLATION"]))
+    events = sse_events(open_daemon.base + f"/events/loop/{osc['id']}")
+    samples = [d for n, d in events if n == "message"]
+    assert events[-1] == ("end", {"code": 0, "error": ""})
+    assert [int(s["seq"]) for s in samples] == list(range(len(samples)))
+    assert len(samples) == osc["samples_stored"] == 3 * 32
+    api = open_daemon.client.loop_array(osc["id"])
+    assert [s["shear_stress"] for s in samples] == list(api["shear_stress"])
+    resumed = [d for n, d in sse_events(open_daemon.base + f"/events/loop/{osc['id']}?from=90") if n == "message"]
+    assert [int(s["seq"]) for s in resumed] == list(range(90, 96))
+    events = sse_events(open_daemon.base + "/events/loop/99999")
+    assert events[-1][0] == "end" and events[-1][1]["code"] == 5  # NOT_FOUND, said in the stream
+
+
+def test_cancel_through_the_dashboard(open_daemon):
+    c = open_daemon.client
+    prep = c.submit_preparation(64, [0.80], seed=31, dphi=1e-2)
+    osc = c.submit_oscillation(preparation=(prep["id"], 0.80), gamma0_initial=0.1, omega=0.01,
+                               cycles_initial=1000, cycles_probe=1)
+    status, _, body = get(open_daemon.base + f"/api/jobs/{osc['id']}/cancel", data=b"", method="POST")
+    assert status == 200, body
+    import shearjam
+    with pytest.raises(shearjam.JobFailed):
+        c.wait(osc["id"], timeout=60)
+    assert c.get_job(osc["id"])["state"] == "CANCELLED"
+
+
+def test_one_daemon_per_http_port_and_refusals(open_daemon, tmp_path):
+    shearjamd = os.environ["SHEARJAMD"]
+    from shearjam.daemon import free_port
+    r = subprocess.run([shearjamd, "--listen", f"127.0.0.1:{free_port()}", "--db", str(tmp_path / "a.db"),
+                        "--http", f"127.0.0.1:{open_daemon.http_port}"], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 1 and "address in use" in r.stdout + r.stderr and str(open_daemon.http_port) in r.stdout + r.stderr
+    for bad, words in (("127.0.0.1:99999", "out of range"), ("0.0.0.0:8080", "--http: refusing"), ("nonsense", "HOST:PORT")):
+        r = subprocess.run([shearjamd, "--listen", "127.0.0.1:0", "--db", str(tmp_path / "b.db"), "--http", bad],
+                           capture_output=True, text=True, timeout=60)
+        assert r.returncode == 2 and words in r.stderr, (bad, r.stderr)
+        assert not (tmp_path / "b.db").exists()  # refused before the database is opened
+
+
+def test_loop_events_follow_a_running_job_live(open_daemon):
+    """Replay, then live: the first sample arrives while the job still runs, and the stream ends
+    (event `end`) when the job does; no sample is lost or repeated on the way."""
+    c = open_daemon.client
+    prep = c.submit_preparation(64, [0.80], seed=41, dphi=1e-2)
+    osc = c.submit_oscillation(preparation=(prep["id"], 0.80), gamma0_initial=0.1, omega=0.01,
+                               cycles_initial=1000, cycles_probe=1, samples_per_cycle=32)
+    seqs, ended, state_at_first = [], None, None
+    with urllib.request.urlopen(open_daemon.base + f"/events/loop/{osc['id']}", timeout=120) as r:
+        name = "message"
+        for raw in r:
+            line = raw.decode().rstrip("\n")
+            if line.startswith("event: "):
+                name = line[7:]
+            elif line.startswith("data: "):
+                data = json.loads(line[6:])
+                if name == "end":
+                    ended = data
+                    break
+                seqs.append(int(data["seq"]))
+                if state_at_first is None:
+                    state_at_first = c.get_job(osc["id"])["state"]
+                    c.cancel(osc["id"])  # the stream must end when the job does
+                name = "message"
+    assert state_at_first == "RUNNING"
+    assert ended is not None and ended["code"] == 0, ended
+    assert seqs == list(range(len(seqs))) and seqs
