@@ -283,7 +283,8 @@ def paper_numbers(numbers: dict, mode: dict) -> dict:
         t = float(t)
         vals = [b for s in sorted(scan, key=int) for a, b in scan[s] if abs(a - t) < 1e-6]
         put(f"gp_theta{t / np.pi:.3g}pi", (m, e, c, vals), sorted((int(s) for s in scan), key=int), None,
-            theta=t, **numbers.get("theta_point", {}))
+            theta=t, solid_seeds=numbers.get("theta_solid", {}).get(f"{t:.6f}"),
+            **numbers.get("theta_point", {}))
     for nc, per_phi in numbers.get("nc", {}).items():
         nc_seeds = list(numbers.get("nc_seeds", {}).get(nc, []))
         for phi, v in per_phi.items():

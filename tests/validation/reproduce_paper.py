@@ -404,6 +404,11 @@ def figures(src, mode: Mode, sweeps: list[Sweep], out: str) -> dict:
                         capsize=2, label="mean ± SE")
             numbers["theta_mean"] = {f"{t:.6f}": list(st) for t, st in zip(thetas, stats)}
             numbers["theta_point"] = {"phi": PHI_F, "gamma0_initial": GAMMA_F}
+            # Solid: G' above G_th and above its own noise floor (MODEL.md §8: a below-noise G' counts as 0).
+            numbers["theta_solid"] = {f"{t:.6f}": sorted(s for s, tr in theta_rows.items() for r in pick(tr, theta=t)
+                                                        if r["storage_modulus"] > G_TH and not
+                                                        (r.get("quality") or {}).get("storage_below_noise"))
+                                      for t in thetas}
         ax.axhline(G_TH, ls="--", color="0.4", lw=0.8)
         ax.set(yscale="log", xlabel="θ / π", ylabel="G′ [k_n]", title=f"inset: φ = {PHI_F}, γ0_I = {GAMMA_F}")
         ax.legend(fontsize="x-small")
