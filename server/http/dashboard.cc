@@ -10,6 +10,7 @@
 
 #include <cctype>
 #include <cerrno>
+#include <algorithm>
 #include <cstring>
 #include <mutex>
 #include <set>
@@ -210,6 +211,12 @@ struct Dashboard::Impl {
         {
             std::lock_guard<std::mutex> lk(mu);
             if (stopped) return page(res, 503, errorPage(503, "stopping", "the daemon is stopping"));
+            // Each open stream holds an HTTP thread; half of them stay for pages and /api calls.
+            const size_t cap = static_cast<size_t>(std::max(1, o.threads / 2));
+            if (streams.size() >= cap)
+                return json(res, grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED,
+                                              "too many live streams open on this dashboard (" + std::to_string(cap) +
+                                                  "): close a page, or raise the limit"), "");
             streams.insert(ctx.get());
         }
         res.set_header("Cache-Control", "no-cache");
@@ -353,6 +360,46 @@ void Dashboard::Impl::routes() {
         v1::GetPhaseDiagramResponse d;
         const auto st = stub->GetPhaseDiagram(&ctx, r, &d);
         json(res, st, toJson(d));
+    }));
+    s.Get(R"(/state/(\d{1,19}))", guarded(true, [this](const httplib::Request& req, httplib::Response& res) {
+        grpc::ClientContext ctx;
+        prepare(ctx, req, true);
+        v1::GetForceChainsRequest r;
+        const uint64_t id = std::stoull(req.matches[1]);
+        r.mutable_state()->set_state_id(id);
+        v1::GetForceChainsResponse fc;
+        const auto st = stub->GetForceChains(&ctx, r, &fc);
+        if (!st.ok())
+            return page(res, httpStatus(st.error_code()),
+                        errorPage(httpStatus(st.error_code()), "state " + std::to_string(id), st.error_message()));
+        page(res, 200, statePage(id));
+    }));
+    s.Get(R"(/state/([^/]*))", guarded(true, [this](const httplib::Request& req, httplib::Response& res) {
+        page(res, 400, errorPage(400, "bad state id", "state id = '" + std::string(req.matches[1]) +
+                                                          "' is not a state id: allowed a whole number, e.g. /state/3"));
+    }));
+    s.Get(R"(/api/forces/(\d{1,19}))", guarded(false, [this](const httplib::Request& req, httplib::Response& res) {
+        grpc::ClientContext ctx;
+        prepare(ctx, req, true);
+        v1::GetForceChainsRequest r;
+        r.mutable_state()->set_state_id(std::stoull(req.matches[1]));
+        v1::GetForceChainsResponse fc;
+        const auto st = stub->GetForceChains(&ctx, r, &fc);
+        json(res, st, toJson(fc));
+    }));
+    // Downloads: the LAMMPS data file and the dump frame, as `shearjam state ID --lammps|--dump` writes them.
+    s.Get(R"(/api/states/(\d{1,19})/(lammps|dump))", guarded(false, [this](const httplib::Request& req, httplib::Response& res) {
+        grpc::ClientContext ctx;
+        prepare(ctx, req, true);
+        const std::string id = req.matches[1], kind = req.matches[2];
+        v1::GetStateRequest r;
+        r.mutable_state()->set_state_id(std::stoull(id));
+        r.set_format(kind == "lammps" ? v1::STATE_FORMAT_LAMMPS_DATA : v1::STATE_FORMAT_LAMMPS_DUMP);
+        v1::GetStateResponse st_reply;
+        const auto st = stub->GetState(&ctx, r, &st_reply);
+        if (!st.ok()) return json(res, st, "");
+        res.set_header("Content-Disposition", "attachment; filename=\"state_" + id + (kind == "lammps" ? ".data\"" : ".dump\""));
+        res.set_content(kind == "lammps" ? st_reply.lammps_data() : st_reply.lammps_dump(), "text/plain; charset=utf-8");
     }));
     // Live: the loop replayed from from_seq then followed (StreamLoop), and a job's events (WatchJob).
     s.Get(R"(/events/loop/(\d{1,19}))", guarded(false, [this](const httplib::Request& req, httplib::Response& res) {

@@ -75,6 +75,18 @@ std::string sweepPage(uint64_t id) {
                   "sweepMain(\"" + n + "\");");
 }
 
+std::string statePage(uint64_t id) {
+    const std::string n = std::to_string(id);
+    return layout("state " + n,
+                  "<p id=\"state-info\"></p>\n<p>download: <a id=\"dl-lammps\" href=\"/api/states/" + n +
+                      "/lammps\">LAMMPS data</a> · <a id=\"dl-dump\" href=\"/api/states/" + n +
+                      "/dump\">LAMMPS dump frame</a> (OVITO reads both)</p>\n"
+                      "<h2>force chains</h2><svg id=\"chains\" width=\"640\" height=\"640\" data-disks=\"0\" "
+                      "data-contacts=\"0\"></svg>\n<p class=\"muted\">Disks in grey; each contact a line from centre "
+                      "to centre, its width and darkness proportional to the normal force.</p>",
+                  "stateMain(\"" + n + "\");");
+}
+
 std::string loginPage(const std::string& message, const std::string& next) {
     return layout("sign in",
                   (message.empty() ? "" : "<p id=\"auth-error\" style=\"color:#b00\">" + escape(message) + "</p>\n") +
@@ -218,8 +230,10 @@ function renderJob(job) {
   const rows = [["kind", short(job.kind).toLowerCase()], ["spec hash", job.spec_hash], ["engine", job.engine_version],
     ["created", when(job.created_unix_ms)], ["started", when(job.started_unix_ms)], ["finished", when(job.finished_unix_ms)],
     ["attempts", job.attempts], ["parent sweep", job.parent_id !== "0" ? `<a href="/sweep/${job.parent_id}">${job.parent_id}</a>` : ""],
-    ["depends on", (job.depends_on || []).join(", ")], ["priority", job.priority], ["samples stored", job.samples_stored]];
-  $("provenance").innerHTML = rows.map(([k, v]) => `<tr><th>${k}</th><td style="text-align:left">${String(v).startsWith("<a") ? v : esc(v)}</td></tr>`).join("");
+    ["depends on", (job.depends_on || []).join(", ")], ["priority", job.priority], ["samples stored", job.samples_stored],
+    ["states", [job.final_state_id !== "0" ? `<a href="/state/${job.final_state_id}">final ${job.final_state_id}</a>` : "",
+                ...(job.prepared || []).map((p) => `<a href="/state/${p.state_id}">φ = ${p.phi}: ${p.state_id}</a>`)].filter((x) => x).join(" ")]];
+  $("provenance").innerHTML = rows.map(([k, v]) => `<tr><th>${k}</th><td style="text-align:left">${String(v).startsWith("<a") || k === "states" ? v : esc(v)}</td></tr>`).join("");
 }
 async function loadModuli(job) {
   try {
@@ -263,7 +277,7 @@ function followLoop(id) {
     const es = new EventSource(`/events/loop/${id}?from=${last + 1}`);
     es.onmessage = (m) => { const s = JSON.parse(m.data); last = Number(s.seq); pts.push([s.gamma, s.shear_stress, s.cycle]); if (!timer) timer = setTimeout(draw, 250); };
     es.addEventListener("end", (m) => { ended = true; es.close(); const e = JSON.parse(m.data); if (e.code !== 0) showError("loop: " + e.error); draw(); });
-    es.onerror = () => { if (!ended) { es.close(); setTimeout(open, 1000); } };  // resume gap-free after the last sample
+    es.onerror = () => { if (!ended) { es.close(); setTimeout(open, 3000); } };  // resume gap-free after the last sample
   };
   open();
 }
@@ -277,6 +291,31 @@ async function jobMain(id) {
     const es = new EventSource(`/events/job/${id}`);
     es.onmessage = (m) => { const e = JSON.parse(m.data); renderJob(e.job); if (TERMINAL.includes(short(e.job.state)) && osc) loadModuli(e.job); };
     es.addEventListener("end", () => es.close());
+  } catch (e) { showError(e); }
+}
+
+// ---- a state: its force chains (GetForceChains), downloads
+async function stateMain(id) {
+  try {
+    const fc = await api(`/api/forces/${id}`);
+    const info = fc.info, L = info.box_side, svg = $("chains");
+    $("state-info").textContent = `${short(info.origin).replace("STATE_ORIGIN_", "").toLowerCase()} state of job ${info.job_id}: ` +
+      `N = ${info.n}, φ = ${info.phi}, L = ${num(info.box_side)} d0, strain ${num(info.strain, 3)}`;
+    const S = Number(svg.getAttribute("width")) - 20, k = S / L, Y = (y) => 10 + S - y * k;
+    node("rect", {x: 10, y: 10, width: S, height: S, fill: "none", stroke: "#888"}, svg);
+    fc.x.forEach((x, i) => node("circle", {class: "disk", cx: 10 + x * k, cy: Y(fc.y[i]), r: fc.diameter[i] * k / 2,
+                                           fill: "#eee", stroke: "#bbb"}, svg));
+    const cs = fc.contacts || [];
+    const fmax = Math.max(1e-300, ...cs.map((c) => c.fn));
+    const index = new Map(fc.id.map((pid, i) => [pid, i]));
+    for (const c of cs) {
+      const i = index.get(c.id_i);
+      const [x0, y0] = [fc.x[i], fc.y[i]], [x1, y1] = [x0 - c.nx * c.r, y0 - c.ny * c.r];  // j's image next to i
+      node("line", {class: "contact", x1: 10 + x0 * k, y1: Y(y0), x2: 10 + x1 * k, y2: Y(y1), stroke: "#000",
+                    "stroke-width": (0.5 + 4 * c.fn / fmax).toFixed(2), opacity: (0.2 + 0.8 * c.fn / fmax).toFixed(2)}, svg);
+    }
+    svg.dataset.disks = String(fc.x.length);
+    svg.dataset.contacts = String(cs.length);
   } catch (e) { showError(e); }
 }
 

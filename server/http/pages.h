@@ -10,6 +10,7 @@ namespace shearjam {
 std::string queuePage();
 std::string jobPage(uint64_t id);
 std::string sweepPage(uint64_t id);
+std::string statePage(uint64_t id);
 std::string loginPage(const std::string& message, const std::string& next);
 std::string errorPage(int status, const std::string& title, const std::string& message);
 const std::string& appScript();

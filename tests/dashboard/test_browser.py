@@ -72,6 +72,18 @@ def test_sweep_page_fills_the_phase_grid(open_daemon, tmp_path):
     assert plotted > 0 and "G′ [kn]" in dom
 
 
+def test_state_page_draws_the_force_chains(open_daemon, tmp_path):
+    prep = open_daemon.client.get_job(open_daemon.sweep["children"][0])
+    sid = prep["prepared"][-1]["state_id"]  # phi = 0.84: jammed, so it has contacts
+    dom = browse(open_daemon.base + f"/state/{sid}", tmp_path, "state")
+    assert error_text(dom) == "", error_text(dom)
+    svg = re.search(r'<svg id="chains"[^>]*data-disks="(\d+)" data-contacts="(\d+)"', dom)
+    fc = open_daemon.client.force_chains({"state_id": sid})
+    assert int(svg.group(1)) == 64 and int(svg.group(2)) == len(fc["contacts"]["fn"]) > 0
+    assert len(re.findall(r'<line class="contact"', dom)) == len(fc["contacts"]["fn"])
+    assert "LAMMPS data</a>" in dom and "LAMMPS dump frame</a>" in dom
+
+
 def test_login_page_for_a_missing_token_and_a_page_for_a_bad_job(token_daemon, open_daemon, tmp_path):
     dom = browse(token_daemon.base + "/", tmp_path, "login")
     assert 'id="auth-error"' in dom and "needs the daemon's token" in dom and 'name="token"' in dom

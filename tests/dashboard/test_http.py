@@ -182,3 +182,50 @@ def test_loop_events_follow_a_running_job_live(open_daemon):
     assert state_at_first == "RUNNING"
     assert ended is not None and ended["code"] == 0, ended
     assert seqs == list(range(len(seqs))) and seqs
+
+
+def test_state_page_and_downloads(open_daemon):
+    c = open_daemon.client
+    prep = c.get_job(open_daemon.sweep["children"][0])
+    sid = prep["prepared"][-1]["state_id"]
+    status, _, body = get(open_daemon.base + f"/state/{sid}")
+    assert status == 200 and f'href="/api/states/{sid}/lammps"' in body
+    status, headers, body = get(open_daemon.base + f"/api/states/{sid}/lammps")
+    assert status == 200 and headers["Content-Disposition"] == f'attachment; filename="state_{sid}.data"'
+    assert body == c.get_state({"state_id": sid}, lammps=True)["lammps_data"]
+    status, headers, body = get(open_daemon.base + f"/api/states/{sid}/dump")
+    assert status == 200 and "ITEM: ATOMS" in body and headers["Content-Disposition"].endswith('.dump"')
+    _, _, body = get(open_daemon.base + f"/api/forces/{sid}")
+    fc = json.loads(body)
+    assert len(fc["x"]) == 64 and fc["info"]["state_id"] == str(sid)
+    status, _, body = get(open_daemon.base + "/state/99999")
+    assert status == 404 and 'data-status="404"' in body
+    status, _, body = get(open_daemon.base + "/state/x")
+    assert status == 400 and "not a state id" in body
+
+
+def test_live_streams_are_limited_and_leave_room_for_pages(open_daemon):
+    """Each open event stream holds one of the dashboard's 16 HTTP threads; past 8 a stream is
+    refused with 429 naming the limit, and pages still load."""
+    import http.client
+    c = open_daemon.client
+    prep = c.submit_preparation(64, [0.80], seed=51, dphi=1e-2)
+    osc = c.submit_oscillation(preparation=(prep["id"], 0.80), gamma0_initial=0.1, omega=0.01,
+                               cycles_initial=1000, cycles_probe=1, samples_per_cycle=32)
+    conns = []
+    try:
+        for _ in range(8):
+            h = http.client.HTTPConnection("127.0.0.1", open_daemon.http_port, timeout=60)
+            h.request("GET", f"/events/job/{osc['id']}")
+            r = h.getresponse()
+            assert r.status == 200
+            assert r.readline().startswith(b"data: ")  # the stream is open and has sent its snapshot
+            conns.append(h)
+        status, _, body = get(open_daemon.base + f"/events/job/{osc['id']}")
+        assert status == 429 and "too many live streams" in json.loads(body)["error"] and "(8)" in body
+        status, _, _ = get(open_daemon.base + "/")
+        assert status == 200
+    finally:
+        c.cancel(osc["id"])  # ends the watches
+        for h in conns:
+            h.close()
