@@ -27,6 +27,21 @@ def phi_th(rows):
     return None
 
 
+def wait_below_jamming(rows):
+    """The mean relaxation per increment in t0 (steps x dt, dt = 0.05 in every run here)
+    over the increments from phi_th - 0.015 to phi_th - 0.005: how long the unjammed disks
+    evolved per compression just before they jammed. None when that window leaves the grid."""
+    pt = phi_th(rows)
+    if pt is None:
+        return None
+    at = {round(float(r["phi"]), 4): r for r in rows}
+    lo, hi = round(pt - 0.015, 4), round(pt - 0.005, 4)
+    if lo not in at or hi not in at:
+        return None
+    increments = (hi - lo) / float(rows[0]["dphi"])
+    return (int(at[hi]["relax_steps_total"]) - int(at[lo]["relax_steps_total"])) / increments * 0.05
+
+
 def per_seed(rows, phi=0.83):
     groups = collections.defaultdict(list)
     for r in rows:
@@ -49,6 +64,7 @@ def per_seed(rows, phi=0.83):
                 "steps": int(last["relax_steps_total"]),
                 "steps_max": int(last["relax_steps_max"]),
                 "seconds": float(last["prep_seconds"]),
+                "wait": wait_below_jamming(mine),
             }
         if seeds:
             out[key] = seeds
@@ -89,7 +105,8 @@ def main(paths):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 5, figsize=(18, 3.6))
+    fig, axes = plt.subplots(2, 3, figsize=(15, 7.5))
+    axes = axes.ravel()
     for n, colour in (("256", "C0"), ("1000", "C3")):
         keys = sorted((k for k in data if k[0] == n and k[2] == "1e-08" and k[3] == "0.0001" and k[4] == "10" and k[5] == "1"),
                       key=lambda k: float(k[1]))
@@ -118,6 +135,21 @@ def main(paths):
     ax.set_xscale("log")
     ax.set_xlabel("shortest relaxation per increment (check_interval × dt, t0)")
     ax.set_title("φ_th against the wait, N = 256")
+    ax.legend(fontsize=7)
+    # Every criterion and both N on one axis: phi_th of each seed against how long its unjammed
+    # disks evolved per increment just before they jammed (wait_below_jamming).
+    ax = axes[5]
+    groups = (("N = 256, T_th scan (check 10)", lambda k: k[0] == "256" and k[1] == "0.0001" and k[3] == "0.0001" and k[4] == "10" and k[5] == "1", "C0", "o"),
+              ("N = 256, check interval ≥ 100", lambda k: k[0] == "256" and k[1] == "0.0001" and k[3] == "0.0001" and int(k[4]) >= 100 and k[5] == "1", "C1", "s"),
+              ("N = 256, Δφ = 5e-5", lambda k: k[0] == "256" and k[3] == "5e-05", "C2", "^"),
+              ("N = 1000, default", lambda k: k[0] == "1000", "C3", "D"))
+    for lab, sel, colour, marker in groups:
+        pts = [(v["wait"], v["phi_th"]) for k in data if sel(k) for v in data[k].values() if v["wait"] is not None]
+        if pts:
+            ax.plot([p[0] for p in pts], [p[1] for p in pts], marker, color=colour, alpha=0.7, label=lab)
+    ax.set_xscale("log")
+    ax.set_xlabel("mean wait per increment over φ_th − 0.015 … φ_th − 0.005 (t0)")
+    ax.set_title("φ_th against the wait before jamming (seeds)")
     ax.legend(fontsize=7)
     titles = ("φ_th (γ0_I = 1e-3)", "G′₀ at φ = 0.83", "Z at φ = 0.83", "relaxation steps, 0.75 → 0.84")
     for ax, t in zip(axes[:4], titles):
