@@ -326,7 +326,9 @@ void addPreparationFlags(CLI::App* app, SpecFlags& f, bool sweep) {
                        [](S& s, const std::string& v) { prepOf(s)->set_temperature_threshold(parseNumber(v, "--t-th")); });
     f.add<uint64_t>(app, "--max-relax-steps", "per compression increment; exceeded -> job fails (default 2e7)",
                     [](S& s, const uint64_t& v) { prepOf(s)->set_max_relax_steps(v); });
-    f.add<int>(app, "--check-interval", "steps between two mechanical-equilibrium tests (default 10)",
+    f.add<int>(app, "--check-interval", "steps between two mechanical-equilibrium tests (default 10); also every increment's shortest "
+               "relaxation, which below jamming sets the compression rate and from ~2000 on raises phi_th "
+               "(docs/MODEL.md §7)",
                [](S& s, const int& v) { prepOf(s)->set_check_interval(v); });
     f.add<std::string>(app, "--force-tol",
                        "relaxation ends when T < T_th and the largest net force/torque on a non-rattler is below this "
