@@ -203,7 +203,25 @@ void canonicalizeSweep(v1::SweepSpec& s, const Limits& limits, std::vector<dem::
                        const std::string& path) {
     Check c(errors, path);
     if (!s.has_preparation()) c.error("preparation", "unset", "a PreparationSpec");
+    // Seeds as an axis (MODEL.md §10): the list replaces preparation.seed, so both at once is ambiguous.
+    if (s.has_seeds() && s.preparation().has_seed())
+        c.error("preparation.seed", num(static_cast<int64_t>(s.preparation().seed())),
+                "unset when seeds is given (the seeds list every placement seed)");
     canonicalizePreparation(*s.mutable_preparation(), limits, errors, path + ".preparation", true);
+    uint64_t seeds = 1;
+    if (s.has_seeds()) {
+        s.mutable_preparation()->clear_seed();
+        const auto& v = s.seeds().values();
+        seeds = static_cast<uint64_t>(v.size());
+        if (v.empty() || static_cast<std::size_t>(v.size()) > limits.max_list_size)
+            c.error("seeds.values", std::to_string(v.size()) + " values", "1 to " + std::to_string(limits.max_list_size) + " seeds");
+        std::set<uint64_t> seen;
+        for (int k = 0; k < v.size(); ++k)
+            if (!seen.insert(v[k]).second)
+                c.error("seeds.values[" + std::to_string(k) + "]", num(static_cast<int64_t>(v[k])), "distinct seeds (a duplicate)");
+        // Canonical order: the ensemble does not depend on the order the seeds were listed in.
+        std::sort(s.mutable_seeds()->mutable_values()->begin(), s.mutable_seeds()->mutable_values()->end());
+    }
     canonicalizeOscillationParams(*s.mutable_oscillation(), limits, errors, path + ".oscillation");
     auto list = [&](const char* name, const google::protobuf::RepeatedField<double>& v, auto check) {
         if (v.empty() || static_cast<std::size_t>(v.size()) > limits.max_list_size)
@@ -225,11 +243,18 @@ void canonicalizeSweep(v1::SweepSpec& s, const Limits& limits, std::vector<dem::
          [&](const std::string& f, double v) { c.limited(f, v, "OscillationSpec.gamma0_initial"); });
     list("thetas", s.thetas(), [&](const std::string& f, double v) { c.limited(f, v, "OscillationSpec.theta"); });
     uint64_t points = static_cast<uint64_t>(s.phis_size()) * s.gamma0_initials_size() * s.thetas_size();
-    if (points > limits.max_queue)
+    if (!s.has_seeds() && points > limits.max_queue)
         c.error("phis × gamma0_initials × thetas", std::to_string(points) + " points",
                 "at most --max-queue = " + std::to_string(limits.max_queue));
+    if (s.has_seeds() && seeds > 0 && points * seeds > limits.max_queue)
+        c.error("seeds × phis × gamma0_initials × thetas", std::to_string(points * seeds) + " points",
+                "at most --max-queue = " + std::to_string(limits.max_queue));
     if (errors.empty()) {
-        addCore(errors, dem::validate(toCore(sweepPreparation(s), 1)), path + ".preparation");
+        for (uint64_t seed : sweepSeeds(s)) {
+            const std::size_t before = errors.size();
+            addCore(errors, dem::validate(toCore(sweepPreparation(s, seed), 1)), path + ".preparation");
+            if (errors.size() != before) break;  // the same complaint for every seed says nothing more
+        }
     }
 }
 
@@ -386,6 +411,9 @@ std::vector<dem::FieldError> validateThresholds(v1::GetPhaseDiagramRequest& req)
     if (req.sweep_id() == 0) c.error("sweep_id", "0", "a sweep job id (>= 1)");
     c.real("storage_modulus_threshold", req.storage_modulus_threshold(), 0.0, 1e6, true);
     c.real("viscosity_threshold", req.viscosity_threshold(), 0.0, 1e12, true);
+    // Unset: chosen from the sweep's grid by the handler.
+    if (req.has_sj_gamma0_initial()) c.limited("sj_gamma0_initial", req.sj_gamma0_initial(), "OscillationSpec.gamma0_initial");
+    if (req.has_sj_theta()) c.limited("sj_theta", req.sj_theta(), "OscillationSpec.theta");
     return errors;
 }
 
@@ -400,8 +428,20 @@ std::string canonicalBytes(const google::protobuf::Message& m) {
     return out;
 }
 
+std::vector<uint64_t> sweepSeeds(const v1::SweepSpec& sweep) {
+    if (!sweep.has_seeds()) return {sweep.preparation().seed()};
+    return {sweep.seeds().values().begin(), sweep.seeds().values().end()};
+}
+
 v1::PreparationSpec sweepPreparation(const v1::SweepSpec& sweep) {
+    return sweepPreparation(sweep, sweepSeeds(sweep).front());
+}
+
+v1::PreparationSpec sweepPreparation(const v1::SweepSpec& sweep, uint64_t seed) {
     v1::PreparationSpec p = sweep.preparation();
+    // A single-seed sweep's preparation is unchanged (its seed is preparation.seed), so that its
+    // spec, hash and deduplication stay those of the sweeps before seed lists existed.
+    if (sweep.has_seeds()) p.set_seed(seed);
     p.clear_phi_targets();
     std::vector<double> phis(sweep.phis().begin(), sweep.phis().end());
     std::sort(phis.begin(), phis.end());
@@ -638,6 +678,79 @@ void toProto(const dem::ThresholdPoint& t, v1::ThresholdPoint* out) {
     out->set_gamma0_initial(t.gamma0_initial);
     out->set_theta(t.theta);
     if (t.phi_th) out->set_phi_th(*t.phi_th);
+}
+
+void toProto(const dem::Estimate& e, v1::Estimate* out) {
+    if (e.count > 0) out->set_mean(e.mean);
+    if (e.standard_error) out->set_standard_error(*e.standard_error);
+    out->set_count(static_cast<uint32_t>(e.count));
+}
+
+void toProto(const dem::EnsemblePoint& p, v1::EnsembleRow* out) {
+    out->set_phi(p.phi);
+    out->set_gamma0_initial(p.gamma0_initial);
+    out->set_theta(p.theta);
+    for (uint64_t s : p.seeds) out->add_seeds(s);
+    toProto(p.storage_modulus, out->mutable_storage_modulus());
+    toProto(p.loss_modulus, out->mutable_loss_modulus());
+    toProto(p.viscosity, out->mutable_viscosity());
+    toProto(p.stress_anisotropy, out->mutable_stress_anisotropy());
+    toProto(p.fabric_anisotropy, out->mutable_fabric_anisotropy());
+    toProto(p.z, out->mutable_z());
+    toProto(p.pressure, out->mutable_pressure());
+    out->set_storage_below_noise(static_cast<uint32_t>(p.storage_below_noise));
+    out->set_loss_below_noise(static_cast<uint32_t>(p.loss_below_noise));
+    out->set_pressure_below_noise(static_cast<uint32_t>(p.pressure_below_noise));
+    out->set_unconverged(static_cast<uint32_t>(p.unconverged));
+    out->set_noise_floor(p.noise_floor);
+}
+
+void toProto(const dem::Uncertain& u, v1::Uncertain* out) {
+    if (u.value) out->set_value(*u.value);
+    if (u.seed_error) out->set_seed_error(*u.seed_error);
+    out->set_grid_error(u.grid_error);
+    out->set_error(u.error);
+    out->set_count(static_cast<uint32_t>(u.count));
+    out->set_seeds(static_cast<uint32_t>(u.seeds));
+}
+
+void toProto(const dem::PhaseCell& c, v1::PhaseCell* out) {
+    out->set_phi(c.phi);
+    out->set_gamma0_initial(c.gamma0_initial);
+    out->set_jammed(static_cast<uint32_t>(c.counts[static_cast<int>(dem::Phase::Jammed)]));
+    out->set_shear_jammed(static_cast<uint32_t>(c.counts[static_cast<int>(dem::Phase::ShearJammed)]));
+    out->set_fragile(static_cast<uint32_t>(c.counts[static_cast<int>(dem::Phase::Fragile)]));
+    out->set_unjammed(static_cast<uint32_t>(c.counts[static_cast<int>(dem::Phase::Unjammed)]));
+    out->set_seeds(static_cast<uint32_t>(c.seeds));
+    out->set_most(toProto(c.most));
+    out->set_text(std::string(dem::phaseName(c.most)) + " " + std::to_string(c.counts[static_cast<int>(c.most)]) + "/" +
+                  std::to_string(c.seeds));
+    toProto(c.storage_modulus_zero, out->mutable_storage_modulus_zero());
+    out->set_unconverged(c.unconverged);
+}
+
+void toProto(const dem::EnsembleThreshold& t, v1::ThresholdEstimate* out) {
+    out->set_gamma0_initial(t.gamma0_initial);
+    out->set_theta(t.theta);
+    toProto(t.phi_th, out->mutable_phi_th());
+}
+
+void toProto(const dem::EnsembleDst& d, v1::DstEstimate* out) {
+    out->set_phi(d.phi);
+    out->set_theta(d.theta);
+    toProto(d.gamma_dst, out->mutable_gamma_dst());
+}
+
+void toProto(const dem::EnsemblePhaseDiagram& d, v1::GetPhaseDiagramResponse* out) {
+    for (uint64_t s : d.seeds) out->add_seeds(s);
+    for (double t : d.thetas) out->add_thetas(t);
+    for (const auto& c : d.cells) toProto(c, out->add_cells());
+    for (const auto& t : d.thresholds) toProto(t, out->add_threshold_estimates());
+    for (const auto& g : d.dst) toProto(g, out->add_dst_estimates());
+    toProto(d.phi_iso, out->mutable_phi_iso());
+    toProto(d.phi_sj, out->mutable_phi_sj());
+    out->set_sj_gamma0_initial(d.sj_gamma0_initial);
+    out->set_sj_theta(d.sj_theta);
 }
 
 double areaFraction(const dem::WorldState& s) {

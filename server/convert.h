@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "dem/config.h"
+#include "dem/ensemble.h"
 #include "dem/protocols.h"
 #include "dem/world.h"
 #include "spec_hash.h"
@@ -75,7 +76,10 @@ std::string canonicalBytes(const google::protobuf::Message& m);
 // Sweep expansion: the preparation (phi_targets = the sweep's phis, sorted) and one oscillation
 // spec per (phi, gamma0_I, theta), in that nesting order. Their source is
 // FromPreparation{preparation_job_id, phi}. Requires a canonical sweep.
-v1::PreparationSpec sweepPreparation(const v1::SweepSpec& sweep);
+// A sweep's placement seeds: seeds.values, or {preparation.seed} without a seed list.
+std::vector<uint64_t> sweepSeeds(const v1::SweepSpec& sweep);
+v1::PreparationSpec sweepPreparation(const v1::SweepSpec& sweep);  // for its first seed
+v1::PreparationSpec sweepPreparation(const v1::SweepSpec& sweep, uint64_t seed);
 std::vector<v1::OscillationSpec> sweepPoints(const v1::SweepSpec& sweep, uint64_t preparation_job_id);
 
 // proto -> core (canonical specs only; threads is the daemon's --threads-per-job).
@@ -104,6 +108,14 @@ void toProto(const dem::PhaseLabel& l, v1::PhaseLabel* out);
 void toProto(const dem::DstPoint& d, v1::DstPoint* out);
 void toProto(const dem::ThresholdPoint& t, v1::ThresholdPoint* out);
 v1::Phase toProto(dem::Phase p);
+// Ensembles over seeds (docs/MODEL.md §10).
+void toProto(const dem::Estimate& e, v1::Estimate* out);
+void toProto(const dem::EnsemblePoint& p, v1::EnsembleRow* out);  // the point's own fields only
+void toProto(const dem::Uncertain& u, v1::Uncertain* out);
+void toProto(const dem::PhaseCell& c, v1::PhaseCell* out);
+void toProto(const dem::EnsembleThreshold& t, v1::ThresholdEstimate* out);
+void toProto(const dem::EnsembleDst& d, v1::DstEstimate* out);
+void toProto(const dem::EnsemblePhaseDiagram& d, v1::GetPhaseDiagramResponse* out);  // the ensemble fields
 
 // The records layer's rows (records.h; convert_records.cc). A state's info takes the decoded
 // state for the fields that live in its bytes (box side, strain, contact, engine), or null.

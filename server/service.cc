@@ -2,8 +2,12 @@
 
 #include <spdlog/spdlog.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <limits>
+#include <map>
+#include <tuple>
 #include <thread>
 
 #include "dem/codec.h"
@@ -242,29 +246,34 @@ Status ShearJamService::SubmitJob(grpc::ServerContext* ctx, const v1::SubmitJobR
             root.depends_on = deps;  // part of the sweep's dedup key, as for any job
             root.spec = [sweep](const std::vector<uint64_t>&) { return canonicalBytes(*sweep); };
             plan.jobs.push_back(root);
-            NewJob prep;
-            prep.kind = JobKind::Preparation;
-            prep.parent = 0;
-            prep.depends_on = deps;
-            prep.spec = [sweep](const std::vector<uint64_t>&) {
-                v1::JobSpec p;
-                *p.mutable_preparation() = sweepPreparation(sweep->sweep());
-                return canonicalBytes(p);
-            };
-            plan.jobs.push_back(prep);
+            // One preparation per seed and the same grid of points on each (MODEL.md §10); a
+            // point computed before for that seed's preparation is reused by deduplication.
             auto points = std::make_shared<std::vector<v1::OscillationSpec>>(sweepPoints(sweep->sweep(), 0));
-            for (std::size_t k = 0; k < points->size(); ++k) {
-                NewJob child;
-                child.kind = JobKind::Oscillation;
-                child.parent = 0;
-                child.depends_on_plan = {1};
-                child.spec = [points, k](const std::vector<uint64_t>& ids) {
-                    v1::JobSpec s;
-                    *s.mutable_oscillation() = (*points)[k];
-                    s.mutable_oscillation()->mutable_preparation()->set_job_id(ids[1]);
-                    return canonicalBytes(s);
+            for (uint64_t seed : sweepSeeds(sweep->sweep())) {
+                const int prep_index = static_cast<int>(plan.jobs.size());
+                NewJob prep;
+                prep.kind = JobKind::Preparation;
+                prep.parent = 0;
+                prep.depends_on = deps;
+                prep.spec = [sweep, seed](const std::vector<uint64_t>&) {
+                    v1::JobSpec p;
+                    *p.mutable_preparation() = sweepPreparation(sweep->sweep(), seed);
+                    return canonicalBytes(p);
                 };
-                plan.jobs.push_back(child);
+                plan.jobs.push_back(prep);
+                for (std::size_t k = 0; k < points->size(); ++k) {
+                    NewJob child;
+                    child.kind = JobKind::Oscillation;
+                    child.parent = 0;
+                    child.depends_on_plan = {prep_index};
+                    child.spec = [points, k, prep_index](const std::vector<uint64_t>& ids) {
+                        v1::JobSpec s;
+                        *s.mutable_oscillation() = (*points)[k];
+                        s.mutable_oscillation()->mutable_preparation()->set_job_id(ids[static_cast<std::size_t>(prep_index)]);
+                        return canonicalBytes(s);
+                    };
+                    plan.jobs.push_back(child);
+                }
             }
         } else {
             NewJob job;
@@ -637,6 +646,116 @@ Status ShearJamService::ImportState(grpc::ServerContext* ctx, const v1::ImportSt
 
 // ---------------------------------------------------------------- phase diagram
 
+namespace {
+
+// Every result of a sweep's members, by (phi, gamma0_I, theta, seed).
+std::vector<ResultRecord> sweepResults(Connection& c, uint64_t sweep_id) {
+    ResultFilter f;
+    f.sweep_id = sweep_id;
+    f.limit = std::numeric_limits<int>::max();
+    std::vector<ResultRecord> out = records::results(c, f);
+    std::stable_sort(out.begin(), out.end(), [](const ResultRecord& a, const ResultRecord& b) {
+        return std::tie(a.phi, a.gamma0_initial, a.theta, a.seed) < std::tie(b.phi, b.gamma0_initial, b.theta, b.seed);
+    });
+    return out;
+}
+
+// A stored result as the ensemble code sees it.
+dem::SeedResult seedResult(const ResultRecord& r) {
+    dem::SeedResult s;
+    s.seed = r.seed;
+    s.point.phi = r.phi;
+    s.point.gamma0_initial = r.gamma0_initial;
+    s.point.theta = r.theta;
+    s.point.storage_modulus = r.storage_modulus;
+    s.point.viscosity = r.viscosity;
+    s.loss_modulus = r.loss_modulus;
+    s.stress_anisotropy = r.stress_anisotropy;
+    s.fabric_anisotropy = r.fabric_anisotropy;
+    s.z = r.z;
+    s.pressure = r.pressure;
+    if (r.quality) {  // unset: stored before quality was measured, no flags known
+        // Quality flags (MODEL.md §8): a below-noise G' counts as below G_th.
+        s.point.storage_below_noise = r.quality->storage_below_noise;
+        s.point.loss_below_noise = r.quality->loss_below_noise;
+        s.point.unconverged = r.quality->unconverged;
+        s.pressure_below_noise = r.quality->pressure_below_noise;
+        s.noise_floor = r.quality->noise_floor;
+        // tau/P of a pressure at noise level is noise over noise (MODEL.md §8): unset.
+        if (s.pressure_below_noise) s.stress_anisotropy.reset();
+    }
+    return s;
+}
+
+// The table of seed means that labels an ensemble (MODEL.md §10): G' and eta averaged over the
+// seeds with below-noise values as 0, below noise when every seed is, unconverged when any is.
+std::vector<dem::ModulusPoint> meanTable(const std::vector<dem::SeedResult>& results) {
+    struct Acc { dem::ModulusPoint p; int n = 0, g_below = 0, eta_below = 0; };
+    std::map<std::tuple<double, double, double>, Acc> groups;
+    for (const auto& s : results) {
+        Acc& a = groups[{s.point.phi, s.point.gamma0_initial, s.point.theta}];
+        a.p.phi = s.point.phi;
+        a.p.gamma0_initial = s.point.gamma0_initial;
+        a.p.theta = s.point.theta;
+        a.p.storage_modulus += s.point.storage_below_noise ? 0.0 : s.point.storage_modulus;
+        a.p.viscosity += s.point.loss_below_noise ? 0.0 : s.point.viscosity;
+        a.p.unconverged = a.p.unconverged || s.point.unconverged;
+        ++a.n;
+        a.g_below += s.point.storage_below_noise;
+        a.eta_below += s.point.loss_below_noise;
+    }
+    std::vector<dem::ModulusPoint> out;
+    for (auto& [key, a] : groups) {
+        a.p.storage_modulus /= a.n;
+        a.p.viscosity /= a.n;
+        a.p.storage_below_noise = a.g_below == a.n;
+        a.p.loss_below_noise = a.eta_below == a.n;
+        out.push_back(a.p);
+    }
+    return out;
+}
+
+}  // namespace
+
+Status ShearJamService::QueryEnsemble(grpc::ServerContext* ctx, const v1::QueryEnsembleRequest* req, v1::QueryEnsembleResponse* out) {
+    return guarded(m_ctx, ctx, "QueryEnsemble", [&]() -> Status {
+        if (req->sweep_id() == 0) return invalid("sweep_id", "0", "a sweep job id (>= 1)");
+        auto sweep = m_ctx.queue.get(req->sweep_id());
+        if (!sweep) return Status(StatusCode::NOT_FOUND, "sweep_id = " + std::to_string(req->sweep_id()) + " does not exist");
+        if (sweep->kind != JobKind::Sweep) return invalid("sweep_id", std::to_string(req->sweep_id()), "the id of a sweep job");
+        v1::JobSpec spec;
+        spec.ParseFromString(sweep->spec);
+        for (uint64_t seed : sweepSeeds(spec.sweep())) out->add_seeds(seed);
+        std::vector<ResultRecord> records;
+        {
+            auto r = m_ctx.store.read();
+            records = sweepResults(*r, req->sweep_id());
+            out->set_points_total(static_cast<uint32_t>(records::sweepOscillationCount(*r, req->sweep_id())));
+        }
+        out->set_points_finished(static_cast<uint32_t>(records.size()));
+        std::vector<dem::SeedResult> results;
+        std::map<std::tuple<double, double, double>, std::vector<const ResultRecord*>> members;
+        for (const auto& rec : records) {
+            results.push_back(seedResult(rec));
+            members[{rec.phi, rec.gamma0_initial, rec.theta}].push_back(&rec);
+        }
+        for (const auto& p : dem::aggregate(results)) {
+            auto* row = out->add_rows();
+            toProto(p, row);
+            auto group = members.at({p.phi, p.gamma0_initial, p.theta});
+            std::sort(group.begin(), group.end(), [](const ResultRecord* a, const ResultRecord* b) { return a->seed < b->seed; });
+            const ResultRecord& first = *group.front();
+            row->set_sweep_id(req->sweep_id());
+            row->set_n(first.n);
+            row->set_mu(first.mu);
+            row->set_gamma0_probe(first.gamma0_probe);
+            row->set_omega(first.omega);
+            for (const ResultRecord* rec : group) row->add_job_ids(rec->job_id);
+        }
+        return Status::OK;
+    });
+}
+
 Status ShearJamService::GetPhaseDiagram(grpc::ServerContext* ctx, const v1::GetPhaseDiagramRequest* req_in, v1::GetPhaseDiagramResponse* out) {
     return guarded(m_ctx, ctx, "GetPhaseDiagram", [&]() -> Status {
         v1::GetPhaseDiagramRequest req = *req_in;
@@ -645,20 +764,42 @@ Status ShearJamService::GetPhaseDiagram(grpc::ServerContext* ctx, const v1::GetP
         auto sweep = m_ctx.queue.get(req.sweep_id());
         if (!sweep) return Status(StatusCode::NOT_FOUND, "sweep_id = " + std::to_string(req.sweep_id()) + " does not exist");
         if (sweep->kind != JobKind::Sweep) return invalid("sweep_id", std::to_string(req.sweep_id()), "the id of a sweep job");
-        std::vector<dem::ModulusPoint> points;
-        uint32_t total = 0;
+        std::vector<ResultRecord> records;
         {
             auto r = m_ctx.store.read();
-            total = static_cast<uint32_t>(records::sweepOscillationCount(*r, req.sweep_id()));
-            points = records::sweepModuli(*r, req.sweep_id());
+            records = sweepResults(*r, req.sweep_id());
+            out->set_points_total(static_cast<uint32_t>(records::sweepOscillationCount(*r, req.sweep_id())));
         }
-        out->set_points_total(total);
-        out->set_points_finished(static_cast<uint32_t>(points.size()));
-        if (points.empty()) return Status::OK;
+        out->set_points_finished(static_cast<uint32_t>(records.size()));
+        if (records.empty()) return Status::OK;
+        std::vector<dem::SeedResult> results;
+        std::map<uint64_t, std::vector<dem::ModulusPoint>> by_seed;
+        double g_max = 0, theta_min = records.front().theta;
+        bool theta_zero = false;
+        for (const auto& rec : records) {
+            results.push_back(seedResult(rec));
+            by_seed[rec.seed].push_back(results.back().point);
+            g_max = std::max(g_max, rec.gamma0_initial);
+            theta_min = std::min(theta_min, rec.theta);
+            theta_zero = theta_zero || rec.theta == 0.0;
+        }
         const dem::Thresholds th = toCore(req);
-        for (const auto& l : dem::classify(points, th)) toProto(l, out->add_labels());
-        for (const auto& d : dem::dstStrain(points, th)) toProto(d, out->add_dst());
-        for (const auto& t : dem::thresholdDensity(points, th)) toProto(t, out->add_thresholds());
+        // One seed: its own table, as before seed lists. Several: the table of seed means labels
+        // the grid, and the cells count each seed's own phase (MODEL.md §10).
+        std::vector<dem::ModulusPoint> table;
+        if (by_seed.size() == 1) {
+            table = by_seed.begin()->second;
+        } else {
+            table = meanTable(results);
+        }
+        for (const auto& l : dem::classify(table, th)) toProto(l, out->add_labels());
+        for (const auto& d : dem::dstStrain(table, th)) toProto(d, out->add_dst());
+        for (const auto& t : dem::thresholdDensity(table, th)) toProto(t, out->add_thresholds());
+        // phi_SJ: the paper reads it at gamma0_I = 4, theta = 0; by default the largest amplitude
+        // the sweep has, at theta = 0 (or its smallest theta).
+        const double sj_g = req.has_sj_gamma0_initial() ? req.sj_gamma0_initial() : g_max;
+        const double sj_theta = req.has_sj_theta() ? req.sj_theta() : (theta_zero ? 0.0 : theta_min);
+        toProto(dem::ensemblePhaseDiagram(by_seed, th, sj_g, sj_theta), out);
         return Status::OK;
     });
 }

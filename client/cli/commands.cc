@@ -302,6 +302,64 @@ void writeOut(const std::string& path, const std::string& bytes) {
                        "check the directory, its free space and its permissions");
 }
 
+// Every scalar column of a row message, in the proto's order: new fields appear without code
+// changes. A message field (quality, an Estimate) contributes its scalar fields as
+// <message>_<field>; a field with presence that is unset (tau/P at a noise-level P, the quality of
+// an old result) is empty; a repeated integer field (an ensemble's seeds) is its values joined by spaces.
+void printCsv(const google::protobuf::Descriptor& d, const std::vector<const google::protobuf::Message*>& rows, std::ostream& os) {
+    using FD = google::protobuf::FieldDescriptor;
+    struct Col {
+        const FD* outer;  // the row's field
+        const FD* inner;  // its subfield for a message column, else null
+    };
+    std::vector<Col> cols;
+    for (int i = 0; i < d.field_count(); ++i) {
+        const FD* f = d.field(i);
+        if (f->is_repeated()) {
+            if (f->cpp_type() == FD::CPPTYPE_UINT64) cols.push_back({f, nullptr});
+            continue;
+        }
+        if (f->cpp_type() == FD::CPPTYPE_MESSAGE) {
+            for (int k = 0; k < f->message_type()->field_count(); ++k) cols.push_back({f, f->message_type()->field(k)});
+        } else {
+            cols.push_back({f, nullptr});
+        }
+    }
+    for (std::size_t i = 0; i < cols.size(); ++i)
+        os << (i ? "," : "") << (cols[i].inner ? cols[i].outer->name() + "_" + cols[i].inner->name() : cols[i].outer->name());
+    os << '\n';
+    for (const google::protobuf::Message* row : rows) {
+        const auto* refl = row->GetReflection();
+        for (std::size_t i = 0; i < cols.size(); ++i) {
+            os << (i ? "," : "");
+            const google::protobuf::Message* m = row;
+            const FD* f = cols[i].outer;
+            if (f->is_repeated()) {
+                for (int k = 0; k < refl->FieldSize(*row, f); ++k) os << (k ? " " : "") << refl->GetRepeatedUInt64(*row, f, k);
+                continue;
+            }
+            if (cols[i].inner) {
+                if (!refl->HasField(*row, f)) continue;
+                m = &refl->GetMessage(*row, f);
+                f = cols[i].inner;
+            }
+            const auto* rf = m->GetReflection();
+            if (f->has_presence() && !rf->HasField(*m, f)) continue;
+            switch (f->cpp_type()) {
+            case FD::CPPTYPE_DOUBLE: os << fmtExact(rf->GetDouble(*m, f)); break;
+            case FD::CPPTYPE_UINT64: os << rf->GetUInt64(*m, f); break;
+            case FD::CPPTYPE_INT64: os << rf->GetInt64(*m, f); break;
+            case FD::CPPTYPE_INT32: os << rf->GetInt32(*m, f); break;
+            case FD::CPPTYPE_UINT32: os << rf->GetUInt32(*m, f); break;
+            case FD::CPPTYPE_BOOL: os << rf->GetBool(*m, f); break;
+            case FD::CPPTYPE_ENUM: os << rf->GetEnum(*m, f)->name(); break;
+            default: os << '"' << rf->GetString(*m, f) << '"';
+            }
+        }
+        os << '\n';
+    }
+}
+
 }  // namespace
 
 // ---------------------------------------------------------------- flags of submit / import
@@ -452,10 +510,67 @@ void addSweepFlags(CLI::App* app, SpecFlags& f) {
                            w->clear_thetas();
                            for (double x : parseList(v, "--theta")) w->add_thetas(x);
                        });
+    f.add<std::string>(app, "--seeds",
+                       "placement seeds as an axis: one preparation per seed, the same grid on each, "
+                       "e.g. 1,2,3 or 1:5 (instead of --seed)",
+                       [](S& s, const std::string& v) {
+                           auto* list = s.mutable_sweep()->mutable_seeds();
+                           list->clear_values();
+                           for (uint64_t x : parseSeeds(v, "--seeds")) list->add_values(x);
+                       })
+        ->type_name("LIST");
     addCommonOscFlags(app, f, true);
 }
 
 // ---------------------------------------------------------------- commands
+
+namespace {
+
+// "mean ± se" (no ± with a single seed).
+std::string fmtEstimate(const pb::Estimate& e, double scale = 1.0) {
+    if (e.count() == 0) return "-";
+    std::string out = fmt(e.mean() * scale);
+    if (e.has_standard_error()) out += " ± " + fmt(e.standard_error() * scale, 2);
+    return out;
+}
+
+// An ensemble modulus: "<floor" when every seed was below its noise floor (MODEL.md §10).
+std::string fmtEnsembleModulus(const pb::Estimate& e, uint32_t below_noise, double floor, double scale = 1.0) {
+    if (e.count() > 0 && below_noise == e.count()) return "<" + fmt(floor * scale, 2);
+    return fmtEstimate(e, scale);
+}
+
+std::string fmtEnsembleFlags(const pb::EnsembleRow& r) {
+    const std::string n = "/" + std::to_string(r.seeds_size());
+    std::string out;
+    auto add = [&](uint32_t k, const char* what) {
+        if (k) out += (out.empty() ? "" : ", ") + std::string(what) + " " + std::to_string(k) + n;
+    };
+    add(r.storage_below_noise(), "G'<floor");
+    add(r.loss_below_noise(), "G''<floor");
+    add(r.pressure_below_noise(), "P<floor");
+    add(r.unconverged(), "unconverged");
+    return out.empty() ? "ok" : out;
+}
+
+void printEnsembleTable(const pb::QueryEnsembleResponse& e, std::ostream& os) {
+    Table t({"phi", "g0_I", "theta", "seeds", "G'", "G''", "eta", "tau/P", "R1-R2", "Z", "P", "quality"});
+    for (const auto& r : e.rows()) {
+        t.add({fmt(r.phi()), fmt(r.gamma0_initial()), fmtAngle(r.theta()), std::to_string(r.seeds_size()),
+               fmtEnsembleModulus(r.storage_modulus(), r.storage_below_noise(), r.noise_floor()),
+               fmtEnsembleModulus(r.loss_modulus(), r.loss_below_noise(), r.noise_floor()),
+               fmtEnsembleModulus(r.viscosity(), r.loss_below_noise(), r.noise_floor(), 1.0 / r.omega()),
+               fmtEstimate(r.stress_anisotropy()), fmtEstimate(r.fabric_anisotropy()), fmtEstimate(r.z()),
+               fmtEstimate(r.pressure()), fmtEnsembleFlags(r)});
+    }
+    t.print(os);
+    os << "(mean ± standard error over the seeds; every seed's value enters the mean; <x: every seed below the "
+          "noise floor x; quality: seeds flagged out of the point's seeds; tau/P over the seeds whose P is above its floor)\n";
+    if (e.points_finished() < e.points_total())
+        os << "partial: " << e.points_finished() << "/" << e.points_total() << " points finished\n";
+}
+
+}  // namespace
 
 int cmdInfo(Session& s) {
     auto& c = s.connection();
@@ -548,14 +663,25 @@ int cmdSubmit(Session& s, const SubmitOptions& o) {
     const int rc = reportOutcome(done);
     // A failed sweep still reports the points that finished (the grid then says "partial").
     if (done.kind() == pb::JOB_KIND_SWEEP && done.state() != pb::JOB_STATE_CANCELLED && !o.no_report && !o.quiet) {
-        pb::QueryResultsRequest q;
-        q.set_sweep_id(done.id());
         std::cout << "\nresults of sweep " << done.id() << " (G' storage, G'' loss modulus, eta = G''/omega):\n";
-        printResultsTable(queryResults(c, q), false, std::cout);
+        const bool ensemble = done.spec().sweep().has_seeds();
+        if (ensemble) {
+            pb::QueryEnsembleRequest q;
+            q.set_sweep_id(done.id());
+            pb::QueryEnsembleResponse e;
+            auto ctx = c.context();
+            c.check(c.stub().QueryEnsemble(ctx.get(), q, &e), "ensemble of sweep " + std::to_string(done.id()));
+            printEnsembleTable(e, std::cout);
+        } else {
+            pb::QueryResultsRequest q;
+            q.set_sweep_id(done.id());
+            printResultsTable(queryResults(c, q), false, std::cout);
+        }
         pb::GetPhaseDiagramRequest p;
         p.set_sweep_id(done.id());
         std::cout << "\n";
-        printPhaseGrid(phaseDiagram(c, p), std::cout);
+        if (ensemble) printEnsemblePhase(phaseDiagram(c, p), std::cout);
+        else printPhaseGrid(phaseDiagram(c, p), std::cout);
     }
     return rc;
 }
@@ -714,6 +840,31 @@ int cmdLoop(Session& s, const LoopOptions& o) {
 
 int cmdResults(Session& s, const ResultsOptions& o) {
     if (o.csv && o.json) throw CliError(kUsage, "--csv and --json exclude each other", "pick one output format");
+    if (o.ensemble) {
+        if (o.sweep == 0) throw CliError(kUsage, "--ensemble needs --sweep SWEEP", "the ensemble is over one sweep's seeds");
+        if (o.cycles || !o.phi.empty() || !o.gamma0.empty() || !o.theta.empty() || !o.mu.empty() || !o.n.empty() ||
+            !o.omega.empty())
+            throw CliError(kUsage, "--ensemble combines a whole sweep: --cycles and the filters do not apply to it",
+                           "drop them, or leave out --ensemble for the per-seed rows");
+        pb::QueryEnsembleRequest req;
+        req.set_sweep_id(o.sweep);
+        pb::QueryEnsembleResponse resp;
+        auto& c = s.connection();
+        auto ctx = c.context();
+        c.check(c.stub().QueryEnsemble(ctx.get(), req, &resp), "ensemble of sweep " + std::to_string(o.sweep));
+        if (o.json) {
+            std::cout << toJson(resp) << "\n";
+        } else if (o.csv) {
+            std::vector<const google::protobuf::Message*> ms;
+            for (const auto& r : resp.rows()) ms.push_back(&r);
+            printCsv(*pb::EnsembleRow::descriptor(), ms, std::cout);
+        } else if (resp.rows_size() == 0) {
+            std::cout << "no results for sweep " << o.sweep << " yet\n";
+        } else {
+            printEnsembleTable(resp, std::cout);
+        }
+        return kOk;
+    }
     pb::QueryResultsRequest req;
     req.set_sweep_id(o.sweep);
     setRange(req.mutable_phi(), o.phi, "--phi");
@@ -732,8 +883,6 @@ int cmdResults(Session& s, const ResultsOptions& o) {
         return kOk;
     }
     if (o.csv) {
-        const auto* d = pb::ResultRow::descriptor();
-        const auto* refl = pb::ResultRow::GetReflection();
         if (o.cycles) {
             std::cout << "job_id,cycle,probe,gamma0,storage_modulus,loss_modulus,viscosity,noise,pressure_mean,"
                          "pressure_spread\n";
@@ -747,51 +896,9 @@ int cmdResults(Session& s, const ResultsOptions& o) {
                               << opt(m.has_pressure_spread(), m.pressure_spread()) << '\n';
             return kOk;
         }
-        // Every scalar column of ResultRow, in the proto's order: new fields appear without code changes.
-        // A message field (quality) contributes its scalar fields as <message>_<field>; a field with
-        // presence that is unset (tau/P at a noise-level P, the quality of an old result) is empty.
-        using FD = google::protobuf::FieldDescriptor;
-        struct Col {
-            const FD* outer;  // the ResultRow field
-            const FD* inner;  // its subfield for a message column, else null
-        };
-        std::vector<Col> cols;
-        for (int i = 0; i < d->field_count(); ++i) {
-            const FD* f = d->field(i);
-            if (f->is_repeated()) continue;
-            if (f->cpp_type() == FD::CPPTYPE_MESSAGE) {
-                for (int k = 0; k < f->message_type()->field_count(); ++k) cols.push_back({f, f->message_type()->field(k)});
-            } else {
-                cols.push_back({f, nullptr});
-            }
-        }
-        for (std::size_t i = 0; i < cols.size(); ++i)
-            std::cout << (i ? "," : "") << (cols[i].inner ? cols[i].outer->name() + "_" + cols[i].inner->name() : cols[i].outer->name());
-        std::cout << '\n';
-        for (const auto& r : rows) {
-            for (std::size_t i = 0; i < cols.size(); ++i) {
-                std::cout << (i ? "," : "");
-                const google::protobuf::Message* m = &r;
-                const FD* f = cols[i].outer;
-                if (cols[i].inner) {
-                    if (!refl->HasField(r, f)) continue;
-                    m = &refl->GetMessage(r, f);
-                    f = cols[i].inner;
-                }
-                const auto* rf = m->GetReflection();
-                if (f->has_presence() && !rf->HasField(*m, f)) continue;
-                switch (f->cpp_type()) {
-                case FD::CPPTYPE_DOUBLE: std::cout << fmtExact(rf->GetDouble(*m, f)); break;
-                case FD::CPPTYPE_UINT64: std::cout << rf->GetUInt64(*m, f); break;
-                case FD::CPPTYPE_INT64: std::cout << rf->GetInt64(*m, f); break;
-                case FD::CPPTYPE_INT32: std::cout << rf->GetInt32(*m, f); break;
-                case FD::CPPTYPE_UINT32: std::cout << rf->GetUInt32(*m, f); break;
-                case FD::CPPTYPE_BOOL: std::cout << rf->GetBool(*m, f); break;
-                default: std::cout << '"' << rf->GetString(*m, f) << '"';
-                }
-            }
-            std::cout << '\n';
-        }
+        std::vector<const google::protobuf::Message*> ms;
+        for (const auto& r : rows) ms.push_back(&r);
+        printCsv(*pb::ResultRow::descriptor(), ms, std::cout);
         return kOk;
     }
     if (rows.empty()) {
@@ -888,8 +995,11 @@ int cmdPhase(Session& s, const PhaseOptions& o) {
     req.set_sweep_id(o.sweep);
     if (o.g_th > 0) req.set_storage_modulus_threshold(o.g_th);
     if (o.eta_th > 0) req.set_viscosity_threshold(o.eta_th);
+    if (!o.sj_gamma0.empty()) req.set_sj_gamma0_initial(parseNumber(o.sj_gamma0, "--sj-gamma0"));
+    if (!o.sj_theta.empty()) req.set_sj_theta(parseNumber(o.sj_theta, "--sj-theta"));
     const auto d = phaseDiagram(s.connection(), req);
     if (o.json) std::cout << toJson(d) << "\n";
+    else if (o.ensemble || d.seeds_size() > 1) printEnsemblePhase(d, std::cout);
     else printPhaseGrid(d, std::cout);
     return kOk;
 }

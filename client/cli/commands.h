@@ -80,6 +80,7 @@ struct ResultsOptions {
     uint64_t sweep = 0;
     std::string phi, gamma0, theta, mu, n, omega;
     bool cycles = false, csv = false, json = false;
+    bool ensemble = false;  // one row per point, mean ± standard error over the sweep's seeds
 };
 
 struct StateOptions {
@@ -94,6 +95,8 @@ struct PhaseOptions {
     uint64_t sweep = 0;
     double g_th = 0, eta_th = 0;
     bool json = false;
+    bool ensemble = false;  // the seeds' phases per cell and the transitions with uncertainties (automatic with > 1 seed)
+    std::string sj_gamma0, sj_theta;  // where phi_SJ is read (default: the largest gamma0_I, theta 0)
 };
 
 struct ImportOptions {

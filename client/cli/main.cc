@@ -129,6 +129,7 @@ int main(int argc, char** argv) {
     results->add_flag("--cycles", ro.cycles, "also the moduli of every cycle");
     results->add_flag("--csv", ro.csv, "CSV (full precision)");
     results->add_flag("--json", ro.json, "JSON (protobuf mapping)");
+    results->add_flag("--ensemble", ro.ensemble, "with --sweep: one row per point, mean ± standard error over the seeds");
 
     // ---- state
     auto* state = app.add_subcommand("state", "download a stored state (native, or --lammps data file); --list");
@@ -150,6 +151,10 @@ int main(int argc, char** argv) {
     phase->add_option("--g-th", po.g_th, "G' threshold G_th (default 1e-4)")->check(CLI::PositiveNumber);
     phase->add_option("--eta-th", po.eta_th, "eta threshold eta_th (default 1e-3)")->check(CLI::PositiveNumber);
     phase->add_flag("--json", po.json, "as JSON");
+    phase->add_flag("--ensemble", po.ensemble,
+                    "the seeds' phases per cell (J 5/5), G'0 and the transitions with uncertainties (automatic with several seeds)");
+    phase->add_option("--sj-gamma0", po.sj_gamma0, "gamma0_I where phi_SJ is read (default: the sweep's largest)");
+    phase->add_option("--sj-theta", po.sj_theta, "theta where phi_SJ is read (default 0)");
 
     // ---- import
     auto* import = app.add_subcommand("import", "import a LAMMPS data file (atom_style sphere, 2D) as a prepared state");

@@ -250,6 +250,91 @@ void ProgressBar::finish() {
 
 // ---------------------------------------------------------------- phase grid
 
+namespace {
+
+std::string thetaList(const pb::GetPhaseDiagramResponse& d) {
+    std::string out;
+    for (double t : d.thetas()) out += (out.empty() ? "" : ", ") + fmtAngle(t);
+    return out;
+}
+
+// "0.8312 ± 0.0021 (5/5 seeds)", or "- (0/5 seeds)" when no seed showed it.
+std::string fmtUncertain(const pb::Uncertain& u, int precision = 4) {
+    const std::string share = " (" + std::to_string(u.count()) + "/" + std::to_string(u.seeds()) + " seeds)";
+    if (!u.has_value()) return "-" + share;
+    return fmt(u.value(), precision) + " ± " + fmt(u.error(), 2) + share;
+}
+
+}  // namespace
+
+void printEnsemblePhase(const pb::GetPhaseDiagramResponse& d, std::ostream& os) {
+    std::string seeds;
+    for (uint64_t s : d.seeds()) seeds += (seeds.empty() ? "" : " ") + std::to_string(s);
+    os << "phase diagram over " << d.seeds_size() << " seed" << (d.seeds_size() == 1 ? "" : "s") << " (" << seeds
+       << ") for theta = " << thetaList(d)
+       << ": each cell the most frequent phase and the share of seeds in it (J jammed, SJ shear jammed, F fragile, "
+          "UJ unjammed; . not computed; * some seed unconverged)";
+    if (d.points_finished() < d.points_total())
+        os << " — partial: " << d.points_finished() << "/" << d.points_total() << " points finished";
+    os << "\n";
+    if (d.cells_size() == 0) {
+        os << "(no finished points yet)\n";
+        return;
+    }
+    std::set<double> phis;
+    std::set<double, std::greater<>> gammas;
+    std::map<std::pair<double, double>, const pb::PhaseCell*> cell;
+    for (const auto& c : d.cells()) {
+        phis.insert(c.phi());
+        gammas.insert(c.gamma0_initial());
+        cell[{c.phi(), c.gamma0_initial()}] = &c;
+    }
+    std::vector<std::string> header = {"g0_I \\ phi"};
+    for (double p : phis) header.push_back(fmt(p));
+    Table t(header);
+    for (double g : gammas) {
+        std::vector<std::string> row = {fmt(g)};
+        for (double p : phis) {
+            auto it = cell.find({p, g});
+            row.push_back(it == cell.end() ? "." : it->second->text() + (it->second->unconverged() ? "*" : ""));
+        }
+        t.add(row);
+    }
+    t.print(os);
+    // Where seeds disagree, every phase present.
+    for (const auto& c : d.cells()) {
+        if (static_cast<uint32_t>(std::max({c.jammed(), c.shear_jammed(), c.fragile(), c.unjammed()})) == c.seeds()) continue;
+        const std::string n = "/" + std::to_string(c.seeds());
+        os << "  phi " << fmt(c.phi()) << ", g0_I " << fmt(c.gamma0_initial()) << ":";
+        if (c.jammed()) os << " J " << c.jammed() << n;
+        if (c.shear_jammed()) os << " SJ " << c.shear_jammed() << n;
+        if (c.fragile()) os << " F " << c.fragile() << n;
+        if (c.unjammed()) os << " UJ " << c.unjammed() << n;
+        os << "\n";
+    }
+    std::map<double, const pb::Estimate*> g0;
+    for (const auto& c : d.cells()) g0[c.phi()] = &c.storage_modulus_zero();
+    os << "G'0(phi), mean ± SE (below-noise G' as 0):";
+    for (const auto& [p, e] : g0)
+        os << "  " << fmt(p) << ": " << fmt(e->mean(), 3) << (e->has_standard_error() ? " ± " + fmt(e->standard_error(), 2) : "");
+    os << "\n";
+    os << "phi_iso = " << fmtUncertain(d.phi_iso()) << "\n";
+    os << "phi_SJ = phi_th(g0_I=" << fmt(d.sj_gamma0_initial()) << ", theta=" << fmtAngle(d.sj_theta())
+       << ") = " << fmtUncertain(d.phi_sj()) << "\n";
+    for (const auto& x : d.threshold_estimates())
+        os << "phi_th(g0_I=" << fmt(x.gamma0_initial()) << ", theta=" << fmtAngle(x.theta()) << ") = " << fmtUncertain(x.phi_th())
+           << "\n";
+    std::map<double, std::vector<const pb::DstEstimate*>> by_theta;
+    for (const auto& x : d.dst_estimates()) by_theta[x.theta()].push_back(&x);
+    for (const auto& [theta, pts] : by_theta) {
+        os << "gamma_DST(theta=" << fmtAngle(theta) << "):";
+        for (const auto* x : pts) os << "  " << fmt(x->phi()) << ": " << fmtUncertain(x->gamma_dst(), 3);
+        os << "\n";
+    }
+    os << "(± combines the standard error over the seeds and the grid's resolution, bracket / sqrt(12), in "
+          "quadrature: docs/MODEL.md §10)\n";
+}
+
 void printPhaseGrid(const pb::GetPhaseDiagramResponse& d, std::ostream& os) {
     // Exact values group (as the classification does); print with 4 significant digits.
     std::set<double> phis;
@@ -265,6 +350,7 @@ void printPhaseGrid(const pb::GetPhaseDiagramResponse& d, std::ostream& os) {
     if (d.points_finished() < d.points_total())
         os << " — partial: " << d.points_finished() << "/" << d.points_total() << " points finished";
     os << "\n";
+    if (d.thetas_size() > 0) os << "each cell combines theta = " << thetaList(d) << "\n";
     if (phis.empty()) {
         os << "(no finished points yet)\n";
         return;

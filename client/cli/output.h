@@ -60,6 +60,9 @@ private:
 
 // The phase grid of a sweep: rows gamma0_I (largest first), columns phi, cells J/SJ/F/UJ.
 void printPhaseGrid(const pb::GetPhaseDiagramResponse& d, std::ostream& os);
+// The phase diagram of an ensemble of seeds: each cell "J 5/5", G'0 mean ± SE, phi_iso, phi_SJ,
+// phi_th and gamma_DST with uncertainties (docs/MODEL.md §10).
+void printEnsemblePhase(const pb::GetPhaseDiagramResponse& d, std::ostream& os);
 
 // A compact live sigma(gamma) plot in characters: the current cycle drawn over the previous one.
 class LoopView {

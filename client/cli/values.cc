@@ -1,5 +1,6 @@
 #include "values.h"
 
+#include <algorithm>
 #include <charconv>
 #include <cmath>
 #include <limits>
@@ -39,6 +40,34 @@ double clean(double v) {
 }
 
 }  // namespace
+
+std::vector<uint64_t> parseSeeds(const std::string& raw, const std::string& flag) {
+    auto whole = [&](const std::string& item) -> uint64_t {
+        const std::string t = trim(item);
+        uint64_t v = 0;
+        const auto r = std::from_chars(t.data(), t.data() + t.size(), v);
+        if (t.empty() || r.ec != std::errc() || r.ptr != t.data() + t.size())
+            throw bad(flag, raw, "a list of whole seeds (e.g. 1,2,3 or 1:5)");
+        return v;
+    };
+    std::vector<uint64_t> out;
+    std::size_t start = 0;
+    while (start <= raw.size()) {
+        const std::size_t comma = std::min(raw.find(',', start), raw.size());
+        const std::string item = raw.substr(start, comma - start);
+        const auto colon = item.find(':');
+        if (colon == std::string::npos) {
+            out.push_back(whole(item));
+        } else {
+            const uint64_t a = whole(item.substr(0, colon)), b = whole(item.substr(colon + 1));
+            // The daemon refuses more than 1000 seeds; a longer range is refused here before it is built.
+            if (b < a || b - a >= 100000) throw bad(flag, raw, "a seed range a:b with a <= b (and fewer than 1e5 seeds)");
+            for (uint64_t v = a; v <= b; ++v) out.push_back(v);
+        }
+        start = comma + 1;
+    }
+    return out;
+}
 
 double parseNumber(const std::string& raw, const std::string& flag) {
     const std::string text = trim(raw);

@@ -18,6 +18,9 @@ double parseNumber(const std::string& text, const std::string& flag);
 // (geometric with factor F, b included), e.g. "0.80:0.84:0.01" or "0.01:1:x10" or "0,pi/4,pi/2".
 std::vector<double> parseList(const std::string& text, const std::string& flag);
 
+// Placement seeds: comma-separated whole numbers or "a:b" (every seed from a to b), e.g. "1,2,7" or "1:5".
+std::vector<uint64_t> parseSeeds(const std::string& text, const std::string& flag);
+
 // A closed range for result filters: "V" (exactly V), "A:B", "A:" (>= A), ":B" (<= B).
 std::pair<std::optional<double>, std::optional<double>> parseRange(const std::string& text, const std::string& flag);
 

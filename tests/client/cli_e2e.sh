@@ -92,6 +92,18 @@ check "results filters: 2 rows with phi >= 0.83, theta = 0" test "$(grep -cE '^ 
 expect 0 "cycles" "$CLI" "${S[@]}" results --sweep "$SWEEP" --cycles
 expect 0 "UJ|SJ|J|F" "$CLI" "${S[@]}" phase "$SWEEP"
 expect 0 "labels" "$CLI" "${S[@]}" phase "$SWEEP" --json
+expect 0 "phase diagram over 1 seed \(7\) for theta = 0, pi/2" "$CLI" "${S[@]}" phase "$SWEEP" --ensemble
+
+# Seeds as an axis (docs/MODEL.md §10): two compressions, the same grid; ± columns and seed shares.
+expect 0 "J 2/2|UJ 2/2|SJ 2/2|F 2/2|J 1/2|UJ 1/2|SJ 1/2|F 1/2" "$CLI" "${S[@]}" submit sweep "${SMALL[@]}" --phi 0.80,0.84 --gamma0 0.02 --seeds 7,8 --wait
+ENS=$("$CLI" "${S[@]}" -q submit sweep "${SMALL[@]}" --phi 0.80,0.84 --gamma0 0.02 --seeds 7,8)
+expect 0 " ± " "$CLI" "${S[@]}" results --sweep "$ENS" --ensemble
+expect 0 "^sweep_id,n,mu,phi,.*,seeds,job_ids,storage_modulus_mean,storage_modulus_standard_error" "$CLI" "${S[@]}" results --sweep "$ENS" --ensemble --csv
+expect 0 "phi_iso = " "$CLI" "${S[@]}" phase "$ENS"
+expect 2 "--ensemble needs --sweep" "$CLI" "${S[@]}" results --ensemble
+expect 2 "seeds.values\[1\].*duplicate" "$CLI" "${S[@]}" submit sweep "${SMALL[@]}" --phi 0.80 --gamma0 0.02 --seeds 3,3
+expect 2 "preparation.seed.*unset when seeds" "$CLI" "${S[@]}" submit sweep "${SMALL[@]}" --phi 0.80 --gamma0 0.02 --seeds 3,4 --seed 2
+expect 2 "--seeds = '1,x' is not" "$CLI" "${S[@]}" submit sweep "${SMALL[@]}" --phi 0.80 --gamma0 0.02 --seeds 1,x
 
 # Loops: replay, resume, a compact view.
 expect 0 "^seq,cycle,t,gamma,shear_stress,pressure" "$CLI" "${S[@]}" loop "$OSC"

@@ -284,9 +284,13 @@ class Client:
                      omega: float | None = None, cycles_initial: int | None = None,
                      cycles_probe: int | None = None, samples_per_cycle: int | None = None,
                      drift_tolerance: float | None = None, max_cycles_probe: int | None = None,
+                     seeds: Sequence[int] | None = None,
                      priority: int = 0, force_rerun: bool = False, **preparation) -> dict:
         """A sweep over phis x gamma0_initials x thetas from one compression of n disks.
-        preparation: seed, phi_initial, dphi, temperature_threshold, mu, contact, engine, ..."""
+        preparation: seed, phi_initial, dphi, temperature_threshold, mu, contact, engine, ...
+        seeds: placement seeds as an axis (instead of seed): one compression per seed and the same
+        grid on each; ensemble() and results_array(..., ensemble=True) combine them
+        (docs/MODEL.md §10)."""
         spec = {"sweep": {
             "preparation": self.preparation_spec(n, (), **preparation),
             "phis": [float(p) for p in phis],
@@ -297,6 +301,8 @@ class Client:
                                        "samples_per_cycle": samples_per_cycle,
                                        "drift_tolerance": drift_tolerance, "max_cycles_probe": max_cycles_probe}),
         }}
+        if seeds is not None:
+            spec["sweep"]["seeds"] = {"values": [int(x) for x in seeds]}
         return self.submit(spec, priority=priority, force_rerun=force_rerun)
 
     # -- jobs
@@ -385,11 +391,39 @@ class Client:
                 return rows
             req.page_token = resp.next_page_token
 
-    def results_array(self, **filters) -> dict[str, np.ndarray]:
+    def ensemble(self, sweep_id: int) -> dict:
+        """A sweep's results combined over its seeds (docs/MODEL.md §10): {"rows": [{"phi",
+        "gamma0_initial", "theta", "seeds", "job_ids", "storage_modulus": {"mean", "standard_error",
+        "count"}, ..., "storage_below_noise": seeds flagged, ...}], "seeds", "points_finished",
+        "points_total"}. A mean or standard error that does not exist (no seed, one seed) is None."""
+        return to_dict(self._call("QueryEnsemble", pb.QueryEnsembleRequest(sweep_id=sweep_id)))
+
+    def results_array(self, *, ensemble: bool = False, **filters) -> dict[str, np.ndarray]:
         """results() as one numpy array per column (cycles left out). The quality comes as
         quality_<field> columns (e.g. quality_storage_below_noise, quality_noise_floor); unset
         numbers (tau/P at a noise-level P, a drift with one probe cycle, an old result's quality)
-        are NaN, unknown flags False."""
+        are NaN, unknown flags False.
+
+        ensemble=True (needs sweep_id, no other filter): one row per point of the sweep over its
+        seeds, each quantity as <name>_mean, <name>_standard_error (NaN with one seed) and
+        <name>_count columns; seeds and job_ids as arrays of tuples."""
+        if ensemble:
+            if not filters.get("sweep_id") or set(filters) != {"sweep_id"}:
+                raise ValueError("results_array(ensemble=True) needs sweep_id and no other filter "
+                                 f"(got {sorted(filters)}): the ensemble is over one whole sweep")
+            rows = self.ensemble(filters["sweep_id"])["rows"]
+            out = {}
+            for f in pb.EnsembleRow.DESCRIPTOR.fields:
+                if f.message_type is not None:
+                    for g in f.message_type.fields:
+                        out[f"{f.name}_{g.name}"] = _column(g, [r[f.name].get(g.name) for r in rows])
+                elif f.label == FieldDescriptor.LABEL_REPEATED:
+                    col = np.empty(len(rows), dtype=object)
+                    col[:] = [tuple(r[f.name]) for r in rows]
+                    out[f.name] = col
+                else:
+                    out[f.name] = _column(f, [r[f.name] for r in rows])
+            return out
         rows = self.results(**filters)
         out: dict[str, np.ndarray] = {}
         for f in pb.ResultRow.DESCRIPTOR.fields:
@@ -404,17 +438,24 @@ class Client:
         return out
 
     def phase_diagram(self, sweep_id: int, *, storage_modulus_threshold: float | None = None,
-                      viscosity_threshold: float | None = None) -> dict:
+                      viscosity_threshold: float | None = None, sj_gamma0_initial: float | None = None,
+                      sj_theta: float | None = None) -> dict:
         """The sweep's classification: {"labels": [{"phi", "gamma0_initial", "phase": "J"|"SJ"|"F"|
         "UJ", "storage_modulus_zero", "storage_modulus_zero_below_noise", "unconverged"}],
         "dst": [{"phi", "theta", "gamma_dst"}], "thresholds": [...],
         "points_finished", "points_total"} — ready for shearjam.plot.plot_phase_diagram."""
         req = pb.GetPhaseDiagramRequest(sweep_id=sweep_id, **_drop_none({
-            "storage_modulus_threshold": storage_modulus_threshold, "viscosity_threshold": viscosity_threshold}))
+            "storage_modulus_threshold": storage_modulus_threshold, "viscosity_threshold": viscosity_threshold,
+            "sj_gamma0_initial": sj_gamma0_initial, "sj_theta": sj_theta}))
         d = to_dict(self._call("GetPhaseDiagram", req))
         for label in d["labels"]:
             label["phase_enum"] = label["phase"]
             label["phase"] = label["name"]
+        # Over an ensemble of seeds (docs/MODEL.md §10): each cell's most frequent phase as "J" etc.
+        # (so that plot_phase_diagram takes cells as labels), its counts, and "text": "J 5/5".
+        for cell in d["cells"]:
+            cell["phase_enum"] = cell["most"]
+            cell["phase"] = cell["text"].split()[0]
         return d
 
     # -- states

@@ -186,10 +186,33 @@ def _positive(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return x[keep], y[keep]
 
 
+def _value(r: Any, name: str) -> float:
+    """A record's value: a number (one result) or the mean of an ensemble row's estimate
+    ({"mean", "standard_error", "count"}, Client.ensemble()); NaN where there is none."""
+    v = _field(r, name)
+    if isinstance(v, Mapping):
+        v = v.get("mean")
+    return np.nan if v is None else float(v)
+
+
+def _error(r: Any, name: str) -> float:
+    """The standard error over seeds of an ensemble row's value (0 for one result or one seed)."""
+    v = _field(r, name)
+    if isinstance(v, Mapping) and v.get("standard_error") is not None:
+        return float(v["standard_error"])
+    return 0.0
+
+
 def _noise(r: Any, flag: str, scale: float = 1.0) -> float | None:
     """The noise floor (times `scale`) of a record whose `flag` (storage_below_noise or
     loss_below_noise) is set, else None: such a value is drawn as an upper bound, not a number
-    (docs/MODEL.md §8, "Quality of a modulus")."""
+    (docs/MODEL.md §8, "Quality of a modulus"). An ensemble row is below noise when every seed
+    is (its flag counts the seeds, docs/MODEL.md §10)."""
+    if isinstance(_field(r, "storage_modulus"), Mapping):
+        count = (_field(r, "storage_modulus") or {}).get("count", 0)
+        if count and int(_field(r, flag, 0)) == int(count):
+            return float(_field(r, "noise_floor", 0.0)) * scale
+        return None
     q = _field(r, "quality")
     if not q or not _field(q, flag, False):
         return None
@@ -246,8 +269,8 @@ def plot_moduli_vs_amplitude(records: Iterable[Any], path: str | os.PathLike, *,
     for (phi, th), rs in groups.items():
         rs = sorted(rs, key=lambda r: float(_field(r, "gamma0_initial")))
         g0 = np.array([float(_field(r, "gamma0_initial")) for r in rs])
-        gp = np.array([float(_field(r, "storage_modulus")) for r in rs])
-        eta = np.array([float(_field(r, "viscosity")) for r in rs])
+        gp = np.array([_value(r, "storage_modulus") for r in rs])
+        eta = np.array([_value(r, "viscosity") for r in rs])
         color = cmap(0.85 * phis.index(phi) / max(1, len(phis) - 1))
         label = f"φ = {phi:.4g}" + ("" if theta is not None else f", θ = {_theta_label(th)}")
         ls = styles[thetas.index(th) % len(styles)]
@@ -259,6 +282,13 @@ def plot_moduli_vs_amplitude(records: Iterable[Any], path: str | os.PathLike, *,
         ex, ey, mx, my = _split_noise(g0, eta, [_noise(r, "loss_below_noise", 1.0 / w) for r, w in zip(rs, omega)])
         ax_e.plot(*_positive(ex, ey), marker="o", ls=ls, color=color, ms=4, label=label)
         ax_e.plot(*_positive(mx, my), ls="none", marker="v", mfc="none", color=color, ms=5)
+        # Ensemble rows: error bars of one standard error over the seeds.
+        for ax, name, y, floors in ((ax_g, "storage_modulus", gp, [_noise(r, "storage_below_noise") for r in rs]),
+                                    (ax_e, "viscosity", eta, [_noise(r, "loss_below_noise") for r in rs])):
+            err = np.array([_error(r, name) for r in rs])
+            keep = (err > 0) & (y > 0) & np.array([f is None for f in floors], dtype=bool)
+            if keep.any():
+                ax.errorbar(g0[keep], y[keep], yerr=err[keep], fmt="none", ecolor=color, capsize=2, lw=0.8)
         # Measured values a log axis cannot show (G' or eta <= 0) are marked, not dropped.
         for key, ax, x, y in (("g", ax_g, gx, gy), ("e", ax_e, ex, ey)):
             neg, zero = _mark_nonpositive(ax, x, y, color)
@@ -303,9 +333,14 @@ def plot_modulus_vs_theta(records: Iterable[Any], path: str | os.PathLike, *, ph
     for (ph, g0), rs in groups.items():
         rs = sorted(rs, key=lambda r: float(_field(r, "theta", 0.0)))
         th = np.array([float(_field(r, "theta", 0.0)) for r in rs])
-        gp = np.array([float(_field(r, "storage_modulus")) for r in rs])
-        tx, ty, nx, ny = _split_noise(th / math.pi, gp, [_noise(r, "storage_below_noise") for r in rs])
+        gp = np.array([_value(r, "storage_modulus") for r in rs])
+        floors = [_noise(r, "storage_below_noise") for r in rs]
+        tx, ty, nx, ny = _split_noise(th / math.pi, gp, floors)
         line, = ax.plot(tx, ty, "o-", ms=4, label=f"φ = {ph:.4g}, γ0_I = {g0:.3g}")
+        err = np.array([_error(r, "storage_modulus") for r in rs])
+        keep = (err > 0) & np.array([f is None for f in floors], dtype=bool)
+        if keep.any():  # ensemble rows: one standard error over the seeds
+            ax.errorbar(th[keep] / math.pi, gp[keep], yerr=err[keep], fmt="none", ecolor=line.get_color(), capsize=2)
         if len(nx):
             ax.plot(nx, ny, ls="none", marker="v", mfc="none", color=line.get_color(), ms=5,
                     label="below noise (at its floor)")

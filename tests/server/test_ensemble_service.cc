@@ -1,0 +1,176 @@
+// Seeds as an axis through the API (docs/MODEL.md §10): one preparation per seed and the same grid
+// for each, ensemble statistics per point, the phase diagram over the seeds, deduplication of
+// points computed before, and bad seed lists refused with nothing stored.
+#include <cmath>
+#include <map>
+
+#include "server_fixture.h"
+
+using namespace shearjam;
+using namespace shearjam::test;
+
+namespace {
+
+struct EnsembleServiceTest : ::testing::Test {
+    TempDir dir;
+    Daemon daemon{testOptions(dir.file("jobs.db"))};
+    void SetUp() override { daemon.start(); }
+    v1::ShearJam::Stub& stub() { return daemon.stub(); }
+
+    std::vector<v1::ResultRow> results(uint64_t sweep) {
+        grpc::ClientContext ctx;
+        v1::QueryResultsRequest q;
+        q.set_sweep_id(sweep);
+        v1::QueryResultsResponse resp;
+        EXPECT_TRUE(stub().QueryResults(&ctx, q, &resp).ok());
+        return {resp.rows().begin(), resp.rows().end()};
+    }
+    v1::QueryEnsembleResponse ensemble(uint64_t sweep) {
+        grpc::ClientContext ctx;
+        v1::QueryEnsembleRequest q;
+        q.set_sweep_id(sweep);
+        v1::QueryEnsembleResponse resp;
+        EXPECT_TRUE(stub().QueryEnsemble(&ctx, q, &resp).ok());
+        return resp;
+    }
+    v1::GetPhaseDiagramResponse phase(uint64_t sweep) {
+        grpc::ClientContext ctx;
+        v1::GetPhaseDiagramRequest q;
+        q.set_sweep_id(sweep);
+        v1::GetPhaseDiagramResponse resp;
+        EXPECT_TRUE(stub().GetPhaseDiagram(&ctx, q, &resp).ok());
+        return resp;
+    }
+};
+
+// phi = 0.76 is far below jamming for 64 frictional disks, phi = 0.88 far above.
+v1::JobSpec seedSweep(std::vector<uint64_t> seeds) {
+    v1::JobSpec spec;
+    auto* sw = spec.mutable_sweep();
+    *sw->mutable_preparation() = smallPreparation({});
+    sw->mutable_preparation()->clear_seed();
+    for (double phi : {0.76, 0.88}) sw->add_phis(phi);
+    sw->add_gamma0_initials(0.01);
+    sw->add_thetas(0.0);
+    for (uint64_t s : seeds) sw->mutable_seeds()->add_values(s);
+    auto* o = sw->mutable_oscillation();
+    o->set_omega(0.1);
+    o->set_gamma0_probe(1e-3);
+    o->set_cycles_initial(1);
+    o->set_cycles_probe(2);
+    o->set_samples_per_cycle(0);
+    return spec;
+}
+
+}  // namespace
+
+TEST_F(EnsembleServiceTest, OnePreparationPerSeedAndStatisticsOverTheSeeds) {
+    const auto submitted = submitOk(stub(), seedSweep({2, 1}));
+    // Canonical: ascending seeds, no preparation.seed.
+    ASSERT_EQ(submitted.spec().sweep().seeds().values_size(), 2);
+    EXPECT_EQ(submitted.spec().sweep().seeds().values(0), 1u);
+    EXPECT_FALSE(submitted.spec().sweep().preparation().has_seed());
+    const auto sweep = waitTerminal(stub(), submitted.id());
+    ASSERT_EQ(sweep.state(), v1::JOB_STATE_SUCCEEDED) << sweep.error();
+    ASSERT_EQ(sweep.children_size(), 2 + 4);  // two preparations, two points each
+    std::map<uint64_t, int> preparations;
+    for (uint64_t id : sweep.children()) {
+        const auto j = getJob(stub(), id);
+        if (j.kind() == v1::JOB_KIND_PREPARATION) ++preparations[j.spec().preparation().seed()];
+    }
+    EXPECT_EQ(preparations, (std::map<uint64_t, int>{{1, 1}, {2, 1}}));
+
+    const auto rows = results(sweep.id());
+    ASSERT_EQ(rows.size(), 4u);
+    const auto e = ensemble(sweep.id());
+    EXPECT_EQ(e.points_total(), 4u);
+    EXPECT_EQ(e.points_finished(), 4u);
+    ASSERT_EQ(e.rows_size(), 2);
+    for (const auto& row : e.rows()) {
+        ASSERT_EQ(row.seeds_size(), 2);
+        EXPECT_EQ(row.seeds(0), 1u);
+        EXPECT_EQ(row.seeds(1), 2u);
+        EXPECT_EQ(row.n(), 64u);
+        std::vector<double> g, z;
+        for (const auto& r : rows)
+            if (r.phi() == row.phi()) {
+                g.push_back(r.storage_modulus());
+                z.push_back(r.z());
+            }
+        ASSERT_EQ(g.size(), 2u);
+        // Two seeds really are two packings: their results differ.
+        EXPECT_NE(g[0], g[1]);
+        EXPECT_DOUBLE_EQ(row.storage_modulus().mean(), (g[0] + g[1]) / 2);
+        EXPECT_EQ(row.storage_modulus().count(), 2u);
+        // The standard error of two values is |a - b| / 2.
+        EXPECT_NEAR(row.storage_modulus().standard_error(), std::abs(g[0] - g[1]) / 2, 1e-12 * std::abs(g[0]) + 1e-300);
+        EXPECT_DOUBLE_EQ(row.z().mean(), (z[0] + z[1]) / 2);
+        if (row.phi() < 0.8) EXPECT_EQ(row.storage_below_noise(), 2u);
+        else EXPECT_EQ(row.storage_below_noise(), 0u);
+    }
+
+    const auto d = phase(sweep.id());
+    ASSERT_EQ(d.seeds_size(), 2);
+    ASSERT_EQ(d.thetas_size(), 1);
+    EXPECT_EQ(d.thetas(0), 0.0);
+    ASSERT_EQ(d.cells_size(), 2);
+    for (const auto& c : d.cells()) {
+        EXPECT_EQ(c.seeds(), 2u);
+        EXPECT_EQ(c.text(), c.phi() < 0.8 ? "UJ 2/2" : "J 2/2");
+        EXPECT_EQ(c.storage_modulus_zero().count(), 2u);
+    }
+    // phi_iso lies between the two densities for both seeds; its grid term is 0.12 / sqrt(12).
+    ASSERT_TRUE(d.phi_iso().has_value());
+    EXPECT_GT(d.phi_iso().value(), 0.76);
+    EXPECT_LE(d.phi_iso().value(), 0.88);
+    EXPECT_EQ(d.phi_iso().count(), 2u);
+    EXPECT_NEAR(d.phi_iso().grid_error(), 0.12 / std::sqrt(12.0), 1e-12);
+    EXPECT_GE(d.phi_iso().error(), d.phi_iso().grid_error());
+    EXPECT_EQ(d.sj_gamma0_initial(), 0.01);  // the sweep's largest amplitude
+    ASSERT_EQ(d.labels_size(), 2);  // the seed-mean table's labels
+
+    // A third seed on the same grid: seeds 1 and 2 are deduplicated, only seed 3 runs.
+    const std::size_t before = jobCount(stub());
+    const auto more = waitTerminal(stub(), submitOk(stub(), seedSweep({1, 2, 3})).id());
+    ASSERT_EQ(more.state(), v1::JOB_STATE_SUCCEEDED) << more.error();
+    EXPECT_EQ(jobCount(stub()), before + 1 /* sweep */ + 1 /* preparation */ + 2 /* points */);
+    const auto e3 = ensemble(more.id());
+    ASSERT_EQ(e3.rows_size(), 2);
+    EXPECT_EQ(e3.rows(0).seeds_size(), 3);
+    const auto d3 = phase(more.id());
+    for (const auto& c : d3.cells()) EXPECT_EQ(c.seeds(), 3u);
+}
+
+TEST_F(EnsembleServiceTest, BadSeedListsAreRefusedNamingTheFieldAndNothingIsStored) {
+    const std::size_t before = jobCount(stub());
+    auto expectRefused = [&](v1::JobSpec spec, const std::string& field) {
+        v1::SubmitJobResponse resp;
+        const auto st = submit(stub(), spec, &resp);
+        EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << field;
+        EXPECT_NE(st.error_message().find(field), std::string::npos) << st.error_message();
+    };
+    v1::JobSpec empty = seedSweep({});
+    empty.mutable_sweep()->mutable_seeds();  // present, empty
+    ASSERT_TRUE(empty.sweep().has_seeds());
+    expectRefused(empty, "spec.sweep.seeds.values");
+    expectRefused(seedSweep({4, 5, 4}), "spec.sweep.seeds.values[2]");
+    std::vector<uint64_t> many;
+    for (uint64_t k = 1; k <= 1001; ++k) many.push_back(k);
+    expectRefused(seedSweep(many), "spec.sweep.seeds.values");
+    v1::JobSpec both = seedSweep({1, 2});
+    both.mutable_sweep()->mutable_preparation()->set_seed(7);
+    expectRefused(both, "spec.sweep.preparation.seed");
+    // 2 points x 600 seeds > --max-queue (1000 here).
+    std::vector<uint64_t> six_hundred;
+    for (uint64_t k = 1; k <= 600; ++k) six_hundred.push_back(k);
+    daemon.stop();
+    daemon.options().limits.max_queue = 1000;
+    daemon.start();
+    expectRefused(seedSweep(six_hundred), "seeds × phis × gamma0_initials × thetas");
+    EXPECT_EQ(jobCount(stub()), before);
+
+    grpc::ClientContext ctx;
+    v1::QueryEnsembleRequest q;  // sweep_id 0
+    v1::QueryEnsembleResponse resp;
+    EXPECT_EQ(stub().QueryEnsemble(&ctx, q, &resp).error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+}
