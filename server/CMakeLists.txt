@@ -30,9 +30,7 @@ target_compile_definitions(shearjam_server PRIVATE
 
 add_executable(shearjamd main.cc)
 target_link_libraries(shearjamd PRIVATE shearjam_server CLI11::CLI11)
-target_compile_definitions(shearjamd PRIVATE  # shearjamd --version
-  SHEARJAM_ENGINE_VERSION="${SHEARJAM_ENGINE_VERSION}"
-  SHEARJAM_VERSION="${PROJECT_VERSION}")
+# shearjamd --version: shearjam_version (version/), linked in the top-level CMakeLists.txt.
 
 # shearjam-worker: the remote worker the Slurm executor starts (issue 8).
 add_executable(shearjam-worker worker/main.cc)
