@@ -14,7 +14,7 @@ if(SHEARJAM_NATIVE)
 endif()
 
 # dem_protocols: compression, oscillation, moduli, classification on top of dem_core.
-add_library(dem_protocols src/protocols.cc src/placement.cc src/classify.cc src/ensemble.cc)
+add_library(dem_protocols src/protocols.cc src/placement.cc src/classify.cc src/ensemble.cc src/bisection.cc)
 target_link_libraries(dem_protocols PUBLIC dem_core)
 
 # dem_codec: in-memory encodings of states (native binary, LAMMPS data/dump). Callers do the file I/O.

@@ -417,6 +417,36 @@ std::vector<dem::FieldError> validateThresholds(v1::GetPhaseDiagramRequest& req)
     return errors;
 }
 
+std::vector<dem::FieldError> validateBisect(v1::BisectRequest& req, const v1::PreparationSpec& prep) {
+    const bool phi_th = req.transition() == v1::TRANSITION_PHI_TH;
+    const dem::Thresholds d;
+    if (!req.has_storage_modulus_threshold()) req.set_storage_modulus_threshold(d.storage_modulus);
+    if (!req.has_viscosity_threshold()) req.set_viscosity_threshold(d.viscosity);
+    // phi_th: 1e-3 in phi (issue 13); gamma_DST: 0.01 in log10 gamma0_I (2.3 % in gamma0_I).
+    if (!req.has_resolution()) req.set_resolution(phi_th ? 1e-3 : 1e-2);
+    std::vector<dem::FieldError> errors;
+    Check c(errors, "");
+    c.real("storage_modulus_threshold", req.storage_modulus_threshold(), 0.0, 1e6, true);
+    c.real("viscosity_threshold", req.viscosity_threshold(), 0.0, 1e12, true);
+    c.integer("priority", req.priority(), -1000, 1000);
+    if (!(std::isfinite(req.resolution()) && req.resolution() > 0))
+        c.error("resolution", num(req.resolution()), "> 0");
+    else if (phi_th && req.resolution() < prep.dphi() * (1 - 1e-9))
+        c.error("resolution", num(req.resolution()),
+                "at least the preparation's dphi = " + num(prep.dphi()) + " (no state lies between two compression steps)");
+    if (phi_th) {
+        if (!(req.lo() >= prep.phi_initial())) c.error("lo", num(req.lo()), "at least the preparation's phi_initial = " + num(prep.phi_initial()));
+        if (!(req.hi() > 0 && req.hi() < 0.95)) c.limited("hi", req.hi(), "PreparationSpec.phi_targets");
+    } else {
+        c.limited("lo", req.lo(), "OscillationSpec.gamma0_initial");
+        c.limited("hi", req.hi(), "OscillationSpec.gamma0_initial");
+        if (!(req.phi() >= prep.phi_initial())) c.error("phi", num(req.phi()), "at least the preparation's phi_initial = " + num(prep.phi_initial()));
+        else c.limited("phi", req.phi(), "PreparationSpec.phi_targets");
+    }
+    if (!(req.lo() < req.hi())) c.error("lo", num(req.lo()), "< hi = " + num(req.hi()));
+    return errors;
+}
+
 std::string canonicalBytes(const google::protobuf::Message& m) {
     std::string out;
     {

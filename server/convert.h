@@ -69,6 +69,9 @@ std::vector<dem::FieldError> validatePageSize(int32_t page_size, int32_t max, co
 std::vector<dem::FieldError> validateRange(const v1::Range& r, const std::string& path);
 std::vector<dem::FieldError> validateImport(v1::ImportStateRequest& req);
 std::vector<dem::FieldError> validateThresholds(v1::GetPhaseDiagramRequest& req);
+// A bisection's own fields (defaults filled in: resolution, thresholds) against its preparation's
+// spec; the probes' oscillation fields are checked by canonicalize.
+std::vector<dem::FieldError> validateBisect(v1::BisectRequest& req, const v1::PreparationSpec& preparation);
 
 // Deterministic bytes of a message; their specHash (spec_hash.h) is the deduplication key.
 std::string canonicalBytes(const google::protobuf::Message& m);

@@ -40,6 +40,7 @@ public:
     grpc::Status WatchJob(grpc::ServerContext*, const v1::WatchJobRequest*, grpc::ServerWriter<v1::JobEvent>*) override;
     grpc::Status StreamLoop(grpc::ServerContext*, const v1::StreamLoopRequest*, grpc::ServerWriter<v1::LoopSample>*) override;
     grpc::Status QueryResults(grpc::ServerContext*, const v1::QueryResultsRequest*, v1::QueryResultsResponse*) override;
+    grpc::Status Bisect(grpc::ServerContext*, const v1::BisectRequest*, v1::BisectResponse*) override;
     grpc::Status QueryEnsemble(grpc::ServerContext*, const v1::QueryEnsembleRequest*, v1::QueryEnsembleResponse*) override;
     grpc::Status GetState(grpc::ServerContext*, const v1::GetStateRequest*, v1::GetStateResponse*) override;
     grpc::Status ListStates(grpc::ServerContext*, const v1::ListStatesRequest*, v1::ListStatesResponse*) override;

@@ -468,6 +468,8 @@ void addCommonOscFlags(CLI::App* app, SpecFlags& f, bool sweep) {
 }
 }  // namespace
 
+void addBisectOscillationFlags(CLI::App* app, SpecFlags& f) { addCommonOscFlags(app, f, true); }
+
 void addOscillationFlags(CLI::App* app, SpecFlags& f) {
     using S = pb::JobSpec;
     auto* state = f.add<uint64_t>(app, "--state", "start from this stored state id (see `shearjam state --list`)",
@@ -997,10 +999,45 @@ int cmdPhase(Session& s, const PhaseOptions& o) {
     if (o.eta_th > 0) req.set_viscosity_threshold(o.eta_th);
     if (!o.sj_gamma0.empty()) req.set_sj_gamma0_initial(parseNumber(o.sj_gamma0, "--sj-gamma0"));
     if (!o.sj_theta.empty()) req.set_sj_theta(parseNumber(o.sj_theta, "--sj-theta"));
-    const auto d = phaseDiagram(s.connection(), req);
-    if (o.json) std::cout << toJson(d) << "\n";
-    else if (o.ensemble || d.seeds_size() > 1) printEnsemblePhase(d, std::cout);
-    else printPhaseGrid(d, std::cout);
+    auto print = [&](const pb::GetPhaseDiagramResponse& d) {
+        if (o.json) std::cout << toJson(d, false) << "\n";
+        else if (o.ensemble || d.seeds_size() > 1) printEnsemblePhase(d, std::cout);
+        else printPhaseGrid(d, std::cout);
+        std::cout.flush();
+        checkWritten("phase diagram of sweep " + std::to_string(o.sweep));
+    };
+    if (!o.follow) {
+        print(phaseDiagram(s.connection(), req));
+        return kOk;
+    }
+    // --follow: the sweep's WatchJob stream says when a point finished (its progress counts them);
+    // the diagram is fetched and drawn again then, and once more at the end. No polling.
+    auto& c = s.connection();
+    auto ctx = c.context(true);
+    InterruptScope interrupt(ctx.get());
+    pb::WatchJobRequest wreq;
+    wreq.set_job_id(o.sweep);
+    auto reader = c.stub().WatchJob(ctx.get(), wreq);
+    const bool tty = isTerminal(stdout) && !o.json;
+    int64_t shown = -1;
+    pb::JobEvent ev;
+    auto draw = [&](bool last) {
+        const auto d = phaseDiagram(c, req);
+        if (!last && static_cast<int64_t>(d.points_finished()) == shown) return;
+        shown = d.points_finished();
+        if (tty) std::cout << "\033[H\033[2J";  // redraw in place
+        else if (shown > 0 && !o.json) std::cout << "\n";
+        print(d);
+    };
+    while (reader->Read(&ev)) {
+        if (ev.job().kind() != pb::JOB_KIND_SWEEP)
+            throw CliError(kUsage, "phase --follow: job " + std::to_string(o.sweep) + " is not a sweep");
+        if (!terminal(ev.job().state())) draw(false);
+    }
+    const grpc::Status st = reader->Finish();
+    throwIfInterrupted();
+    c.check(st, "follow sweep " + std::to_string(o.sweep));
+    draw(true);
     return kOk;
 }
 
@@ -1053,6 +1090,64 @@ int cmdImport(Session& s, const ImportOptions& o) {
         std::cout << "imported state " << i.state_id() << " from " << o.file << ": N=" << i.n() << " phi=" << fmt(i.phi())
                   << " L=" << fmt(i.box_side()) << "\n  oscillate it with `shearjam submit oscillate --state "
                   << i.state_id() << " --gamma0 0.1`\n";
+    return kOk;
+}
+
+int cmdBisect(Session& s, const BisectOptions& o) {
+    if (o.phi_th == o.gamma_dst) throw CliError(kUsage, "bisect needs exactly one of --phi-th and --gamma-dst");
+    pb::BisectRequest req;
+    req.set_preparation_job_id(o.prep);
+    req.set_transition(o.phi_th ? pb::TRANSITION_PHI_TH : pb::TRANSITION_GAMMA_DST);
+    req.set_lo(parseNumber(o.lo, "--lo"));
+    req.set_hi(parseNumber(o.hi, "--hi"));
+    if (!o.resolution.empty()) req.set_resolution(parseNumber(o.resolution, "--resolution"));
+    if (o.phi_th) {
+        if (o.gamma0.empty()) throw CliError(kUsage, "--phi-th needs --gamma0 (the probes' gamma0_I)");
+        req.set_gamma0_initial(parseNumber(o.gamma0, "--gamma0"));
+    } else {
+        if (o.phi.empty()) throw CliError(kUsage, "--gamma-dst needs --phi (the probes' density)");
+        req.set_phi(parseNumber(o.phi, "--phi"));
+    }
+    if (!o.theta.empty()) req.set_theta(parseNumber(o.theta, "--theta"));
+    if (o.g_th > 0) req.set_storage_modulus_threshold(o.g_th);
+    if (o.eta_th > 0) req.set_viscosity_threshold(o.eta_th);
+    req.set_priority(o.priority);
+    pb::JobSpec scratch;
+    scratch.mutable_sweep();
+    o.osc.apply(scratch);
+    *req.mutable_oscillation() = scratch.sweep().oscillation();
+    auto& c = s.connection();
+    const std::string var = o.phi_th ? "phi" : "gamma0_I";
+    // Each step is idempotent on the daemon: it answers the probes it still needs, which run as
+    // ordinary jobs; this loop waits for them and asks again.
+    pb::BisectResponse resp;
+    for (;;) {
+        resp.Clear();
+        {
+            auto ctx = c.context();
+            c.check(c.stub().Bisect(ctx.get(), req, &resp), "bisect");
+        }
+        if (resp.done()) break;
+        if (!o.quiet)
+            std::cerr << "bisect: [" << fmt(resp.lo(), 6) << ", " << fmt(resp.hi(), 6) << "], " << resp.probes_size()
+                      << " probes done, waiting for " << resp.pending_size() << "\n";
+        for (uint64_t id : resp.pending()) {
+            const pb::Job j = watchJob(c, id, false);
+            if (j.state() != pb::JOB_STATE_SUCCEEDED) return reportOutcome(j);
+        }
+    }
+    if (o.json) {
+        std::cout << toJson(resp) << "\n";
+        return kOk;
+    }
+    Table t({var, "job", o.phi_th ? "G'" : "eta", o.phi_th ? "solid" : "thickened"});
+    for (const auto& p : resp.probes())
+        t.add({fmt(p.x(), 6), std::to_string(p.job_id()), p.below_noise() ? "<floor" : fmt(p.value()), p.above() ? "yes" : "no"});
+    t.print(std::cout);
+    std::cout << (o.phi_th ? "phi_th(g0_I=" + fmt(req.gamma0_initial()) : "gamma_DST(phi=" + fmt(req.phi())) << ", theta="
+              << fmtAngle(req.theta()) << ") = " << fmt(resp.value(), 6) << " ± " << fmt(resp.error(), 2) << "  (bracket ["
+              << fmt(resp.lo(), 6) << ", " << fmt(resp.hi(), 6) << "]; " << resp.probes_needed()
+              << " points, a grid at the same resolution: " << resp.grid_points() << ")\n";
     return kOk;
 }
 

@@ -97,6 +97,17 @@ struct PhaseOptions {
     bool json = false;
     bool ensemble = false;  // the seeds' phases per cell and the transitions with uncertainties (automatic with > 1 seed)
     std::string sj_gamma0, sj_theta;  // where phi_SJ is read (default: the largest gamma0_I, theta 0)
+    bool follow = false;  // redraw as points finish (the sweep's WatchJob stream), until it ends
+};
+
+struct BisectOptions {
+    uint64_t prep = 0;
+    bool phi_th = false, gamma_dst = false;
+    std::string lo, hi, resolution, gamma0, phi, theta;
+    double g_th = 0, eta_th = 0;
+    int priority = 0;
+    bool json = false, quiet = false;
+    SpecFlags osc;  // --omega, --cycles-probe, ...: written into a scratch sweep's oscillation
 };
 
 struct ImportOptions {
@@ -121,11 +132,13 @@ int cmdCancel(Session& s, uint64_t id);
 int cmdState(Session& s, const StateOptions& o);
 int cmdPhase(Session& s, const PhaseOptions& o);
 int cmdImport(Session& s, const ImportOptions& o);
+int cmdBisect(Session& s, const BisectOptions& o);
 
 // The flags of `submit prepare|oscillate|sweep` and of `import` (contact/engine parameters).
 void addPreparationFlags(CLI::App* app, SpecFlags& flags, bool sweep);
 void addContactEngineFlags(CLI::App* app, SpecFlags& flags);
 void addOscillationFlags(CLI::App* app, SpecFlags& flags);
 void addSweepFlags(CLI::App* app, SpecFlags& flags);
+void addBisectOscillationFlags(CLI::App* app, SpecFlags& flags);  // the probes' oscillation parameters
 
 }  // namespace shearjam::cli

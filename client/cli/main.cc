@@ -144,6 +144,27 @@ int main(int argc, char** argv) {
     state->add_flag("--list", sto.list, "list the stored states instead");
     state->add_option("--job", sto.list_job, "with --list: only this job's states");
 
+    // ---- bisect
+    auto* bisect = app.add_subcommand(
+        "bisect", "locate phi_th (in phi) or gamma_DST (in log gamma0_I) by bisection; each probe is an oscillation job");
+    BisectOptions bo;
+    bisect->add_option("--prep", bo.prep, "the preparation job whose states (and spec) the probes use")->required();
+    bisect->add_flag("--phi-th", bo.phi_th, "locate phi_th(gamma0_I, theta): G' crossing G_th");
+    bisect->add_flag("--gamma-dst", bo.gamma_dst, "locate gamma_DST(phi, theta): eta crossing eta_th");
+    bisect->add_option("--lo", bo.lo, "the bracket's low end (phi, or gamma0_I)")->required();
+    bisect->add_option("--hi", bo.hi, "the bracket's high end")->required();
+    bisect->add_option("--resolution", bo.resolution,
+                       "stop at this bracket width: phi (default 1e-3, at least the preparation's dphi), or log10 gamma0_I (default 0.01)");
+    bisect->add_option("--gamma0", bo.gamma0, "with --phi-th: the probes' gamma0_I");
+    bisect->add_option("--phi", bo.phi, "with --gamma-dst: the probes' phi");
+    bisect->add_option("--theta", bo.theta, "the probes' theta (default 0; pi/2 etc. allowed)");
+    bisect->add_option("--g-th", bo.g_th, "G' threshold G_th (default 1e-4)")->check(CLI::PositiveNumber);
+    bisect->add_option("--eta-th", bo.eta_th, "eta threshold eta_th (default 1e-3)")->check(CLI::PositiveNumber);
+    bisect->add_option("--priority", bo.priority, "of the probe jobs (-1000..1000)");
+    bisect->add_flag("--json", bo.json, "the final BisectResponse as JSON");
+    bisect->add_flag("-q,--quiet", bo.quiet, "no progress lines");
+    addBisectOscillationFlags(bisect, bo.osc);
+
     // ---- phase
     auto* phase = app.add_subcommand("phase", "a sweep's phase diagram as a J/SJ/F/UJ grid, and gamma_DST");
     PhaseOptions po;
@@ -155,6 +176,7 @@ int main(int argc, char** argv) {
                     "the seeds' phases per cell (J 5/5), G'0 and the transitions with uncertainties (automatic with several seeds)");
     phase->add_option("--sj-gamma0", po.sj_gamma0, "gamma0_I where phi_SJ is read (default: the sweep's largest)");
     phase->add_option("--sj-theta", po.sj_theta, "theta where phi_SJ is read (default 0)");
+    phase->add_flag("--follow", po.follow, "redraw the diagram as points finish, until the sweep ends");
 
     // ---- import
     auto* import = app.add_subcommand("import", "import a LAMMPS data file (atom_style sphere, 2D) as a prepared state");
@@ -190,6 +212,7 @@ int main(int argc, char** argv) {
         if (app.got_subcommand(results)) return cmdResults(session, ro);
         if (app.got_subcommand(state)) return cmdState(session, sto);
         if (app.got_subcommand(phase)) return cmdPhase(session, po);
+        if (app.got_subcommand(bisect)) return cmdBisect(session, bo);
         if (app.got_subcommand(import)) {
             io.quiet = co.quiet;
             return cmdImport(session, io);

@@ -100,6 +100,8 @@ ENS=$("$CLI" "${S[@]}" -q submit sweep "${SMALL[@]}" --phi 0.80,0.84 --gamma0 0.
 expect 0 " ± " "$CLI" "${S[@]}" results --sweep "$ENS" --ensemble
 expect 0 "^sweep_id,n,mu,phi,.*,seeds,job_ids,storage_modulus_mean,storage_modulus_standard_error" "$CLI" "${S[@]}" results --sweep "$ENS" --ensemble --csv
 expect 0 "phi_iso = " "$CLI" "${S[@]}" phase "$ENS"
+# --follow on a finished sweep: the final diagram once, then it returns.
+expect 0 "phi_iso = " "$CLI" "${S[@]}" phase "$ENS" --follow
 expect 2 "--ensemble needs --sweep" "$CLI" "${S[@]}" results --ensemble
 expect 2 "seeds.values\[1\].*duplicate" "$CLI" "${S[@]}" submit sweep "${SMALL[@]}" --phi 0.80 --gamma0 0.02 --seeds 3,3
 expect 2 "preparation.seed.*unset when seeds" "$CLI" "${S[@]}" submit sweep "${SMALL[@]}" --phi 0.80 --gamma0 0.02 --seeds 3,4 --seed 2

@@ -12,6 +12,7 @@ shearjam_add_test(test_world_physics test_world_physics.cc)
 shearjam_add_test(test_world_engine test_world_engine.cc)
 shearjam_add_test(test_classify test_classify.cc)
 shearjam_add_test(test_ensemble test_ensemble.cc)
+shearjam_add_test(test_bisection test_bisection.cc)
 shearjam_add_test(test_protocols test_protocols.cc)
 shearjam_add_test(test_mirror test_mirror.cc)
 

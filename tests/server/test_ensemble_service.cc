@@ -174,3 +174,120 @@ TEST_F(EnsembleServiceTest, BadSeedListsAreRefusedNamingTheFieldAndNothingIsStor
     v1::QueryEnsembleResponse resp;
     EXPECT_EQ(stub().QueryEnsemble(&ctx, q, &resp).error_code(), grpc::StatusCode::INVALID_ARGUMENT);
 }
+
+// Transitions by bisection (docs/MODEL.md §11): each step answers the probes it needs; they run as
+// ordinary oscillation jobs; a probe at a phi the preparation lacks gets its own preparation.
+namespace {
+
+v1::BisectRequest phiThRequest(uint64_t prep) {
+    v1::BisectRequest b;
+    b.set_preparation_job_id(prep);
+    b.set_transition(v1::TRANSITION_PHI_TH);
+    b.set_lo(0.76);
+    b.set_hi(0.88);
+    b.set_resolution(0.02);
+    b.set_gamma0_initial(0.01);
+    auto* o = b.mutable_oscillation();
+    o->set_omega(0.1);
+    o->set_gamma0_probe(1e-3);
+    o->set_cycles_initial(1);
+    o->set_cycles_probe(2);
+    o->set_samples_per_cycle(0);
+    return b;
+}
+
+}  // namespace
+
+TEST_F(EnsembleServiceTest, BisectionLocatesPhiThWithFewerPointsThanAGridAndReusesThem) {
+    v1::JobSpec prep;
+    *prep.mutable_preparation() = smallPreparation({0.76, 0.88});
+    const auto p = waitTerminal(stub(), submitOk(stub(), prep).id());
+    ASSERT_EQ(p.state(), v1::JOB_STATE_SUCCEEDED) << p.error();
+
+    const v1::BisectRequest req = phiThRequest(p.id());
+    v1::BisectResponse resp;
+    int steps = 0;
+    for (; steps < 20; ++steps) {
+        grpc::ClientContext ctx;
+        resp.Clear();
+        const auto st = stub().Bisect(&ctx, req, &resp);
+        ASSERT_TRUE(st.ok()) << st.error_message();
+        if (resp.done()) break;
+        ASSERT_GT(resp.pending_size(), 0);
+        for (uint64_t id : resp.pending()) {
+            const auto j = waitTerminal(stub(), id);
+            ASSERT_EQ(j.state(), v1::JOB_STATE_SUCCEEDED) << j.error();
+        }
+    }
+    ASSERT_TRUE(resp.done());
+    EXPECT_LE(resp.hi() - resp.lo(), 0.02 + 1e-12);
+    ASSERT_TRUE(resp.has_value());
+    EXPECT_GE(resp.value(), resp.lo());
+    EXPECT_LE(resp.value(), resp.hi());
+    EXPECT_NEAR(resp.error(), (resp.hi() - resp.lo()) / std::sqrt(12.0), 1e-12);
+    // Ends liquid and solid, every probe on the compression grid 0.75 + k 5e-3.
+    ASSERT_GE(resp.probes_size(), 3);
+    EXPECT_FALSE(resp.probes(0).above());
+    EXPECT_TRUE(resp.probes(1).above());
+    for (const auto& pr : resp.probes()) EXPECT_NEAR(std::remainder(pr.x() - 0.75, 5e-3), 0.0, 1e-12) << pr.x();
+    // 0.12 / 0.02 + 1 = 7 grid points; bisection: 2 ends + 3 midpoints.
+    EXPECT_EQ(resp.grid_points(), 7u);
+    EXPECT_EQ(resp.probes_needed(), 5u);
+    EXPECT_EQ(resp.preparations_size(), 3);  // one per midpoint: 0.76 and 0.88 are targets
+
+    // The same request again: every probe is reused, nothing new is stored.
+    const std::size_t jobs = jobCount(stub());
+    grpc::ClientContext ctx;
+    v1::BisectResponse again;
+    ASSERT_TRUE(stub().Bisect(&ctx, req, &again).ok());
+    EXPECT_TRUE(again.done());
+    EXPECT_EQ(again.value(), resp.value());
+    EXPECT_EQ(jobCount(stub()), jobs);
+
+    // A bracket both of whose ends are solid: an error naming lo and hi (after its probes ran).
+    v1::BisectRequest solid = req;
+    solid.set_lo(0.86);  // N = 64 is solid there (a new preparation at 0.86 is made for it)
+    for (int k = 0; k < 5; ++k) {
+        grpc::ClientContext c2;
+        v1::BisectResponse r2;
+        const auto st = stub().Bisect(&c2, solid, &r2);
+        if (!st.ok()) {
+            EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+            EXPECT_NE(st.error_message().find("lo, hi"), std::string::npos) << st.error_message();
+            break;
+        }
+        ASSERT_FALSE(r2.done()) << "0.86 .. 0.88 is solid at both ends for N = 64";
+        for (uint64_t id : r2.pending()) waitTerminal(stub(), id);
+    }
+}
+
+TEST_F(EnsembleServiceTest, BisectionRefusesBadResolutionsAndBracketsStoringNothing) {
+    v1::JobSpec prep;
+    *prep.mutable_preparation() = smallPreparation({0.76, 0.88});
+    const auto p = submitOk(stub(), prep);
+    const std::size_t jobs = jobCount(stub());
+    auto refused = [&](v1::BisectRequest r, const std::string& field) {
+        grpc::ClientContext ctx;
+        v1::BisectResponse resp;
+        const auto st = stub().Bisect(&ctx, r, &resp);
+        EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << field;
+        EXPECT_NE(st.error_message().find(field), std::string::npos) << st.error_message();
+    };
+    v1::BisectRequest r = phiThRequest(p.id());
+    r.set_resolution(1e-3);  // finer than the preparation's dphi = 5e-3
+    refused(r, "resolution = 0.001");
+    r.set_resolution(0);
+    refused(r, "resolution = 0");
+    r = phiThRequest(p.id());
+    r.set_lo(0.9);  // lo > hi
+    refused(r, "lo = 0.9");
+    r = phiThRequest(p.id());
+    r.set_transition(v1::TRANSITION_UNSPECIFIED);
+    refused(r, "transition");
+    r = phiThRequest(p.id());
+    r.mutable_oscillation()->set_omega(-1);
+    refused(r, "oscillation.omega");
+    r = phiThRequest(p.id() + 100);
+    refused(r, "preparation_job_id");
+    EXPECT_EQ(jobCount(stub()), jobs);
+}

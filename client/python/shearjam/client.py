@@ -458,6 +458,52 @@ class Client:
             cell["phase"] = cell["text"].split()[0]
         return d
 
+    def follow_phase_diagram(self, sweep_id: int, timeout: float | None = None, **thresholds) -> Iterator[dict]:
+        """The phase diagram of a sweep each time more of its points have finished, then once
+        more when the sweep has ended (the last one is final). Driven by the sweep's WatchJob
+        stream, not by polling. thresholds: as phase_diagram()."""
+        shown = None
+        for ev in self._stream("WatchJob", pb.WatchJobRequest(job_id=sweep_id), timeout):
+            if ev.job.kind != pb.JOB_KIND_SWEEP:
+                raise ValueError(f"follow_phase_diagram: job {sweep_id} is not a sweep")
+            if ev.job.state in (pb.JOB_STATE_SUCCEEDED, pb.JOB_STATE_FAILED, pb.JOB_STATE_CANCELLED):
+                break
+            d = self.phase_diagram(sweep_id, **thresholds)
+            if d["points_finished"] != shown:
+                shown = d["points_finished"]
+                yield d
+        yield self.phase_diagram(sweep_id, **thresholds)
+
+    # -- transitions by bisection
+
+    def bisect(self, preparation_job_id: int, transition: str, lo: float, hi: float, *,
+               resolution: float | None = None, gamma0_initial: float = 0.0, phi: float = 0.0,
+               theta: float = 0.0, storage_modulus_threshold: float | None = None,
+               viscosity_threshold: float | None = None, priority: int = 0, timeout: float | None = None,
+               **oscillation) -> dict:
+        """Locates phi_th(gamma0_I, theta) (transition="PHI_TH": bisection in phi, needs
+        gamma0_initial) or gamma_DST(phi, theta) ("GAMMA_DST": in log gamma0_I, needs phi) within
+        [lo, hi] (docs/MODEL.md §11). Every probe is an ordinary oscillation job from the
+        preparation's states (deduplicated: probes run before are reused); this waits for them.
+        oscillation: omega, cycles_initial, cycles_probe, gamma0_probe, ... Returns the final
+        BisectResponse: {"value", "error", "lo", "hi", "probes": [...], "probes_needed",
+        "grid_points", "preparations"}. Raises InvalidArgument for a bracket that does not straddle
+        the transition (naming lo, hi) and JobFailed when a probe fails."""
+        req = pb.BisectRequest(preparation_job_id=preparation_job_id,
+                               transition=_enum_number(pb.Transition.DESCRIPTOR, transition),
+                               lo=float(lo), hi=float(hi), gamma0_initial=float(gamma0_initial), phi=float(phi),
+                               theta=float(theta), priority=priority,
+                               oscillation=_message(pb.OscillationParams, _drop_none(oscillation)),
+                               **_drop_none({"resolution": resolution,
+                                             "storage_modulus_threshold": storage_modulus_threshold,
+                                             "viscosity_threshold": viscosity_threshold}))
+        while True:
+            resp = self._call("Bisect", req)
+            if resp.done:
+                return to_dict(resp)
+            for job_id in resp.pending:
+                self.wait(job_id, timeout)
+
     # -- states
 
     def get_state(self, ref: Any, *, lammps: bool = False, dump: bool = False) -> dict:

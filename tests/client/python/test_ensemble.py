@@ -75,3 +75,29 @@ def test_bad_seed_lists_are_refused(client, seeds, field):
         client.submit_sweep(64, phis=[0.8], gamma0_initials=[0.01], seeds=seeds, **OSC)
     assert field in e.value.details
     assert len(client.list_jobs()) == before
+
+
+def test_bisection_from_python(client):
+    prep = client.submit_preparation(64, [0.76, 0.88], dphi=5e-3)
+    client.wait(prep["id"], timeout=120)
+    r = client.bisect(prep["id"], "PHI_TH", 0.76, 0.88, resolution=0.02, gamma0_initial=0.01, timeout=120, **OSC)
+    assert r["done"] and r["hi"] - r["lo"] <= 0.02 + 1e-12
+    assert r["lo"] <= r["value"] <= r["hi"]
+    assert r["probes_needed"] == 5 and r["grid_points"] == 7
+    assert not r["probes"][0]["above"] and r["probes"][1]["above"]
+    with pytest.raises(shearjam.InvalidArgument) as e:
+        client.bisect(prep["id"], "PHI_TH", 0.76, 0.88, resolution=1e-4, gamma0_initial=0.01, **OSC)
+    assert "resolution" in e.value.details and "dphi" in e.value.details
+
+
+def test_follow_phase_diagram_yields_growing_diagrams_until_the_sweep_ends(client):
+    job = client.submit_sweep(64, phis=[0.76, 0.88], gamma0_initials=[0.01, 0.02], thetas=[0.0], seeds=[5, 6],
+                              dphi=5e-3, **OSC)
+    seen = list(client.follow_phase_diagram(job["id"], timeout=180))
+    assert seen, "at least the final diagram"
+    finished = [d["points_finished"] for d in seen]
+    assert finished == sorted(finished)
+    last = seen[-1]
+    assert last["points_finished"] == last["points_total"] == 8
+    assert client.get_job(job["id"])["state"] == "SUCCEEDED"
+    assert [c["seeds"] for c in last["cells"]] == [2, 2, 2, 2]
