@@ -8,6 +8,7 @@ add_library(shearjam_server
   auth.cc
   convert.cc
   convert_records.cc
+  run_driver.cc
   records_jobs.cc
   records_results.cc
   store.cc

@@ -600,11 +600,7 @@ void toProto(const dem::Progress& p, v1::Progress* out) {
     out->set_step(p.step);
 }
 
-namespace {
-// The v1 messages and the Workers service's WorkerSample / WorkerCycle have the same fields
-// (worker.proto re-declares them): one body serves both.
-template <class Msg>
-void sampleToProto(const dem::LoopSample& s, Msg* out) {
+void toProto(const dem::LoopSample& s, v1::LoopSample* out) {
     out->set_seq(s.seq);
     out->set_cycle(s.cycle);
     out->set_t(s.t);
@@ -613,8 +609,7 @@ void sampleToProto(const dem::LoopSample& s, Msg* out) {
     out->set_pressure(s.pressure);
 }
 
-template <class Msg>
-void cycleToProto(const dem::CycleModuli& c, Msg* out) {
+void toProto(const dem::CycleModuli& c, v1::CycleModuli* out) {
     out->set_cycle(c.cycle);
     out->set_probe(c.probe);
     out->set_gamma0(c.gamma0);
@@ -625,14 +620,8 @@ void cycleToProto(const dem::CycleModuli& c, Msg* out) {
     out->set_pressure_mean(c.pressure_mean);
     out->set_pressure_spread(c.pressure_spread);
 }
-}  // namespace
 
-void toProto(const dem::LoopSample& s, v1::LoopSample* out) { sampleToProto(s, out); }
-void toProto(const dem::LoopSample& s, v1::WorkerSample* out) { sampleToProto(s, out); }
-void toProto(const dem::CycleModuli& c, v1::CycleModuli* out) { cycleToProto(c, out); }
-void toProto(const dem::CycleModuli& c, v1::WorkerCycle* out) { cycleToProto(c, out); }
-
-dem::LoopSample toCore(const v1::WorkerSample& w) {
+dem::LoopSample toCore(const v1::LoopSample& w) {
     dem::LoopSample s;
     s.seq = w.seq();
     s.cycle = w.cycle();
@@ -643,7 +632,8 @@ dem::LoopSample toCore(const v1::WorkerSample& w) {
     return s;
 }
 
-dem::CycleModuli toCore(const v1::WorkerCycle& c) {
+// An unset noise (a worker of an older build) reads as 0, as it always has.
+dem::CycleModuli toCore(const v1::CycleModuli& c) {
     dem::CycleModuli m;
     m.cycle = c.cycle();
     m.probe = c.probe();

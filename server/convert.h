@@ -91,8 +91,8 @@ dem::EngineParams toCore(const v1::EngineParams& p, int threads);
 dem::PreparationSpec toCore(const v1::PreparationSpec& p, int threads);
 dem::OscillationSpec toCore(const v1::OscillationSpec& p);
 dem::Thresholds toCore(const v1::GetPhaseDiagramRequest& req);
-dem::CycleModuli toCore(const v1::WorkerCycle& c);  // a remote worker's cycle
-dem::LoopSample toCore(const v1::WorkerSample& s);  // a remote worker's sample
+dem::CycleModuli toCore(const v1::CycleModuli& c);  // a remote worker's cycle
+dem::LoopSample toCore(const v1::LoopSample& s);    // a remote worker's sample
 
 // core -> proto
 void toProto(const dem::ContactParams& c, v1::ContactParams* out);
@@ -102,8 +102,6 @@ void toProto(const dem::EngineParams& e, v1::EngineParams* out);
 void toProto(const dem::Progress& p, v1::Progress* out);
 void toProto(const dem::LoopSample& s, v1::LoopSample* out);
 void toProto(const dem::CycleModuli& c, v1::CycleModuli* out);
-void toProto(const dem::LoopSample& s, v1::WorkerSample* out);  // for the Workers service
-void toProto(const dem::CycleModuli& c, v1::WorkerCycle* out);
 // The quality of a result; `stress_anisotropy` of the row is cleared when P is below its floor.
 void toProto(const dem::ModulusQuality& q, v1::ModulusQuality* out);
 void toProto(const dem::ContactForce& f, v1::ContactForce* out);

@@ -9,6 +9,7 @@
 #include <mutex>
 
 #include "convert.h"
+#include "run_driver.h"
 #include "dem/codec.h"
 
 namespace shearjam {
@@ -147,23 +148,124 @@ void writeOscillationResult(Connection& c, uint64_t job_id, const SourceState& s
 JobRunner::JobRunner(JobQueue& queue, SampleHub& hub, ProgressBoard& progress, RunnerOptions options)
     : m_queue(queue), m_store(queue.store()), m_hub(hub), m_progress(progress), m_options(options) {}
 
-void JobRunner::progress(const JobRow& job, const std::string& owner, const v1::Progress& p,
-                         std::chrono::steady_clock::time_point& last_heartbeat) {
-    m_progress.set(job.id, p);
-    m_queue.notifyChanged();
-    auto now = std::chrono::steady_clock::now();
-    if (now - last_heartbeat >= m_options.heartbeat_interval) {
-        last_heartbeat = now;
-        m_queue.heartbeat(job.id, owner, m_options.lease_ttl, p.SerializeAsString());
-    }
-}
-
 std::string finishedProgress(v1::Progress p, bool whole_cycles) {
     p.set_fraction(1.0);
     p.set_eta_seconds(0);
     if (whole_cycles) p.set_cycle(p.cycles_total());  // cycles are 0-based while running: all of them are done
     return p.SerializeAsString();
 }
+
+// The store side of a run (run_driver.h): every report is posted to the writer queue (a run never
+// waits for the database), progress goes to the board and, throttled, to the lease heartbeat;
+// only the end waits for its commit.
+class JobRunner::StoreSink final : public RunSink {
+public:
+    // An oscillation's sink has its source (the results row's metadata), spec and live log.
+    StoreSink(JobRunner& runner, const JobRow& job, JobControl& control, const std::string& owner,
+              const SourceState* source = nullptr, const dem::OscillationSpec* spec = nullptr,
+              std::shared_ptr<SampleLog> log = nullptr)
+        : m_r(runner), m_job(job), m_control(control), m_owner(owner), m_source(source), m_spec(spec), m_log(std::move(log)) {}
+
+    bool stopRequested() override { return m_control.stopRequested() || m_wf->failed; }
+
+    void progress(const dem::Progress& p) override {
+        v1::Progress pp;
+        toProto(p, &pp);
+        m_r.m_progress.set(m_job.id, pp);
+        m_r.m_queue.notifyChanged();
+        auto now = std::chrono::steady_clock::now();
+        if (now - m_last_heartbeat >= m_r.m_options.heartbeat_interval) {
+            m_last_heartbeat = now;
+            m_r.m_queue.heartbeat(m_job.id, m_owner, m_r.m_options.lease_ttl, pp.SerializeAsString());
+        }
+    }
+
+    void preparedState(double phi, const dem::WorldState& st, const dem::CompressionIncrement& at) override {
+        auto data = std::make_shared<std::string>(dem::encodeState(st));
+        auto copy = std::make_shared<dem::WorldState>(st);
+        const double p = at.pressure, z = at.z;
+        const dem::RelaxationRecord relax = at.relaxation;
+        m_r.m_store.post(
+            [=, id = m_job.id](Connection& c) { saveRunState(c, StateOrigin::Prepared, id, phi, *copy, p, z, *data, &relax); },
+            [wf = m_wf](std::exception_ptr e) { wf->record(e); });
+    }
+
+    void checkpoint(const std::string& bytes, uint64_t next_seq) override {
+        auto data = std::make_shared<std::string>(bytes);
+        m_r.m_store.post([=, id = m_job.id](Connection& c) { records::saveCheckpoint(c, id, *data, next_seq); },
+                         [wf = m_wf](std::exception_ptr e) { wf->record(e); });
+    }
+
+    void sample(const dem::LoopSample& s) override { m_log->append(s); }
+
+    void samples(const std::vector<dem::LoopSample>& batch, const std::vector<dem::CycleModuli>& cycles) override {
+        auto out = std::make_shared<std::vector<dem::LoopSample>>(batch);
+        auto done = std::make_shared<std::vector<dem::CycleModuli>>(cycles);
+        const uint64_t through = batch.empty() ? 0 : batch.back().seq + 1;
+        m_r.m_store.post(
+            [out, done, id = m_job.id](Connection& c) {
+                records::saveSamples(c, id, *out);
+                for (const auto& m : *done) records::saveCycle(c, id, m);
+            },
+            [log = m_log, through, wf = m_wf](std::exception_ptr e) {
+                if (!e && through > 0) log->markCommitted(through);
+                wf->record(e);
+            });
+    }
+
+    void settle() override {
+        try {
+            m_r.m_store.flush();  // the posted writes have completed (or failed)
+        } catch (...) {
+            m_wf->record(std::current_exception());
+        }
+        m_wf->throwIfFailed();
+    }
+
+    void preparationFinished() override {
+        const std::string final_progress = m_r.finalProgress(m_job.id, false);
+        m_r.m_store.write([&](Connection& c) { JobQueue::endRun(c, m_job.id, JobState::Succeeded, "", &final_progress); }).get();
+        spdlog::info("job {}: preparation finished", m_job.id);
+    }
+
+    void oscillationFinished(const dem::OscillationRun& run) override {
+        const dem::OscillationResult& r = run.result();
+        const dem::WorldState final_state = run.world().state();
+        const std::string final_data = dem::encodeState(final_state);
+        const dem::Measurements fm = run.world().measure();
+        const std::string final_progress = m_r.finalProgress(m_job.id, true);
+        m_r.m_store
+            .write([&](Connection& c) {
+                writeOscillationResult(c, m_job.id, *m_source, *m_spec, r, final_state, final_data, fm.pressure, fm.z,
+                                       final_progress);
+            })
+            .get();
+        spdlog::info("job {}: oscillation finished, G' = {:.6g}, G'' = {:.6g}", m_job.id, r.storage_modulus, r.loss_modulus);
+    }
+
+    // A run that stopped early: cancelled (terminal, its checkpoint dropped) or shut down
+    // (requeued; the stop position's checkpoint is queued before the requeue, which commits after it).
+    void stopped() override {
+        if (m_control.cancel) {
+            m_r.m_queue.recordEnd(m_job.id, JobState::Cancelled, "cancelled by request");
+            spdlog::info("job {}: cancelled", m_job.id);
+        } else {
+            m_r.m_store.write([&](Connection& c) { JobQueue::requeue(c, m_job.id); }, WriteClass::Essential).get();
+            spdlog::info("job {}: checkpointed and requeued", m_job.id);
+        }
+    }
+
+private:
+    JobRunner& m_r;
+    const JobRow& m_job;
+    JobControl& m_control;
+    const std::string& m_owner;
+    const SourceState* m_source;
+    const dem::OscillationSpec* m_spec;
+    std::shared_ptr<SampleLog> m_log;
+    std::shared_ptr<PostedWriteFailure> m_wf = std::make_shared<PostedWriteFailure>();
+    std::chrono::steady_clock::time_point m_last_heartbeat = std::chrono::steady_clock::now();
+};
 
 std::string JobRunner::finalProgress(uint64_t job_id, bool whole_cycles) const {
     // The protocols report once more at their end (every step done, fraction 1): that report, not
@@ -172,206 +274,55 @@ std::string JobRunner::finalProgress(uint64_t job_id, bool whole_cycles) const {
 }
 
 void JobRunner::run(const JobRow& job, JobControl& control, const std::string& owner) {
-    v1::JobSpec spec;
     try {
+        v1::JobSpec spec;
         if (!spec.ParseFromString(job.spec)) throw std::runtime_error("stored spec does not parse");
         spdlog::info("job {}: start (attempt {}, {})", job.id, job.attempts, owner);
-        if (spec.has_preparation())
-            runPreparation(job, spec.preparation(), control, owner);
-        else if (spec.has_oscillation())
-            runOscillation(job, spec.oscillation(), control, owner);
-        else
-            throw std::runtime_error("job kind cannot run");
-    } catch (const dem::SimulationError& e) {
-        std::string msg = std::string("numerical failure at step ") + std::to_string(e.step) + ", t = " +
-                          std::to_string(e.time) + ", particle " + std::to_string(e.particle_id) + ": " + e.what();
-        spdlog::error("job {}: {}", job.id, msg);
-        m_queue.recordEnd(job.id, JobState::Failed, msg);
+        RunResume resume;
+        resume.job_id = job.id;
+        resume.checkpoint = loadCheckpoint(m_store, job.id).value_or("");
+        resume.threads = m_options.threads_per_job;
+        resume.checkpoint_every_cycles = m_options.checkpoint_every_cycles;
+        resume.sample_batch = m_options.sample_batch;
+        if (!spec.has_oscillation()) {
+            StoreSink sink(*this, job, control, owner);
+            runJob(spec, resume, sink);
+        } else {
+            const SourceState source = loadSource(m_store, spec.oscillation());
+            resume.source = source.world;
+            const uint64_t first_seq =
+                resume.checkpoint.empty() ? 0 : dem::decodeOscillationCheckpoint(resume.checkpoint).next_seq;
+            // Samples written after the checkpoint by the interrupted attempt are regenerated (the
+            // run is deterministic); dropping them keeps the stored sequence exactly this attempt's.
+            m_store.write([&](Connection& c) { records::dropSamplesFrom(c, job.id, first_seq); }).get();
+            auto log = m_hub.open(job.id, first_seq);
+            // The live log ends with the run, however it ends; a run that reached its outcome has
+            // every sample committed.
+            struct LogClose {
+                SampleHub& hub;
+                uint64_t id;
+                std::shared_ptr<SampleLog> log;
+                bool complete = false;
+                ~LogClose() {
+                    if (complete) log->markCommitted(log->next());
+                    log->finish();
+                    hub.close(id, log);
+                }
+            } closer{m_hub, job.id, log};
+            const dem::OscillationSpec core_spec = toCore(spec.oscillation());
+            StoreSink sink(*this, job, control, owner, &source, &core_spec, log);
+            runJob(spec, resume, sink);
+            closer.complete = true;
+        }
     } catch (const std::exception& e) {
-        spdlog::error("job {}: failed: {}", job.id, e.what());
+        const std::string msg = runFailure(e);
+        spdlog::error("job {}: failed: {}", job.id, msg);
         // An essential write: on a full disk it runs on the reserve the store freed, and if even
         // that fails the end is kept in memory (GetJob shows it) and written when space returns.
-        m_queue.recordEnd(job.id, JobState::Failed, e.what());
+        m_queue.recordEnd(job.id, JobState::Failed, msg);
     }
     m_progress.erase(job.id);
     m_queue.notifyChanged();
-}
-
-// A run that stopped early: cancelled (terminal, its checkpoints dropped) or shut down (requeued;
-// on_checkpoint already queued the stop position, and the requeue commits after it).
-static void endStopped(JobQueue& queue, uint64_t job_id, const JobControl& control) {
-    if (control.cancel) {
-        queue.recordEnd(job_id, JobState::Cancelled, "cancelled by request");
-        spdlog::info("job {}: cancelled", job_id);
-    } else {
-        queue.store().write([&](Connection& c) { JobQueue::requeue(c, job_id); }, WriteClass::Essential).get();
-        spdlog::info("job {}: checkpointed and requeued", job_id);
-    }
-}
-
-void JobRunner::runPreparation(const JobRow& job, const v1::PreparationSpec& pspec, JobControl& control,
-                               const std::string& owner) {
-    dem::PreparationSpec spec = toCore(pspec, m_options.threads_per_job);
-    dem::PreparationCheckpoint ck;
-    if (auto data = loadCheckpoint(m_store, job.id)) {
-        ck = dem::decodePreparationCheckpoint(*data);
-        spdlog::info("job {}: resuming preparation at increment {} ({} targets emitted)", job.id, ck.increments_done,
-                     ck.targets_emitted);
-    }
-    auto last_heartbeat = std::chrono::steady_clock::now();
-    double last_pressure = 0, last_z = 0;
-    dem::RelaxationRecord last_relaxation;
-    auto wf = std::make_shared<PostedWriteFailure>();
-    dem::PreparationCallbacks cb;
-    cb.on_increment = [&](const dem::CompressionIncrement& inc) {
-        last_pressure = inc.pressure;
-        last_z = inc.z;
-        last_relaxation = inc.relaxation;
-    };
-    cb.on_prepared = [&](double phi, const dem::WorldState& st) {
-        auto data = std::make_shared<std::string>(dem::encodeState(st));
-        double p = last_pressure, z = last_z;
-        const dem::RelaxationRecord relax = last_relaxation;
-        auto copy = std::make_shared<dem::WorldState>(st);
-        m_store.post([=, id = job.id](Connection& c) { saveRunState(c, StateOrigin::Prepared, id, phi, *copy, p, z, *data, &relax); },
-                     [wf](std::exception_ptr e) { wf->record(e); });
-    };
-    cb.on_checkpoint = [&](const dem::PreparationCheckpoint& pos) {
-        auto data = std::make_shared<std::string>(dem::encodeCheckpoint(pos));
-        m_store.post([=, id = job.id](Connection& c) { records::saveCheckpoint(c, id, *data, 0); },
-                     [wf](std::exception_ptr e) { wf->record(e); });
-    };
-    cb.on_progress = [&](const dem::Progress& p) {
-        v1::Progress pp;
-        toProto(p, &pp);
-        progress(job, owner, pp, last_heartbeat);
-    };
-    cb.stop = [&] { return control.stopRequested() || wf->failed; };
-
-    dem::RunStatus status = dem::prepare(spec, cb, &ck);
-    try {
-        m_store.flush();  // the posted states and checkpoints have completed (or failed)
-    } catch (...) {
-        wf->record(std::current_exception());
-    }
-    wf->throwIfFailed();
-    if (status == dem::RunStatus::Finished) {
-        const std::string final_progress = finalProgress(job.id, false);
-        m_store
-            .write([&](Connection& c) { JobQueue::endRun(c, job.id, JobState::Succeeded, "", &final_progress); })
-            .get();
-        spdlog::info("job {}: preparation finished", job.id);
-    } else {
-        endStopped(m_queue, job.id, control);
-    }
-}
-
-void JobRunner::runOscillation(const JobRow& job, const v1::OscillationSpec& ospec, JobControl& control,
-                               const std::string& owner) {
-    dem::OscillationSpec spec = toCore(ospec);
-    SourceState source = loadSource(m_store, ospec);
-    const int threads = m_options.threads_per_job;
-
-    std::unique_ptr<dem::OscillationRun> run;
-    uint64_t first_seq = 0;
-    if (auto data = loadCheckpoint(m_store, job.id)) {
-        dem::OscillationCheckpoint ck = dem::decodeOscillationCheckpoint(*data);
-        first_seq = ck.next_seq;
-        spdlog::info("job {}: resuming oscillation at step {} (seq {})", job.id, ck.step_in_run, first_seq);
-        run = std::make_unique<dem::OscillationRun>(spec, ck, threads);
-    } else {
-        run = std::make_unique<dem::OscillationRun>(spec, source.world, threads);
-    }
-    // Samples written after the checkpoint by the interrupted attempt are regenerated (the run is
-    // deterministic); dropping them keeps the stored sequence exactly what this attempt produces.
-    m_store
-        .write([&](Connection& c) { records::dropSamplesFrom(c, job.id, first_seq); })
-        .get();
-
-    auto wf = std::make_shared<PostedWriteFailure>();
-    auto log = m_hub.open(job.id, first_seq);
-    auto batch = std::make_shared<std::vector<dem::LoopSample>>();
-    auto flushSamples = [&]() {
-        if (batch->empty()) return;
-        auto out = std::move(batch);
-        batch = std::make_shared<std::vector<dem::LoopSample>>();
-        batch->reserve(m_options.sample_batch);
-        uint64_t through = out->back().seq + 1;
-        m_store.post(
-            [out, id = job.id](Connection& c) { records::saveSamples(c, id, *out); },
-            [log, through, wf](std::exception_ptr e) {
-                if (!e) log->markCommitted(through);
-                wf->record(e);
-            });
-    };
-
-    auto last_heartbeat = std::chrono::steady_clock::now();
-    dem::OscillationCallbacks cb;
-    cb.on_sample = [&](const dem::LoopSample& s) {
-        log->append(s);
-        batch->push_back(s);
-        if (batch->size() >= m_options.sample_batch) flushSamples();
-    };
-    cb.on_cycle = [&](const dem::CycleModuli& m) {
-        flushSamples();
-        m_store.post([m, id = job.id](Connection& c) { records::saveCycle(c, id, m); },
-                     [wf](std::exception_ptr e) { wf->record(e); });
-    };
-    cb.on_checkpoint = [&](const dem::OscillationCheckpoint& ck) {
-        // Samples before the checkpoint are queued before it: they commit no later than it does.
-        flushSamples();
-        auto data = std::make_shared<std::string>(dem::encodeCheckpoint(ck));
-        m_store.post([=, id = job.id, next = ck.next_seq](Connection& c) { records::saveCheckpoint(c, id, *data, next); },
-                     [wf](std::exception_ptr e) { wf->record(e); });
-    };
-    cb.on_progress = [&](const dem::Progress& p) {
-        v1::Progress pp;
-        toProto(p, &pp);
-        progress(job, owner, pp, last_heartbeat);
-    };
-    cb.stop = [&] { return control.stopRequested() || wf->failed; };
-    cb.checkpoint_every_cycles = m_options.checkpoint_every_cycles;
-
-    dem::RunStatus status;
-    try {
-        status = run->run(cb);
-        flushSamples();
-    } catch (...) {
-        flushSamples();
-        log->finish();
-        m_hub.close(job.id, log);
-        throw;
-    }
-    // The run's posted writes have all completed (or failed) before it is judged.
-    try {
-        m_store.flush();
-    } catch (...) {
-        wf->record(std::current_exception());
-    }
-    if (wf->failed) {
-        log->finish();
-        m_hub.close(job.id, log);
-        wf->throwIfFailed();
-    }
-
-    if (status == dem::RunStatus::Finished) {
-        const dem::OscillationResult& r = run->result();
-        dem::WorldState final_state = run->world().state();
-        std::string final_data = dem::encodeState(final_state);
-        const dem::Measurements fm = run->world().measure();
-        const std::string final_progress = finalProgress(job.id, true);
-        m_store
-            .write([&](Connection& c) {
-                writeOscillationResult(c, job.id, source, spec, r, final_state, final_data, fm.pressure, fm.z, final_progress);
-            })
-            .get();
-        spdlog::info("job {}: oscillation finished, G' = {:.6g}, G'' = {:.6g}", job.id, r.storage_modulus, r.loss_modulus);
-    } else {
-        endStopped(m_queue, job.id, control);
-    }
-    log->markCommitted(log->next());
-    log->finish();
-    m_hub.close(job.id, log);
 }
 
 // ---------------------------------------------------------------- LocalExecutor

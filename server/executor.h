@@ -86,12 +86,7 @@ public:
     void run(const JobRow& job, JobControl& control, const std::string& owner);
 
 private:
-    void runPreparation(const JobRow& job, const shearjam::v1::PreparationSpec& spec, JobControl& control,
-                        const std::string& owner);
-    void runOscillation(const JobRow& job, const shearjam::v1::OscillationSpec& spec, JobControl& control,
-                        const std::string& owner);
-    void progress(const JobRow& job, const std::string& owner, const shearjam::v1::Progress& p,
-                  std::chrono::steady_clock::time_point& last_heartbeat);
+    class StoreSink;  // the store side of a run (executor.cc)
     // The serialized Progress a finished job keeps.
     std::string finalProgress(uint64_t job_id, bool whole_cycles) const;
 

@@ -176,13 +176,14 @@ Status WorkerService::PostSamples(grpc::ServerContext* ctx, const v1::WorkerSamp
             if (log) log->append(s);
             samples->push_back(s);
         }
-        auto cycles = std::make_shared<std::vector<v1::WorkerCycle>>(req->cycles().begin(), req->cycles().end());
+        auto cycles = std::make_shared<std::vector<dem::CycleModuli>>();
+        for (const auto& m : req->cycles()) cycles->push_back(toCore(m));
         uint64_t through = samples->empty() ? 0 : samples->back().seq + 1;
         // Posted, not awaited: the same writer-queue order as a local run's samples.
         m_store.post(
             [samples, cycles, id](Connection& c) {
                 records::saveSamples(c, id, *samples);
-                for (const auto& m : *cycles) records::saveCycle(c, id, toCore(m));
+                for (const auto& m : *cycles) records::saveCycle(c, id, m);
             },
             [log, through](std::exception_ptr e) {
                 if (!e && log && through > 0) log->markCommitted(through);

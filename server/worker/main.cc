@@ -2,8 +2,9 @@
 // executor through deploy/slurm/shearjam-worker.sbatch. It leases jobs over gRPC
 // (shearjam.v1.Workers), runs them with the same engine protocols as the daemon's own workers
 // (dem::prepare, dem::OscillationRun, with the daemon's checkpoint interval and the checkpoint it
-// got), and posts samples, per-cycle moduli, checkpoints and results back, in run order, each
-// call after the previous one's reply, so the daemon's writer commits them in that order.
+// got, through the same run driver, run_driver.h), and posts samples, per-cycle moduli,
+// checkpoints and results back, in run order, each call after the previous one's reply, so the
+// daemon's writer commits them in that order.
 //
 // SIGUSR1 (Slurm's time-limit warning) or SIGTERM (scancel, preemption): the run stops at its next
 // stop poll, posts its checkpoint and releases the job (requeued, resumed from that checkpoint by
@@ -21,6 +22,7 @@
 #include <thread>
 
 #include "convert.h"
+#include "run_driver.h"
 #include "dem/codec.h"
 #include "dem/protocols.h"
 #include "shearjam_version.h"
@@ -130,6 +132,74 @@ private:
         post("FinishJob", [&](grpc::ClientContext* c) { return m_stub->FinishJob(c, req, &ack); });
     }
 
+    // The gRPC side of a run (run_driver.h): each report is one Workers call, made after the
+    // previous one's reply, so the daemon's writer commits them in run order.
+    class GrpcSink final : public shearjam::RunSink {
+    public:
+        explicit GrpcSink(Worker& w) : m_w(w) {}
+        bool stopRequested() override { return g_stop.load(std::memory_order_relaxed) || m_w.m_cancel; }
+        void progress(const dem::Progress& p) override { m_w.heartbeat(p, false); }
+        void preparedState(double phi, const dem::WorldState& st, const dem::CompressionIncrement& at) override {
+            v1::WorkerStateRequest req;
+            *req.mutable_job() = m_w.ref();
+            req.set_phi(phi);
+            req.set_state(dem::encodeState(st));
+            req.set_pressure(at.pressure);
+            req.set_z(at.z);
+            req.set_relax_steps(at.relaxation.steps);
+            req.set_relax_steps_total(at.relaxation.steps_total);
+            req.set_relax_steps_max(at.relaxation.steps_max);
+            req.set_relax_temperature(at.relaxation.temperature);
+            req.set_relax_force_residual(at.relaxation.force_residual);
+            v1::WorkerAck ack;
+            m_w.post("PostState", [&](grpc::ClientContext* c) { return m_w.m_stub->PostState(c, req, &ack); });
+        }
+        void checkpoint(const std::string& data, uint64_t next_seq) override {
+            v1::WorkerCheckpointRequest req;
+            *req.mutable_job() = m_w.ref();
+            req.set_data(data);
+            req.set_next_seq(next_seq);
+            v1::WorkerAck ack;
+            m_w.post("PostCheckpoint", [&](grpc::ClientContext* c) { return m_w.m_stub->PostCheckpoint(c, req, &ack); });
+        }
+        void samples(const std::vector<dem::LoopSample>& batch, const std::vector<dem::CycleModuli>& cycles) override {
+            v1::WorkerSamplesRequest req;
+            *req.mutable_job() = m_w.ref();
+            for (const auto& s : batch) shearjam::toProto(s, req.add_samples());
+            for (const auto& m : cycles) shearjam::toProto(m, req.add_cycles());
+            v1::WorkerAck ack;
+            m_w.post("PostSamples", [&](grpc::ClientContext* c) { return m_w.m_stub->PostSamples(c, req, &ack); });
+        }
+        void preparationFinished() override {
+            m_w.finish(v1::WorkerFinishRequest::SUCCEEDED);
+            spdlog::info("job {}: preparation finished", m_w.m_job);
+        }
+        void oscillationFinished(const dem::OscillationRun& run) override {
+            // The end-of-run checkpoint carries the final world and the complete result (codec
+            // bytes: the daemon writes exactly the doubles computed here).
+            v1::WorkerFinishRequest req;
+            req.set_final_checkpoint(dem::encodeCheckpoint(run.checkpoint()));
+            const dem::Measurements fm = run.world().measure();
+            req.set_final_pressure(fm.pressure);
+            req.set_final_z(fm.z);
+            m_w.finish(v1::WorkerFinishRequest::SUCCEEDED, req);
+            spdlog::info("job {}: oscillation finished, G' = {:.6g}, G'' = {:.6g}", m_w.m_job, run.result().storage_modulus,
+                         run.result().loss_modulus);
+        }
+        void stopped() override {
+            if (m_w.m_cancel) {
+                m_w.finish(v1::WorkerFinishRequest::CANCELLED);
+                spdlog::info("job {}: cancelled", m_w.m_job);
+            } else {
+                m_w.finish(v1::WorkerFinishRequest::RELEASED);
+                spdlog::info("job {}: checkpointed and released", m_w.m_job);
+            }
+        }
+
+    private:
+        Worker& m_w;
+    };
+
     void runJob(const v1::WorkerLeaseReply& lease) {
         m_job = lease.job_id();
         m_cancel = false;
@@ -140,30 +210,19 @@ private:
         try {
             v1::JobSpec spec;
             if (!spec.ParseFromString(lease.spec())) throw std::runtime_error("job spec does not parse");
-            dem::RunStatus status;
-            if (spec.has_preparation())
-                status = runPreparation(spec.preparation(), lease);
-            else if (spec.has_oscillation())
-                status = runOscillation(spec.oscillation(), lease);
-            else
-                throw std::runtime_error("job kind cannot run");
-            if (status == dem::RunStatus::Stopped) {
-                if (m_cancel) {
-                    finish(v1::WorkerFinishRequest::CANCELLED);
-                    spdlog::info("job {}: cancelled", m_job);
-                } else {
-                    finish(v1::WorkerFinishRequest::RELEASED);
-                    spdlog::info("job {}: checkpointed and released", m_job);
-                }
-            }
+            shearjam::RunResume resume;
+            resume.job_id = m_job;
+            resume.checkpoint = lease.checkpoint();
+            if (spec.has_oscillation() && lease.checkpoint().empty()) resume.source = dem::decodeState(lease.source_state());
+            resume.threads = m_threads;
+            resume.checkpoint_every_cycles = lease.checkpoint_every_cycles();
+            resume.sample_batch = lease.sample_batch() > 0 ? static_cast<std::size_t>(lease.sample_batch()) : 256;
+            GrpcSink sink(*this);
+            shearjam::runJob(spec, resume, sink);
         } catch (const LeaseLost& e) {
             spdlog::warn("job {}: lease lost, dropping it: {}", m_job, e.what());
-        } catch (const dem::SimulationError& e) {
-            std::string msg = std::string("numerical failure at step ") + std::to_string(e.step) + ", t = " +
-                              std::to_string(e.time) + ", particle " + std::to_string(e.particle_id) + ": " + e.what();
-            failJob(msg);
         } catch (const std::exception& e) {
-            failJob(e.what());
+            failJob(shearjam::runFailure(e));
         }
         m_job = 0;
     }
@@ -177,109 +236,6 @@ private:
         } catch (const std::exception& e) {
             spdlog::error("job {}: cannot report the failure ({}); its lease will expire", m_job, e.what());
         }
-    }
-
-    bool stopRequested() const { return g_stop.load(std::memory_order_relaxed) || m_cancel; }
-
-    dem::RunStatus runPreparation(const v1::PreparationSpec& pspec, const v1::WorkerLeaseReply& lease) {
-        dem::PreparationSpec spec = shearjam::toCore(pspec, m_threads);
-        dem::PreparationCheckpoint ck;
-        if (!lease.checkpoint().empty()) ck = dem::decodePreparationCheckpoint(lease.checkpoint());
-        double last_pressure = 0, last_z = 0;
-        dem::RelaxationRecord last_relaxation;
-        dem::PreparationCallbacks cb;
-        cb.on_increment = [&](const dem::CompressionIncrement& inc) {
-            last_pressure = inc.pressure;
-            last_z = inc.z;
-            last_relaxation = inc.relaxation;
-        };
-        cb.on_prepared = [&](double phi, const dem::WorldState& st) {
-            v1::WorkerStateRequest req;
-            *req.mutable_job() = ref();
-            req.set_phi(phi);
-            req.set_state(dem::encodeState(st));
-            req.set_pressure(last_pressure);
-            req.set_z(last_z);
-            req.set_relax_steps(last_relaxation.steps);
-            req.set_relax_steps_total(last_relaxation.steps_total);
-            req.set_relax_steps_max(last_relaxation.steps_max);
-            req.set_relax_temperature(last_relaxation.temperature);
-            req.set_relax_force_residual(last_relaxation.force_residual);
-            v1::WorkerAck ack;
-            post("PostState", [&](grpc::ClientContext* c) { return m_stub->PostState(c, req, &ack); });
-        };
-        cb.on_checkpoint = [&](const dem::PreparationCheckpoint& pos) {
-            v1::WorkerCheckpointRequest req;
-            *req.mutable_job() = ref();
-            req.set_data(dem::encodeCheckpoint(pos));
-            v1::WorkerAck ack;
-            post("PostCheckpoint", [&](grpc::ClientContext* c) { return m_stub->PostCheckpoint(c, req, &ack); });
-        };
-        cb.on_progress = [&](const dem::Progress& p) { heartbeat(p, false); };
-        cb.stop = [&] { return stopRequested(); };
-        dem::RunStatus status = dem::prepare(spec, cb, &ck);
-        if (status == dem::RunStatus::Finished) {
-            finish(v1::WorkerFinishRequest::SUCCEEDED);
-            spdlog::info("job {}: preparation finished", m_job);
-        }
-        return status;
-    }
-
-    dem::RunStatus runOscillation(const v1::OscillationSpec& ospec, const v1::WorkerLeaseReply& lease) {
-        dem::OscillationSpec spec = shearjam::toCore(ospec);
-        std::unique_ptr<dem::OscillationRun> run;
-        if (!lease.checkpoint().empty()) {
-            dem::OscillationCheckpoint ck = dem::decodeOscillationCheckpoint(lease.checkpoint());
-            spdlog::info("job {}: resuming oscillation at step {} (seq {})", m_job, ck.step_in_run, ck.next_seq);
-            run = std::make_unique<dem::OscillationRun>(spec, ck, m_threads);
-        } else {
-            run = std::make_unique<dem::OscillationRun>(spec, dem::decodeState(lease.source_state()), m_threads);
-        }
-        const std::size_t batch_max = lease.sample_batch() > 0 ? static_cast<std::size_t>(lease.sample_batch()) : 256;
-        v1::WorkerSamplesRequest batch;
-        auto flush = [&] {
-            if (batch.samples_size() == 0 && batch.cycles_size() == 0) return;
-            *batch.mutable_job() = ref();
-            v1::WorkerAck ack;
-            post("PostSamples", [&](grpc::ClientContext* c) { return m_stub->PostSamples(c, batch, &ack); });
-            batch.Clear();
-        };
-        dem::OscillationCallbacks cb;
-        cb.on_sample = [&](const dem::LoopSample& s) {
-            shearjam::toProto(s, batch.add_samples());
-            if (static_cast<std::size_t>(batch.samples_size()) >= batch_max) flush();
-        };
-        cb.on_cycle = [&](const dem::CycleModuli& m) {
-            shearjam::toProto(m, batch.add_cycles());
-            flush();
-        };
-        cb.on_checkpoint = [&](const dem::OscillationCheckpoint& ck) {
-            flush();  // the samples before a checkpoint are committed no later than it
-            v1::WorkerCheckpointRequest req;
-            *req.mutable_job() = ref();
-            req.set_data(dem::encodeCheckpoint(ck));
-            req.set_next_seq(ck.next_seq);
-            v1::WorkerAck ack;
-            post("PostCheckpoint", [&](grpc::ClientContext* c) { return m_stub->PostCheckpoint(c, req, &ack); });
-        };
-        cb.on_progress = [&](const dem::Progress& p) { heartbeat(p, false); };
-        cb.stop = [&] { return stopRequested(); };
-        cb.checkpoint_every_cycles = lease.checkpoint_every_cycles();
-        dem::RunStatus status = run->run(cb);
-        flush();
-        if (status == dem::RunStatus::Finished) {
-            // The end-of-run checkpoint carries the final world and the complete result (codec bytes:
-            // the daemon writes exactly the doubles computed here).
-            v1::WorkerFinishRequest req;
-            req.set_final_checkpoint(dem::encodeCheckpoint(run->checkpoint()));
-            const dem::Measurements fm = run->world().measure();
-            req.set_final_pressure(fm.pressure);
-            req.set_final_z(fm.z);
-            finish(v1::WorkerFinishRequest::SUCCEEDED, req);
-            spdlog::info("job {}: oscillation finished, G' = {:.6g}, G'' = {:.6g}", m_job, run->result().storage_modulus,
-                         run->result().loss_modulus);
-        }
-        return status;
     }
 
     std::unique_ptr<v1::Workers::Stub> m_stub;

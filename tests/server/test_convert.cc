@@ -1,4 +1,7 @@
-// Validation and canonical form of job specs (server/convert.cc).
+// Validation and canonical form of job specs (server/convert.cc), and the Workers wire format.
+#include <google/protobuf/descriptor.pb.h>
+#include <google/protobuf/dynamic_message.h>
+#include <google/protobuf/text_format.h>
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -6,6 +9,7 @@
 #include <functional>
 #include <fstream>
 #include <iterator>
+#include <memory>
 #include <sstream>
 
 #include "convert.h"
@@ -216,4 +220,91 @@ TEST(Convert, PeakStrainRateAboveTheValidatedBoundWarns) {
     prep.mutable_preparation()->set_n(64);
     prep.mutable_preparation()->add_phi_targets(0.8);
     EXPECT_TRUE(specWarnings(prep).empty());
+}
+
+// worker.proto once re-declared LoopSample and CycleModuli as WorkerSample and WorkerCycle (the
+// noise fields without presence); it now carries the v1 messages. A worker and a daemon of
+// different builds must still read each other's PostSamples: the old layout is rebuilt here from
+// its declaration, and the bytes go both ways.
+TEST(Convert, WorkerMessagesOfEarlierBuildsParse) {
+    google::protobuf::FileDescriptorProto file;
+    ASSERT_TRUE(google::protobuf::TextFormat::ParseFromString(R"pb(
+        name: "old_worker.proto" package: "old" syntax: "proto3"
+        message_type { name: "WorkerSample"
+          field { name: "seq" number: 1 type: TYPE_UINT64 label: LABEL_OPTIONAL }
+          field { name: "cycle" number: 2 type: TYPE_INT32 label: LABEL_OPTIONAL }
+          field { name: "t" number: 3 type: TYPE_DOUBLE label: LABEL_OPTIONAL }
+          field { name: "gamma" number: 4 type: TYPE_DOUBLE label: LABEL_OPTIONAL }
+          field { name: "shear_stress" number: 5 type: TYPE_DOUBLE label: LABEL_OPTIONAL }
+          field { name: "pressure" number: 6 type: TYPE_DOUBLE label: LABEL_OPTIONAL } }
+        message_type { name: "WorkerCycle"
+          field { name: "cycle" number: 1 type: TYPE_INT32 label: LABEL_OPTIONAL }
+          field { name: "probe" number: 2 type: TYPE_BOOL label: LABEL_OPTIONAL }
+          field { name: "gamma0" number: 3 type: TYPE_DOUBLE label: LABEL_OPTIONAL }
+          field { name: "storage_modulus" number: 4 type: TYPE_DOUBLE label: LABEL_OPTIONAL }
+          field { name: "loss_modulus" number: 5 type: TYPE_DOUBLE label: LABEL_OPTIONAL }
+          field { name: "viscosity" number: 6 type: TYPE_DOUBLE label: LABEL_OPTIONAL }
+          field { name: "noise" number: 7 type: TYPE_DOUBLE label: LABEL_OPTIONAL }
+          field { name: "pressure_mean" number: 8 type: TYPE_DOUBLE label: LABEL_OPTIONAL }
+          field { name: "pressure_spread" number: 9 type: TYPE_DOUBLE label: LABEL_OPTIONAL } }
+        message_type { name: "WorkerSamplesRequest"
+          field { name: "samples" number: 2 type: TYPE_MESSAGE label: LABEL_REPEATED type_name: ".old.WorkerSample" }
+          field { name: "cycles" number: 3 type: TYPE_MESSAGE label: LABEL_REPEATED type_name: ".old.WorkerCycle" } }
+    )pb", &file));
+    google::protobuf::DescriptorPool pool;
+    ASSERT_NE(pool.BuildFile(file), nullptr);
+    google::protobuf::DynamicMessageFactory factory(&pool);
+    const auto* req_type = pool.FindMessageTypeByName("old.WorkerSamplesRequest");
+    std::unique_ptr<google::protobuf::Message> old(factory.GetPrototype(req_type)->New());
+    const auto* refl = old->GetReflection();
+
+    const dem::LoopSample sample{41, 3, 12.5, -0.0625, 1.25e-3, 0.5};
+    const dem::CycleModuli cycle{3, true, 0.01, 0.75, 0.125, 6.25, 2.5e-4, 0.5, 1e-3};
+    auto* s = refl->AddMessage(old.get(), req_type->FindFieldByName("samples"), &factory);
+    const double sd[] = {sample.t, sample.gamma, sample.shear_stress, sample.pressure};
+    s->GetReflection()->SetUInt64(s, s->GetDescriptor()->FindFieldByNumber(1), sample.seq);
+    s->GetReflection()->SetInt32(s, s->GetDescriptor()->FindFieldByNumber(2), sample.cycle);
+    for (int k = 0; k < 4; ++k) s->GetReflection()->SetDouble(s, s->GetDescriptor()->FindFieldByNumber(3 + k), sd[k]);
+    auto* c = refl->AddMessage(old.get(), req_type->FindFieldByName("cycles"), &factory);
+    const double cd[] = {cycle.gamma0, cycle.storage_modulus, cycle.loss_modulus, cycle.viscosity,
+                         cycle.noise, cycle.pressure_mean, cycle.pressure_spread};
+    c->GetReflection()->SetInt32(c, c->GetDescriptor()->FindFieldByNumber(1), cycle.cycle);
+    c->GetReflection()->SetBool(c, c->GetDescriptor()->FindFieldByNumber(2), cycle.probe);
+    for (int k = 0; k < 7; ++k) c->GetReflection()->SetDouble(c, c->GetDescriptor()->FindFieldByNumber(3 + k), cd[k]);
+
+    // An old worker's bytes, read by this daemon.
+    v1::WorkerSamplesRequest now;
+    ASSERT_TRUE(now.ParseFromString(old->SerializeAsString()));
+    ASSERT_EQ(now.samples_size(), 1);
+    ASSERT_EQ(now.cycles_size(), 1);
+    const dem::LoopSample s2 = toCore(now.samples(0));
+    EXPECT_EQ(s2.seq, sample.seq);
+    EXPECT_EQ(s2.cycle, sample.cycle);
+    EXPECT_EQ(s2.t, sample.t);
+    EXPECT_EQ(s2.gamma, sample.gamma);
+    EXPECT_EQ(s2.shear_stress, sample.shear_stress);
+    EXPECT_EQ(s2.pressure, sample.pressure);
+    const dem::CycleModuli c2 = toCore(now.cycles(0));
+    EXPECT_EQ(c2.cycle, cycle.cycle);
+    EXPECT_EQ(c2.probe, cycle.probe);
+    EXPECT_EQ(c2.gamma0, cycle.gamma0);
+    EXPECT_EQ(c2.storage_modulus, cycle.storage_modulus);
+    EXPECT_EQ(c2.loss_modulus, cycle.loss_modulus);
+    EXPECT_EQ(c2.viscosity, cycle.viscosity);
+    EXPECT_EQ(c2.noise, cycle.noise);
+    EXPECT_EQ(c2.pressure_mean, cycle.pressure_mean);
+    EXPECT_EQ(c2.pressure_spread, cycle.pressure_spread);
+
+    // This worker's bytes, read by an old daemon: the same fields.
+    v1::WorkerSamplesRequest mine;
+    toProto(sample, mine.add_samples());
+    toProto(cycle, mine.add_cycles());
+    std::unique_ptr<google::protobuf::Message> back(factory.GetPrototype(req_type)->New());
+    ASSERT_TRUE(back->ParseFromString(mine.SerializeAsString()));
+    EXPECT_EQ(back->SerializeAsString(), old->SerializeAsString());
+
+    // An old worker's cycle without noise (0 is not sent without presence) reads as 0.
+    v1::CycleModuli quiet;
+    quiet.set_cycle(1);
+    EXPECT_EQ(toCore(quiet).noise, 0.0);
 }
