@@ -17,6 +17,7 @@ add_library(shearjam_server
   executor.cc
   service.cc
   server.cc
+  in_process.cc
   worker_service.cc
   slurm_executor.cc
 )

@@ -174,16 +174,17 @@ Status ShearJamService::tooManyStreams() const {
 }
 
 Status ShearJamService::GetServerInfo(grpc::ServerContext* ctx, const v1::GetServerInfoRequest*, v1::GetServerInfoResponse* out) {
-    if (Status a = m_ctx.auth.check(ctx); !a.ok()) return a;
-    out->set_version(SHEARJAM_VERSION);
-    out->set_engine_version(m_ctx.queue.engineVersion());
-    out->set_workers(m_ctx.workers);
-    out->set_max_n(m_ctx.limits.max_n);
-    out->set_max_queue(m_ctx.limits.max_queue);
-    out->set_max_samples_per_cycle(m_ctx.limits.max_samples_per_cycle);
-    out->set_max_message_bytes(m_ctx.limits.max_message_bytes);
-    if (m_ctx.store.diskFull()) out->set_disk_full(m_ctx.store.diskFullMessage());
-    return Status::OK;
+    return guarded(m_ctx, ctx, "GetServerInfo", [&]() -> Status {
+        out->set_version(SHEARJAM_VERSION);
+        out->set_engine_version(m_ctx.queue.engineVersion());
+        out->set_workers(m_ctx.workers);
+        out->set_max_n(m_ctx.limits.max_n);
+        out->set_max_queue(m_ctx.limits.max_queue);
+        out->set_max_samples_per_cycle(m_ctx.limits.max_samples_per_cycle);
+        out->set_max_message_bytes(m_ctx.limits.max_message_bytes);
+        if (m_ctx.store.diskFull()) out->set_disk_full(m_ctx.store.diskFullMessage());
+        return Status::OK;
+    });
 }
 
 Status ShearJamService::SubmitJob(grpc::ServerContext* ctx, const v1::SubmitJobRequest* req, v1::SubmitJobResponse* out) {

@@ -26,9 +26,13 @@ Status leaseLost(const v1::WorkerJobRef& ref) {
                       "' (lease expired and requeued, or the job ended); drop it");
 }
 
-// Runs a handler body; database and decode failures become INTERNAL / INVALID_ARGUMENT.
+// Runs a handler body, after the caller's token (a rejected call reads and stores nothing);
+// database and decode failures become INTERNAL / INVALID_ARGUMENT.
 template <class F>
-Status guarded(const v1::WorkerJobRef* ref, F&& f) {
+Status guarded(const WorkerService::AuthCheck& auth, const grpc::ServerContext* ctx, const v1::WorkerJobRef* ref, F&& f) {
+    if (auth) {
+        if (Status a = auth(ctx); !a.ok()) return a;
+    }
     try {
         return f();
     } catch (const LeaseLost&) {
@@ -77,13 +81,10 @@ void WorkerService::closeLog(uint64_t job_id) {
 }
 
 Status WorkerService::LeaseJob(grpc::ServerContext* ctx, const v1::WorkerLeaseRequest* req, v1::WorkerLeaseReply* reply) {
-    if (m_auth) {
-        if (Status a = m_auth(ctx); !a.ok()) return a;
-    }
-    if (req->owner().rfind(kOwnerPrefix, 0) != 0 || req->owner().size() > 200)
-        return Status(StatusCode::INVALID_ARGUMENT, "owner '" + req->owner() + "' must start with '" + kOwnerPrefix +
-                                                        "' and be at most 200 characters");
-    return guarded(nullptr, [&]() -> Status {
+    return guarded(m_auth, ctx, nullptr, [&]() -> Status {
+        if (req->owner().rfind(kOwnerPrefix, 0) != 0 || req->owner().size() > 200)
+            return Status(StatusCode::INVALID_ARGUMENT, "owner '" + req->owner() + "' must start with '" + kOwnerPrefix +
+                                                            "' and be at most 200 characters");
         const auto deadline = std::chrono::steady_clock::now() + std::chrono::milliseconds(std::clamp<int64_t>(req->wait_ms(), 0, 10'000));
         std::optional<JobRow> job;
         while (true) {
@@ -138,10 +139,7 @@ Status WorkerService::LeaseJob(grpc::ServerContext* ctx, const v1::WorkerLeaseRe
 
 Status WorkerService::Heartbeat(grpc::ServerContext* ctx, const v1::WorkerHeartbeatRequest* req,
                                 v1::WorkerHeartbeatReply* reply) {
-    if (m_auth) {
-        if (Status a = m_auth(ctx); !a.ok()) return a;
-    }
-    return guarded(&req->job(), [&]() -> Status {
+    return guarded(m_auth, ctx, &req->job(), [&]() -> Status {
         if (Status s = checkLease(req->job()); !s.ok()) return s;
         v1::Progress p;
         if (!p.ParseFromString(req->progress())) return Status(StatusCode::INVALID_ARGUMENT, "progress does not parse");
@@ -155,10 +153,7 @@ Status WorkerService::Heartbeat(grpc::ServerContext* ctx, const v1::WorkerHeartb
 }
 
 Status WorkerService::PostSamples(grpc::ServerContext* ctx, const v1::WorkerSamplesRequest* req, v1::WorkerAck*) {
-    if (m_auth) {
-        if (Status a = m_auth(ctx); !a.ok()) return a;
-    }
-    return guarded(&req->job(), [&]() -> Status {
+    return guarded(m_auth, ctx, &req->job(), [&]() -> Status {
         if (Status s = checkLease(req->job()); !s.ok()) return s;
         const uint64_t id = req->job().job_id();
         std::shared_ptr<SampleLog> log;
@@ -193,10 +188,7 @@ Status WorkerService::PostSamples(grpc::ServerContext* ctx, const v1::WorkerSamp
 }
 
 Status WorkerService::PostCheckpoint(grpc::ServerContext* ctx, const v1::WorkerCheckpointRequest* req, v1::WorkerAck*) {
-    if (m_auth) {
-        if (Status a = m_auth(ctx); !a.ok()) return a;
-    }
-    return guarded(&req->job(), [&]() -> Status {
+    return guarded(m_auth, ctx, &req->job(), [&]() -> Status {
         // Acknowledged = committed: a worker that is killed after this reply resumes from here.
         m_store
             .write([&](Connection& c) {
@@ -209,10 +201,7 @@ Status WorkerService::PostCheckpoint(grpc::ServerContext* ctx, const v1::WorkerC
 }
 
 Status WorkerService::PostState(grpc::ServerContext* ctx, const v1::WorkerStateRequest* req, v1::WorkerAck*) {
-    if (m_auth) {
-        if (Status a = m_auth(ctx); !a.ok()) return a;
-    }
-    return guarded(&req->job(), [&]() -> Status {
+    return guarded(m_auth, ctx, &req->job(), [&]() -> Status {
         dem::WorldState st = dem::decodeState(req->state());
         m_store
             .write([&](Connection& c) {
@@ -228,11 +217,8 @@ Status WorkerService::PostState(grpc::ServerContext* ctx, const v1::WorkerStateR
 }
 
 Status WorkerService::FinishJob(grpc::ServerContext* ctx, const v1::WorkerFinishRequest* req, v1::WorkerAck*) {
-    if (m_auth) {
-        if (Status a = m_auth(ctx); !a.ok()) return a;
-    }
     const uint64_t id = req->job().job_id();
-    Status st = guarded(&req->job(), [&]() -> Status {
+    Status st = guarded(m_auth, ctx, &req->job(), [&]() -> Status {
         switch (req->outcome()) {
         case v1::WorkerFinishRequest::SUCCEEDED: {
             auto row = m_queue.get(id);

@@ -6,29 +6,18 @@
 #include <cstdlib>
 
 #include "exit_codes.h"
-#include "server.h"
+#include "in_process.h"
 
 namespace shearjam::cli {
 namespace {
 
 class InProcess final : public EmbeddedDaemon {
 public:
-    InProcess(const std::string& db, int workers) {
-        ServerOptions o;
-        o.listen = "";  // no port: only this process talks to it
-        o.db = db;
-        if (workers > 0) o.workers = workers;
-        m_server = std::make_unique<Server>(o);
-        m_server->start();
-    }
-    ~InProcess() override {
-        // Running jobs checkpoint and go back to QUEUED; the next daemon on this file resumes them.
-        m_server->stop();
-    }
-    std::shared_ptr<grpc::Channel> channel() override { return m_server->inProcessChannel(); }
+    InProcess(const std::string& db, int workers) : m_daemon(db, workers) {}
+    std::shared_ptr<grpc::Channel> channel() override { return m_daemon.channel(); }
 
 private:
-    std::unique_ptr<Server> m_server;
+    InProcessDaemon m_daemon;
 };
 
 }  // namespace
