@@ -8,6 +8,7 @@ add_library(shearjam_server
   auth.cc
   convert.cc
   convert_records.cc
+  convert_results.cc
   run_driver.cc
   records_jobs.cc
   records_results.cc
@@ -16,6 +17,8 @@ add_library(shearjam_server
   sample_log.cc
   executor.cc
   service.cc
+  service_results.cc
+  service_phase.cc
   server.cc
   in_process.cc
   worker_service.cc

@@ -1,0 +1,73 @@
+// What the shearjam.v1 handler files share (service.cc: jobs and streams; service_results.cc:
+// results and states; service_phase.cc: ensembles, phase diagrams, bisection): the error replies,
+// the guard every call runs in, paging. Private to the service.
+#pragma once
+
+#include <spdlog/spdlog.h>
+
+#include <string>
+#include <vector>
+
+#include "service.h"
+
+namespace shearjam::service_detail {
+
+using grpc::Status;
+using grpc::StatusCode;
+
+inline Status invalid(const std::vector<dem::FieldError>& errors) {
+    return Status(StatusCode::INVALID_ARGUMENT, dem::describe(errors));
+}
+inline Status invalid(const std::string& field, const std::string& value, const std::string& allowed) {
+    return invalid({dem::FieldError{field, value, allowed}});
+}
+
+// Runs a handler body, mapping unexpected exceptions to INTERNAL with the message (logged).
+// Every shearjam.v1 call passes here first: the bearer token (auth.h) is checked before the body runs,
+// so a rejected call reads and stores nothing.
+template <class F>
+Status guarded(const ServiceContext& c, const grpc::ServerContext* ctx, const char* rpc, F body) {
+    try {
+        if (Status a = c.auth.check(ctx); !a.ok()) {
+            spdlog::warn("{} from {}: {}", rpc, ctx->peer(), a.error_message());
+            return a;
+        }
+        return body();
+    } catch (const DiskFull& e) {
+        return Status(StatusCode::RESOURCE_EXHAUSTED, e.what());
+    } catch (const SqliteError& e) {
+        if ((e.code & 0xff) == SQLITE_FULL) return Status(StatusCode::RESOURCE_EXHAUSTED, c.store.diskFullMessage());
+        spdlog::error("{}: database error: {}", rpc, e.what());
+        return Status(StatusCode::UNAVAILABLE, std::string("database error: ") + e.what());
+    } catch (const std::exception& e) {
+        spdlog::error("{}: {}", rpc, e.what());
+        return Status(StatusCode::INTERNAL, e.what());
+    }
+}
+
+inline bool parseToken(const std::string& token, uint64_t& after, const char* field, Status& status) {
+    after = 0;
+    if (token.empty()) return true;
+    try {
+        std::size_t used = 0;
+        after = std::stoull(token, &used);
+        if (used == token.size()) return true;
+    } catch (...) {
+    }
+    status = invalid(field, "'" + token + "'", "a next_page_token from a previous response");
+    return false;
+}
+
+inline int pageSize(int32_t requested, int32_t fallback) { return requested == 0 ? fallback : requested; }
+
+// A sweep_id field names a sweep: an unknown one is NOT_FOUND (not an empty table that reads "no
+// results yet"), another job's id INVALID_ARGUMENT. `row`, if given, gets the sweep's job row.
+inline Status requireSweep(JobQueue& queue, uint64_t sweep_id, JobRow* row = nullptr) {
+    auto sweep = queue.get(sweep_id);
+    if (!sweep) return Status(StatusCode::NOT_FOUND, "sweep_id = " + std::to_string(sweep_id) + " does not exist");
+    if (sweep->kind != JobKind::Sweep) return invalid("sweep_id", std::to_string(sweep_id), "the id of a sweep job");
+    if (row) *row = std::move(*sweep);
+    return Status::OK;
+}
+
+}  // namespace shearjam::service_detail
