@@ -17,6 +17,12 @@ endif()
 add_library(dem_protocols src/protocols.cc src/placement.cc src/classify.cc src/ensemble.cc src/bisection.cc)
 target_link_libraries(dem_protocols PUBLIC dem_core)
 
+# dem_internals: the private headers of core/src, for the tests and benchmarks that check an
+# internal function on its own (as Box2D's test/CMakeLists.txt grants its tests). Nothing else links it.
+add_library(dem_internals INTERFACE)
+target_include_directories(dem_internals INTERFACE src)
+target_link_libraries(dem_internals INTERFACE dem_protocols)
+
 # dem_codec: in-memory encodings of states (native binary, LAMMPS data/dump). Callers do the file I/O.
 add_subdirectory(codec)
 

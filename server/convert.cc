@@ -75,7 +75,34 @@ std::string parentOf(const std::string& path) {
     return dot == std::string::npos ? std::string() : path.substr(0, dot);
 }
 
-void canonicalizeOscillationParams(v1::OscillationParams& p, const Limits& limits, std::vector<dem::FieldError>& errors,
+// OscillationSpec repeats OscillationParams' fields flat (the v1 form, shearjam.proto), with the
+// same names and types, so one template serves both messages: this copy, the checks below and
+// the conversion to the core. Copies the fields set in `f`.
+template <class From, class To>
+void copyOscillationParams(const From& f, To& t) {
+    if (f.has_gamma0_probe()) t.set_gamma0_probe(f.gamma0_probe());
+    if (f.has_omega()) t.set_omega(f.omega());
+    if (f.has_cycles_initial()) t.set_cycles_initial(f.cycles_initial());
+    if (f.has_cycles_probe()) t.set_cycles_probe(f.cycles_probe());
+    if (f.has_samples_per_cycle()) t.set_samples_per_cycle(f.samples_per_cycle());
+    if (f.has_drift_tolerance()) t.set_drift_tolerance(f.drift_tolerance());
+    if (f.has_max_cycles_probe()) t.set_max_cycles_probe(f.max_cycles_probe());
+}
+
+template <class M>
+void oscillationParamsToCore(const M& p, dem::OscillationSpec& s) {
+    if (p.has_gamma0_probe()) s.gamma0_probe = p.gamma0_probe();
+    if (p.has_omega()) s.omega = p.omega();
+    if (p.has_cycles_initial()) s.cycles_initial = p.cycles_initial();
+    if (p.has_cycles_probe()) s.cycles_probe = p.cycles_probe();
+    if (p.has_samples_per_cycle()) s.samples_per_cycle = p.samples_per_cycle();
+    if (p.has_drift_tolerance()) s.drift_tolerance = p.drift_tolerance();
+    if (p.has_max_cycles_probe()) s.max_cycles_probe = p.max_cycles_probe();
+}
+
+// M: v1::OscillationParams (a sweep's) or v1::OscillationSpec (its flat copies of them).
+template <class M>
+void canonicalizeOscillationParams(M& p, const Limits& limits, std::vector<dem::FieldError>& errors,
                                    const std::string& path) {
     const dem::OscillationSpec d;
     if (!p.has_gamma0_probe()) p.set_gamma0_probe(d.gamma0_probe);
@@ -99,12 +126,8 @@ void canonicalizeOscillationParams(v1::OscillationParams& p, const Limits& limit
     }
     // omega and everything else: the core's own ranges (a sweep has no other check of them).
     {
-        dem::OscillationSpec core = toCore(v1::OscillationSpec{});
-        core.gamma0_probe = p.gamma0_probe();
-        core.omega = p.omega();
-        core.cycles_initial = p.cycles_initial();
-        core.cycles_probe = p.cycles_probe();
-        core.samples_per_cycle = p.samples_per_cycle();
+        dem::OscillationSpec core;
+        oscillationParamsToCore(p, core);
         std::vector<dem::FieldError> mine;
         for (const auto& e : dem::validate(core))
             if (std::find(std::begin(kOscillationParamFields), std::end(kOscillationParamFields), e.field) !=
@@ -114,8 +137,34 @@ void canonicalizeOscillationParams(v1::OscillationParams& p, const Limits& limit
     }
 }
 
+// Errors from errors[first] on that name a field of OscillationParams directly under `path` are
+// renamed to path.params.<field>: the client wrote them nested, and the message names what it wrote.
+void renameToParams(std::vector<dem::FieldError>& errors, std::size_t first, const std::string& path) {
+    const google::protobuf::Descriptor* d = v1::OscillationParams::descriptor();
+    for (std::size_t k = first; k < errors.size(); ++k)
+        for (int f = 0; f < d->field_count(); ++f)
+            if (errors[k].field == path + "." + d->field(f)->name()) {
+                errors[k].field = path + ".params." + d->field(f)->name();
+                break;
+            }
+}
+
 void canonicalizeOscillation(v1::OscillationSpec& p, const Limits& limits, std::vector<dem::FieldError>& errors,
                              const std::string& path) {
+    // A nested `params` folds into the flat fields, which stay the canonical form: the stored spec
+    // and its deduplication hash are those of the same job written flat (by a client older than
+    // `params`), so both forms name one job.
+    const std::size_t first = errors.size();
+    const bool nested = p.has_params();
+    if (nested) {
+        v1::OscillationParams flat;
+        copyOscillationParams(p, flat);
+        if (flat.ByteSizeLong() > 0)
+            errors.push_back({path + ".params", "set together with flat fields (" + flat.ShortDebugString() + ")",
+                              "params or the flat fields, not both"});
+        copyOscillationParams(p.params(), p);
+        p.clear_params();
+    }
     const dem::OscillationSpec d;
     if (!p.has_gamma0_initial()) p.set_gamma0_initial(d.gamma0_initial);
     if (!p.has_theta()) p.set_theta(d.theta);
@@ -134,21 +183,9 @@ void canonicalizeOscillation(v1::OscillationSpec& p, const Limits& limits, std::
     c.limited("gamma0_initial", p.gamma0_initial(), "OscillationSpec.gamma0_initial");
     c.limited("theta", p.theta(), "OscillationSpec.theta");
     // The shared parameters go through the same checks as a sweep's.
-    v1::OscillationParams shared;
-    if (p.has_gamma0_probe()) shared.set_gamma0_probe(p.gamma0_probe());
-    if (p.has_omega()) shared.set_omega(p.omega());
-    if (p.has_cycles_initial()) shared.set_cycles_initial(p.cycles_initial());
-    if (p.has_cycles_probe()) shared.set_cycles_probe(p.cycles_probe());
-    if (p.has_samples_per_cycle()) shared.set_samples_per_cycle(p.samples_per_cycle());
-    if (p.has_drift_tolerance()) shared.set_drift_tolerance(p.drift_tolerance());
-    if (p.has_max_cycles_probe()) shared.set_max_cycles_probe(p.max_cycles_probe());
-    canonicalizeOscillationParams(shared, limits, errors, path);
-    p.set_gamma0_probe(shared.gamma0_probe());
-    p.set_omega(shared.omega());
-    p.set_cycles_initial(shared.cycles_initial());
-    p.set_cycles_probe(shared.cycles_probe());
-    p.set_samples_per_cycle(shared.samples_per_cycle());
+    canonicalizeOscillationParams(p, limits, errors, path);
     addCore(errors, dem::validate(toCore(p)), path);  // skips the fields already reported
+    if (nested) renameToParams(errors, first, path);
 }
 
 // `targets_from_sweep`: the sweep sets the targets itself, so they must be empty here.
@@ -490,13 +527,7 @@ std::vector<v1::OscillationSpec> sweepPoints(const v1::SweepSpec& sweep, uint64_
                 s.mutable_preparation()->set_phi(phi);
                 s.set_gamma0_initial(g);
                 s.set_theta(theta);
-                s.set_gamma0_probe(o.gamma0_probe());
-                s.set_omega(o.omega());
-                s.set_cycles_initial(o.cycles_initial());
-                s.set_cycles_probe(o.cycles_probe());
-                s.set_samples_per_cycle(o.samples_per_cycle());
-                if (o.has_drift_tolerance()) s.set_drift_tolerance(o.drift_tolerance());
-                if (o.has_max_cycles_probe()) s.set_max_cycles_probe(o.max_cycles_probe());
+                copyOscillationParams(o, s);  // a canonical sweep sets all but the quality fields
                 out.push_back(std::move(s));
             }
     return out;
@@ -544,14 +575,10 @@ dem::PreparationSpec toCore(const v1::PreparationSpec& p, int threads) {
 dem::OscillationSpec toCore(const v1::OscillationSpec& p) {
     dem::OscillationSpec s;
     if (p.has_gamma0_initial()) s.gamma0_initial = p.gamma0_initial();
-    if (p.has_gamma0_probe()) s.gamma0_probe = p.gamma0_probe();
-    if (p.has_omega()) s.omega = p.omega();
     if (p.has_theta()) s.theta = p.theta();
-    if (p.has_cycles_initial()) s.cycles_initial = p.cycles_initial();
-    if (p.has_cycles_probe()) s.cycles_probe = p.cycles_probe();
-    if (p.has_samples_per_cycle()) s.samples_per_cycle = p.samples_per_cycle();
-    if (p.has_drift_tolerance()) s.drift_tolerance = p.drift_tolerance();
-    if (p.has_max_cycles_probe()) s.max_cycles_probe = p.max_cycles_probe();
+    oscillationParamsToCore(p, s);
+    // A spec not yet canonical may carry them nested (canonicalizeOscillation folds them).
+    if (p.has_params()) oscillationParamsToCore(p.params(), s);
     return s;
 }
 

@@ -1,9 +1,7 @@
-# Test areas; each is optional so that parts can land independently.
+# Test areas.
 find_package(GTest REQUIRED)
 include(GoogleTest)
 
 foreach(area core server client bench validation slurm fuzz reliability install dashboard)
-  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${area}/CMakeLists.txt)
-    add_subdirectory(${area})
-  endif()
+  add_subdirectory(${area})
 endforeach()

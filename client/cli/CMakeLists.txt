@@ -14,9 +14,5 @@ add_library(shearjam_cli_lib STATIC
 target_include_directories(shearjam_cli_lib PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(shearjam_cli_lib PUBLIC shearjam_proto CLI11::CLI11 gRPC::grpc++)
 
-if(TARGET shearjam_server)
-  add_executable(shearjam main.cc embedded.cc)
-  target_link_libraries(shearjam PRIVATE shearjam_cli_lib shearjam_server)
-else()
-  message(WARNING "client/cli: target shearjam_server is not defined, so the shearjam CLI (which embeds it) is not built")
-endif()
+add_executable(shearjam main.cc embedded.cc)
+target_link_libraries(shearjam PRIVATE shearjam_cli_lib shearjam_server)

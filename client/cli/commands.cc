@@ -430,41 +430,43 @@ void addContactEngineFlags(CLI::App* app, SpecFlags& f) {
 }
 
 namespace {
-// The oscillation parameters live in OscillationSpec for one job and in OscillationParams for a sweep.
-void addOscReal(CLI::App* app, SpecFlags& f, bool sweep, const std::string& name, const std::string& desc,
-                void (pb::OscillationSpec::*osc)(double), void (pb::OscillationParams::*sw)(double)) {
+// The parameters an oscillation shares with a sweep sit in the sweep's OscillationParams, or in an
+// oscillation's nested params when the --spec file wrote them so, or else in its flat fields (the
+// form every daemon reads). `set` takes either message: both name the fields alike.
+template <class Set>
+void setOscParam(pb::JobSpec& s, bool sweep, const Set& set) {
+    if (sweep) set(*s.mutable_sweep()->mutable_oscillation());
+    else if (s.oscillation().has_params()) set(*s.mutable_oscillation()->mutable_params());
+    else set(*s.mutable_oscillation());
+}
+template <class Set>
+void addOscReal(CLI::App* app, SpecFlags& f, bool sweep, const std::string& name, const std::string& desc, Set set) {
     f.add<std::string>(app, name, desc, [=](pb::JobSpec& s, const std::string& v) {
          const double x = parseNumber(v, name);
-         if (sweep) (s.mutable_sweep()->mutable_oscillation()->*sw)(x);
-         else (s.mutable_oscillation()->*osc)(x);
+         setOscParam(s, sweep, [&](auto& m) { set(m, x); });
      })->type_name("NUMBER");
 }
-void addOscInt(CLI::App* app, SpecFlags& f, bool sweep, const std::string& name, const std::string& desc,
-               void (pb::OscillationSpec::*osc)(int32_t), void (pb::OscillationParams::*sw)(int32_t)) {
-    f.add<int>(app, name, desc, [=](pb::JobSpec& s, const int& x) {
-        if (sweep) (s.mutable_sweep()->mutable_oscillation()->*sw)(x);
-        else (s.mutable_oscillation()->*osc)(x);
-    });
+template <class Set>
+void addOscInt(CLI::App* app, SpecFlags& f, bool sweep, const std::string& name, const std::string& desc, Set set) {
+    f.add<int>(app, name, desc, [=](pb::JobSpec& s, const int& x) { setOscParam(s, sweep, [&](auto& m) { set(m, x); }); });
 }
 void addCommonOscFlags(CLI::App* app, SpecFlags& f, bool sweep) {
-    using O = pb::OscillationSpec;
-    using P = pb::OscillationParams;
-    addOscReal(app, f, sweep, "--gamma0-probe", "probe amplitude gamma0_F (default 1e-4)", &O::set_gamma0_probe,
-               &P::set_gamma0_probe);
+    addOscReal(app, f, sweep, "--gamma0-probe", "probe amplitude gamma0_F (default 1e-4)",
+               [](auto& m, double x) { m.set_gamma0_probe(x); });
     addOscReal(app, f, sweep, "--omega", "angular frequency (default 1e-4; results are unchanged up to ~1e-2)",
-               &O::set_omega, &P::set_omega);
-    addOscInt(app, f, sweep, "--cycles-initial", "initial cycles Nc_I (default 10)", &O::set_cycles_initial,
-              &P::set_cycles_initial);
-    addOscInt(app, f, sweep, "--cycles-probe", "probe cycles Nc_F (default 10)", &O::set_cycles_probe,
-              &P::set_cycles_probe);
+               [](auto& m, double x) { m.set_omega(x); });
+    addOscInt(app, f, sweep, "--cycles-initial", "initial cycles Nc_I (default 10)",
+              [](auto& m, int x) { m.set_cycles_initial(x); });
+    addOscInt(app, f, sweep, "--cycles-probe", "probe cycles Nc_F (default 10)",
+              [](auto& m, int x) { m.set_cycles_probe(x); });
     addOscInt(app, f, sweep, "--samples-per-cycle", "loop samples stored per cycle (default 256)",
-              &O::set_samples_per_cycle, &P::set_samples_per_cycle);
+              [](auto& m, int x) { m.set_samples_per_cycle(x); });
     addOscReal(app, f, sweep, "--drift-tolerance",
                "a modulus whose last two probe cycles differ by more than this fraction is unconverged (default 0.05)",
-               &O::set_drift_tolerance, &P::set_drift_tolerance);
+               [](auto& m, double x) { m.set_drift_tolerance(x); });
     addOscInt(app, f, sweep, "--max-cycles-probe",
               "while unconverged, run more probe cycles, up to this many in all (default 0: never)",
-              &O::set_max_cycles_probe, &P::set_max_cycles_probe);
+              [](auto& m, int x) { m.set_max_cycles_probe(x); });
 }
 }  // namespace
 

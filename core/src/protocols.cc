@@ -16,6 +16,7 @@
 
 #include "dem/protocols.h"
 #include "dem/num.h"
+#include "protocols_testing.h"
 
 namespace dem {
 namespace {

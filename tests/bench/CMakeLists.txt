@@ -22,4 +22,4 @@ add_executable(moduli_dt moduli_dt.cc)
 target_link_libraries(moduli_dt PRIVATE bench_scene)
 
 add_executable(stress_every_k stress_every_k.cc)
-target_link_libraries(stress_every_k PRIVATE dem_protocols)
+target_link_libraries(stress_every_k PRIVATE dem_internals)

@@ -220,15 +220,8 @@ Scene denseScene(const std::string& cache_file, uint64_t seed) {
 }
 
 dem::OscillationSpec denseOscillation() {
-    dem::OscillationSpec s;
-    s.gamma0_initial = 0.01;
-    s.gamma0_probe = 0.01;
-    s.omega = 0.01;
-    s.theta = 0.0;
-    s.cycles_initial = 1;
-    s.cycles_probe = 1;
-    s.samples_per_cycle = 256;
-    return s;
+    return {.gamma0_initial = 0.01, .gamma0_probe = 0.01, .omega = 0.01, .theta = 0.0, .cycles_initial = 1,
+            .cycles_probe = 1, .samples_per_cycle = 256};
 }
 
 }  // namespace bench

@@ -18,6 +18,7 @@
 #include <vector>
 
 #include "dem/protocols.h"
+#include "protocols_testing.h"
 
 int main(int argc, char** argv) {
     std::size_t n = 1000;

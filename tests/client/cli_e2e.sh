@@ -146,6 +146,16 @@ EOF
 expect 0 "SUCCEEDED" "$CLI" "${S[@]}" submit --spec "$WORK/prep.json" --wait
 expect 0 "N=64" "$CLI" "${S[@]}" submit prepare --spec "$WORK/prep.json" --seed 22
 check "--seed overrode the file's seed" bash -c "'$CLI' --server $SERVER show \$(grep -Eo 'job [0-9]+' '$WORK/out' | head -1 | grep -Eo '[0-9]+') --json | grep -q '\"seed\": \"22\"'"
+# An oscillation's shared parameters nested (params, as a sweep's) or flat are one job; a flag
+# overrides the file's field in the form the file used.
+cat >"$WORK/osc_nested.json" <<EOF
+{"oscillation": {"preparation": {"jobId": "$PREP", "phi": 0.82}, "gamma0Initial": 0.1,
+                 "params": {"omega": 0.02, "cyclesInitial": 0, "cyclesProbe": 1, "samplesPerCycle": 8}}}
+EOF
+NESTED=$("$CLI" "${S[@]}" -q submit oscillate --spec "$WORK/osc_nested.json" --omega 0.05)
+FLAT=$("$CLI" "${S[@]}" -q submit oscillate --from-prep "$PREP" --phi 0.82 --gamma0 0.1 --omega 0.05 \
+    --cycles-initial 0 --cycles-probe 1 --samples-per-cycle 8)
+check "nested params and the same flat flags name one job ($NESTED, $FLAT)" test -n "$NESTED" -a "$NESTED" = "$FLAT"
 
 # Cancel: a long run, cancelled; watching it then exits 4.
 LONG=$("$CLI" "${S[@]}" -q submit oscillate --from-prep "$PREP" --phi 0.82 --gamma0 0.1 --omega 0.01 --cycles-initial 1000)

@@ -19,11 +19,14 @@
 
 #include "dem/codec.h"
 #include "dem/fnv1a.h"
+#include "fixtures.h"
 
 namespace dem {
 namespace {
 
-uint64_t bits(double v) { return std::bit_cast<uint64_t>(v); }
+using fixtures::bits;
+using fixtures::expectSameState;
+using fixtures::minImage;
 
 // A state with every field set to a distinct, awkward value: the round trip must keep all of
 // them bit for bit, including -0.0, subnormals and extreme magnitudes. It stays a state World
@@ -58,50 +61,6 @@ WorldState awkwardState() {
     s.strain_ref = 0.0123;
     s.pairs = {{0, 1, 0, 0, 1e-3}, {1, 4, -1, 1, -0.0}, {3, 2, 1, 0, 2.5e-310}, {2, 0, 0, -1, -7.5}};
     return s;
-}
-
-void expectSameBits(const std::vector<double>& a, const std::vector<double>& b, const char* what) {
-    ASSERT_EQ(a.size(), b.size()) << what;
-    for (std::size_t k = 0; k < a.size(); ++k) EXPECT_EQ(bits(a[k]), bits(b[k])) << what << "[" << k << "]";
-}
-
-void expectSameState(const WorldState& a, const WorldState& b) {
-    EXPECT_EQ(bits(a.contact.kn), bits(b.contact.kn));
-    EXPECT_EQ(bits(a.contact.kt), bits(b.contact.kt));
-    EXPECT_EQ(bits(a.contact.zeta_n), bits(b.contact.zeta_n));
-    EXPECT_EQ(bits(a.contact.zeta_t), bits(b.contact.zeta_t));
-    EXPECT_EQ(bits(a.contact.mu), bits(b.contact.mu));
-    EXPECT_EQ(bits(a.engine.dt), bits(b.engine.dt));
-    EXPECT_EQ(bits(a.engine.skin), bits(b.engine.skin));
-    EXPECT_EQ(bits(a.engine.max_overlap_fraction), bits(b.engine.max_overlap_fraction));
-    EXPECT_EQ(a.engine.threads, b.engine.threads);
-    EXPECT_EQ(bits(a.L), bits(b.L));
-    EXPECT_EQ(bits(a.time), bits(b.time));
-    EXPECT_EQ(a.step, b.step);
-    EXPECT_EQ(bits(a.shear.gamma0), bits(b.shear.gamma0));
-    EXPECT_EQ(bits(a.shear.omega), bits(b.shear.omega));
-    EXPECT_EQ(bits(a.shear.theta), bits(b.shear.theta));
-    EXPECT_EQ(bits(a.shear.t_origin), bits(b.shear.t_origin));
-    EXPECT_EQ(bits(a.shear.base), bits(b.shear.base));
-    EXPECT_EQ(a.particles.id, b.particles.id);
-    expectSameBits(a.particles.x, b.particles.x, "x");
-    expectSameBits(a.particles.y, b.particles.y, "y");
-    expectSameBits(a.particles.cx, b.particles.cx, "cx");
-    expectSameBits(a.particles.cy, b.particles.cy, "cy");
-    expectSameBits(a.particles.w, b.particles.w, "w");
-    expectSameBits(a.particles.d, b.particles.d, "d");
-    expectSameBits(a.particles.m, b.particles.m, "m");
-    expectSameBits(a.x_ref, b.x_ref, "x_ref");
-    expectSameBits(a.y_ref, b.y_ref, "y_ref");
-    EXPECT_EQ(bits(a.strain_ref), bits(b.strain_ref));
-    ASSERT_EQ(a.pairs.size(), b.pairs.size());
-    for (std::size_t k = 0; k < a.pairs.size(); ++k) {
-        EXPECT_EQ(a.pairs[k].i, b.pairs[k].i);
-        EXPECT_EQ(a.pairs[k].j, b.pairs[k].j);
-        EXPECT_EQ(a.pairs[k].kx, b.pairs[k].kx);
-        EXPECT_EQ(a.pairs[k].ky, b.pairs[k].ky);
-        EXPECT_EQ(bits(a.pairs[k].ut), bits(b.pairs[k].ut)) << "pair " << k;
-    }
 }
 
 // A frictional, sheared little system that has contacts with tangential history, particles that
@@ -409,15 +368,6 @@ TEST(StateCodec, RandomCorruptionNeverEscapesAsAnythingButCodecError) {
 // LAMMPS data and dump text
 // ---------------------------------------------------------------------------------------
 
-// Difference of two positions through the Lees–Edwards images at strain gamma (MODEL.md §5).
-std::pair<double, double> minimumImage(double dx, double dy, double L, double gamma) {
-    const double ky = std::nearbyint(dy / L);
-    dy -= ky * L;
-    dx -= ky * gamma * L;
-    dx -= L * std::nearbyint(dx / L);
-    return {dx, dy};
-}
-
 TEST(LammpsData, RoundTripKeepsPositionsDiametersMassesAndVelocities) {
     World w = shearedWorld(12, 11);
     w.step(1200);  // strain ~ 0.38: positions cross the tilted images
@@ -440,7 +390,7 @@ TEST(LammpsData, RoundTripKeepsPositionsDiametersMassesAndVelocities) {
         const std::size_t o = at[id];
         EXPECT_EQ(bits(back.particles.d[k]), bits(s.particles.d[o])) << "id " << id;
         EXPECT_NEAR(back.particles.m[k], s.particles.m[o], 4e-16 * s.particles.m[o]) << "id " << id;
-        const auto [dx, dy] = minimumImage(back.particles.x[k] - s.particles.x[o], back.particles.y[k] - s.particles.y[o],
+        const auto [dx, dy] = minImage(back.particles.x[k] - s.particles.x[o], back.particles.y[k] - s.particles.y[o],
                                            s.L, gamma);
         EXPECT_LT(std::hypot(dx, dy), 1e-13) << "id " << id;
         EXPECT_GE(back.particles.x[k], 0.0);
@@ -736,7 +686,7 @@ TEST(LammpsInterop, LammpsReadsOurDataFileAndWeReadItsWriteData) {
         ASSERT_LT(o, s.particles.size());
         EXPECT_NEAR(back.particles.d[k], s.particles.d[o], 1e-15) << "id " << id;
         EXPECT_NEAR(back.particles.m[k], s.particles.m[o], 1e-12 * s.particles.m[o]) << "id " << id;
-        const auto [dx, dy] = minimumImage(back.particles.x[k] - s.particles.x[o], back.particles.y[k] - s.particles.y[o],
+        const auto [dx, dy] = minImage(back.particles.x[k] - s.particles.x[o], back.particles.y[k] - s.particles.y[o],
                                            s.L, gamma);
         EXPECT_LT(std::hypot(dx, dy), 1e-12) << "id " << id;
         EXPECT_NEAR(back.particles.cx[k], s.particles.cx[o], 1e-12) << "id " << id;

@@ -11,34 +11,14 @@
 #include <vector>
 
 #include "dem/protocols.h"
+#include "fixtures.h"
+#include "protocols_testing.h"
 
 namespace dem {
 namespace {
 
-bool sameBits(double a, double b) { return std::memcmp(&a, &b, sizeof a) == 0; }
-
-template <class T>
-bool sameBits(const std::vector<T>& a, const std::vector<T>& b) {
-    return a.size() == b.size() && (a.empty() || std::memcmp(a.data(), b.data(), a.size() * sizeof(T)) == 0);
-}
-
-void expectSameState(const WorldState& a, const WorldState& b) {
-    EXPECT_TRUE(sameBits(a.L, b.L));
-    EXPECT_TRUE(sameBits(a.time, b.time));
-    EXPECT_EQ(a.step, b.step);
-    EXPECT_TRUE(sameBits(a.particles.x, b.particles.x));
-    EXPECT_TRUE(sameBits(a.particles.y, b.particles.y));
-    EXPECT_TRUE(sameBits(a.particles.cx, b.particles.cx));
-    EXPECT_TRUE(sameBits(a.particles.cy, b.particles.cy));
-    EXPECT_TRUE(sameBits(a.particles.w, b.particles.w));
-    EXPECT_EQ(a.particles.id, b.particles.id);
-    ASSERT_EQ(a.pairs.size(), b.pairs.size());
-    for (std::size_t k = 0; k < a.pairs.size(); ++k) {
-        EXPECT_EQ(a.pairs[k].i, b.pairs[k].i);
-        EXPECT_EQ(a.pairs[k].j, b.pairs[k].j);
-        EXPECT_TRUE(sameBits(a.pairs[k].ut, b.pairs[k].ut)) << "pair " << k;
-    }
-}
+using fixtures::expectSameState;
+using fixtures::sameBits;
 
 PreparationSpec smallPreparation(std::size_t n, double mu, std::vector<double> targets, double dphi = 0.01) {
     PreparationSpec s;
@@ -413,17 +393,7 @@ WorldState dilute() {
     return prepared(s).at(0.60);
 }
 
-OscillationSpec quickSpec() {
-    OscillationSpec s;
-    s.gamma0_initial = 1e-2;
-    s.gamma0_probe = 1e-3;
-    s.omega = 0.05;
-    s.theta = 0.4;
-    s.cycles_initial = 2;
-    s.cycles_probe = 2;
-    s.samples_per_cycle = 64;
-    return s;
-}
+OscillationSpec quickSpec() { return fixtures::quickOscillation(64); }
 
 TEST(Oscillation, JammedPackingIsSolidAndDiluteIsLiquid) {
     const OscillationSpec spec = quickSpec();

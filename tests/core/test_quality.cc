@@ -10,13 +10,15 @@
 
 #include "dem/codec.h"
 #include "dem/protocols.h"
+#include "fixtures.h"
+#include "protocols_testing.h"
 
 namespace dem {
 namespace {
 
-constexpr double kTwoPi = 2.0 * M_PI;
+using fixtures::sameBits;
 
-bool sameBits(double a, double b) { return std::memcmp(&a, &b, sizeof a) == 0; }
+constexpr double kTwoPi = 2.0 * M_PI;
 
 // ---------- The noise of one cycle ----------
 
@@ -146,17 +148,7 @@ WorldState prepared(std::size_t n, double mu, double phi, double phi_initial, do
     return out;
 }
 
-OscillationSpec quickSpec() {
-    OscillationSpec s;
-    s.gamma0_initial = 1e-2;
-    s.gamma0_probe = 1e-3;
-    s.omega = 0.05;
-    s.theta = 0.4;
-    s.cycles_initial = 2;
-    s.cycles_probe = 2;
-    s.samples_per_cycle = 0;
-    return s;
-}
+OscillationSpec quickSpec() { return fixtures::quickOscillation(0); }
 
 TEST(Quality, JammedIsAboveItsNoiseFloorAndAGasBelow) {
     // A frictionless packing far above jamming, probed without shear history, responds

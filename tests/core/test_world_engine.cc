@@ -9,24 +9,18 @@
 
 #include "dem/fnv1a.h"
 #include "dem/world.h"
+#include "fixtures.h"
 
 namespace dem {
 namespace {
+
+using fixtures::minImage;
 
 Particles randomPacking(std::size_t n, double phi, uint64_t seed, double* L) {
     Particles p = makeBidisperse(n);
     *L = boxSideForPhi(p, phi);
     placeUniformly(p, *L, seed);
     return p;
-}
-
-// SPEC's minimum image under Lees–Edwards: wrap y, shift x by the image's offset, wrap x.
-std::pair<double, double> minImage(double dx, double dy, double L, double gamma) {
-    const double k = std::nearbyint(dy / L);
-    dy -= k * L;
-    dx -= k * gamma * L;
-    dx -= L * std::nearbyint(dx / L);
-    return {dx, dy};
 }
 
 // Random placement overlaps disks almost fully; the runaway-overlap guard is for runs that

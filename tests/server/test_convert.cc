@@ -75,6 +75,69 @@ TEST(Convert, OscillationNeedsASourceAndSaneParameters) {
         EXPECT_NE(msg.find(f), std::string::npos) << f << " missing in: " << msg;
 }
 
+// OscillationSpec.params (nested, as a sweep's) and the flat fields a client older than params
+// sends are one job: the same canonical bytes, so the same stored spec and dedup hash, and the
+// same run. The hash is the one the daemon before params stored for this job (shearjamd at
+// 62a4bea: `shearjam submit oscillate --from-prep 1 --phi 0.8 --gamma0 0.1 --omega 0.1
+// --cycles-initial 0 --cycles-probe 1 --drift-tolerance 0.2`, jobs.spec_hash of that job), so a
+// database written before keeps deduplicating.
+TEST(Convert, NestedOscillationParamsAreTheSameJobAsTheOldFlatFields) {
+    Limits limits;
+    v1::JobSpec flat, nested;
+    for (v1::JobSpec* s : {&flat, &nested}) {
+        s->mutable_oscillation()->mutable_preparation()->set_job_id(1);
+        s->mutable_oscillation()->mutable_preparation()->set_phi(0.8);
+        s->mutable_oscillation()->set_gamma0_initial(0.1);
+    }
+    v1::OscillationSpec& f = *flat.mutable_oscillation();
+    f.set_omega(0.1);
+    f.set_cycles_initial(0);
+    f.set_cycles_probe(1);
+    f.set_drift_tolerance(0.2);
+    v1::OscillationParams& p = *nested.mutable_oscillation()->mutable_params();
+    p.set_omega(0.1);
+    p.set_cycles_initial(0);
+    p.set_cycles_probe(1);
+    p.set_drift_tolerance(0.2);
+    const dem::OscillationSpec before_flat = toCore(flat.oscillation()), before_nested = toCore(nested.oscillation());
+    EXPECT_EQ(before_nested.omega, before_flat.omega);  // toCore reads either form
+    EXPECT_EQ(before_nested.drift_tolerance, before_flat.drift_tolerance);
+
+    ASSERT_TRUE(canonicalize(flat, limits).empty()) << joined(canonicalize(flat, limits));
+    ASSERT_TRUE(canonicalize(nested, limits).empty()) << joined(canonicalize(nested, limits));
+    EXPECT_FALSE(nested.oscillation().has_params());  // folded into the flat canonical form
+    EXPECT_EQ(canonicalBytes(nested), canonicalBytes(flat));
+    EXPECT_EQ(specHash(canonicalBytes(flat)), "2daf3d70d95f20cd");
+    const dem::OscillationSpec a = toCore(flat.oscillation()), b = toCore(nested.oscillation());
+    EXPECT_EQ(a.omega, 0.1);
+    EXPECT_EQ(b.omega, 0.1);
+    EXPECT_EQ(a.cycles_probe, b.cycles_probe);
+    EXPECT_EQ(a.samples_per_cycle, b.samples_per_cycle);
+    EXPECT_EQ(a.drift_tolerance, b.drift_tolerance);
+    EXPECT_EQ(a.gamma0_probe, b.gamma0_probe);
+}
+
+TEST(Convert, NestedOscillationParamsAreCheckedUnderTheirOwnNameAndNotMixedWithFlatOnes) {
+    Limits limits;
+    limits.max_samples_per_cycle = 100;
+    v1::JobSpec s;
+    s.mutable_oscillation()->set_state_id(3);
+    s.mutable_oscillation()->mutable_params()->set_omega(0);
+    s.mutable_oscillation()->mutable_params()->set_samples_per_cycle(101);
+    std::string msg = joined(canonicalize(s, limits));
+    for (const char* f : {"spec.oscillation.params.omega = 0", "spec.oscillation.params.samples_per_cycle = 101"})
+        EXPECT_NE(msg.find(f), std::string::npos) << f << " missing in: " << msg;
+    EXPECT_EQ(msg.find("spec.oscillation.omega"), std::string::npos) << msg;
+
+    v1::JobSpec both;
+    both.mutable_oscillation()->set_state_id(3);
+    both.mutable_oscillation()->set_omega(0.01);
+    both.mutable_oscillation()->mutable_params()->set_cycles_probe(3);
+    msg = joined(canonicalize(both, limits));
+    EXPECT_NE(msg.find("spec.oscillation.params = set together with flat fields (omega: 0.01)"), std::string::npos)
+        << msg;
+}
+
 TEST(Convert, SweepExpandsPhiTimesGammaTimesTheta) {
     Limits limits;
     v1::JobSpec s;

@@ -15,13 +15,11 @@ set_tests_properties(slurm.local_cluster PROPERTIES
 
 # shearjamd --executor slurm end to end: a sweep through sbatch-started workers equals the local
 # executor's bit for bit; a worker killed mid-job (scancel) releases its job, which resumes.
-if(TARGET shearjamd AND TARGET shearjam-worker AND TARGET shearjam)
-  add_test(NAME slurm.executor
-           COMMAND ${SHEARJAM_BASH} ${CMAKE_CURRENT_SOURCE_DIR}/test_slurm_executor.sh ${PROJECT_SOURCE_DIR}
-                   $<TARGET_FILE:shearjamd> $<TARGET_FILE:shearjam-worker> $<TARGET_FILE:shearjam>)
-  set_tests_properties(slurm.executor PROPERTIES
-    LABELS slurm
-    SKIP_RETURN_CODE 77
-    TIMEOUT 300
-    RUN_SERIAL TRUE)
-endif()
+add_test(NAME slurm.executor
+         COMMAND ${SHEARJAM_BASH} ${CMAKE_CURRENT_SOURCE_DIR}/test_slurm_executor.sh ${PROJECT_SOURCE_DIR}
+                 $<TARGET_FILE:shearjamd> $<TARGET_FILE:shearjam-worker> $<TARGET_FILE:shearjam>)
+set_tests_properties(slurm.executor PROPERTIES
+  LABELS slurm
+  SKIP_RETURN_CODE 77
+  TIMEOUT 300
+  RUN_SERIAL TRUE)

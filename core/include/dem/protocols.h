@@ -213,17 +213,6 @@ private:
     std::unique_ptr<Impl> m_impl;
 };
 
-// G', G'' of one cycle from a stress record sampled at every step (trapezoid rule),
-// exposed for tests: sigma[k] at t_k = k T/steps, k = 0..steps (MODEL.md §6).
-struct FourierModuli { double storage = 0, loss = 0; };
-FourierModuli fourierModuli(const std::vector<double>& sigma, double omega, double theta, double gamma0);
-
-// The noise of one cycle as OscillationRun measures it (CycleModuli::noise, pressure_mean,
-// pressure_spread), exposed for tests: sigma[k], pressure[k] at the S steps k = 0..S-1 of a cycle.
-struct CycleNoise { double noise = 0, pressure_mean = 0, pressure_spread = 0; };
-CycleNoise cycleNoise(const std::vector<double>& sigma, const std::vector<double>& pressure, double theta,
-                      double gamma0);
-
 // ---------- Classification (MODEL.md §9) ----------
 
 enum class Phase { Jammed, ShearJammed, Fragile, Unjammed };
