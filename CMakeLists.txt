@@ -33,9 +33,7 @@ add_subdirectory(client)
 
 # --version of the programs: release, engine version and git revision (version/).
 foreach(program shearjamd shearjam shearjam-worker)
-  if(TARGET ${program})
-    target_link_libraries(${program} PRIVATE shearjam_version)
-  endif()
+  target_link_libraries(${program} PRIVATE shearjam_version)
 endforeach()
 target_link_libraries(shearjamd PRIVATE shearjam_dashboard)  # --http (server/http/)
 

@@ -88,28 +88,35 @@ pb::Job getJob(Connection& c, uint64_t id) {
     return job;
 }
 
-std::vector<pb::Job> listJobs(Connection& c, pb::ListJobsRequest req) {
-    std::vector<pb::Job> out;
+// Every page of a paged List call, in order: `call(stub, ctx, req, resp)` sends one request and
+// `take(resp)` is handed each page; `what` names the call in an error.
+template <class Response, class Request, class Call, class Take>
+void forEachPage(Connection& c, Request req, const char* what, const Call& call, const Take& take) {
     for (;;) {
-        pb::ListJobsResponse resp;
+        Response resp;
         auto ctx = c.context();
-        c.check(c.stub().ListJobs(ctx.get(), req, &resp), "list");
-        for (auto& j : *resp.mutable_jobs()) out.push_back(std::move(j));
-        if (resp.next_page_token().empty()) return out;
+        c.check(call(c.stub(), ctx.get(), req, &resp), what);
+        take(resp);
+        if (resp.next_page_token().empty()) return;
         req.set_page_token(resp.next_page_token());
     }
 }
 
+std::vector<pb::Job> listJobs(Connection& c, pb::ListJobsRequest req) {
+    std::vector<pb::Job> out;
+    forEachPage<pb::ListJobsResponse>(
+        c, std::move(req), "list", [](auto& stub, auto* ctx, const auto& r, auto* resp) { return stub.ListJobs(ctx, r, resp); },
+        [&](pb::ListJobsResponse& resp) { for (auto& j : *resp.mutable_jobs()) out.push_back(std::move(j)); });
+    return out;
+}
+
 std::vector<pb::ResultRow> queryResults(Connection& c, pb::QueryResultsRequest req) {
     std::vector<pb::ResultRow> out;
-    for (;;) {
-        pb::QueryResultsResponse resp;
-        auto ctx = c.context();
-        c.check(c.stub().QueryResults(ctx.get(), req, &resp), "results");
-        for (auto& r : *resp.mutable_rows()) out.push_back(std::move(r));
-        if (resp.next_page_token().empty()) return out;
-        req.set_page_token(resp.next_page_token());
-    }
+    forEachPage<pb::QueryResultsResponse>(
+        c, std::move(req), "results",
+        [](auto& stub, auto* ctx, const auto& r, auto* resp) { return stub.QueryResults(ctx, r, resp); },
+        [&](pb::QueryResultsResponse& resp) { for (auto& r : *resp.mutable_rows()) out.push_back(std::move(r)); });
+    return out;
 }
 
 pb::GetPhaseDiagramResponse phaseDiagram(Connection& c, const pb::GetPhaseDiagramRequest& req) {
@@ -936,20 +943,18 @@ int cmdState(Session& s, const StateOptions& o) {
         pb::ListStatesRequest req;
         req.set_job_id(o.list_job);
         Table t({"state", "origin", "job", "N", "phi", "L", "strain", "name"});
-        for (;;) {
-            pb::ListStatesResponse resp;
-            auto ctx = c.context();
-            c.check(c.stub().ListStates(ctx.get(), req, &resp), "list states");
-            for (const auto& i : resp.states()) {
-                std::string origin = pb::StateOrigin_Name(i.origin());
-                origin = origin.substr(std::string("STATE_ORIGIN_").size());
-                for (auto& ch : origin) ch = static_cast<char>(std::tolower(static_cast<unsigned char>(ch)));
-                t.add({std::to_string(i.state_id()), origin, i.job_id() ? std::to_string(i.job_id()) : "-",
-                       std::to_string(i.n()), fmt(i.phi()), fmt(i.box_side()), fmt(i.strain()), i.name()});
-            }
-            if (resp.next_page_token().empty()) break;
-            req.set_page_token(resp.next_page_token());
-        }
+        forEachPage<pb::ListStatesResponse>(
+            c, req, "list states",
+            [](auto& stub, auto* ctx, const auto& r, auto* resp) { return stub.ListStates(ctx, r, resp); },
+            [&](const pb::ListStatesResponse& resp) {
+                for (const auto& i : resp.states()) {
+                    std::string origin = pb::StateOrigin_Name(i.origin());
+                    origin = origin.substr(std::string("STATE_ORIGIN_").size());
+                    for (auto& ch : origin) ch = static_cast<char>(std::tolower(static_cast<unsigned char>(ch)));
+                    t.add({std::to_string(i.state_id()), origin, i.job_id() ? std::to_string(i.job_id()) : "-",
+                           std::to_string(i.n()), fmt(i.phi()), fmt(i.box_side()), fmt(i.strain()), i.name()});
+                }
+            });
         if (t.size() == 0) std::cout << "no states\n";
         else t.print(std::cout);
         return kOk;

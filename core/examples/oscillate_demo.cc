@@ -102,14 +102,10 @@ int main(int argc, char** argv) {
         prep.contact.mu = o.mu;
         prep.engine.threads = o.threads;
 
-        dem::OscillationSpec osc;
-        osc.gamma0_initial = o.gamma0;
-        osc.gamma0_probe = o.probe;
-        osc.omega = o.omega;
-        osc.theta = o.theta;
-        osc.cycles_initial = o.cycles_initial;
-        osc.cycles_probe = o.cycles_probe;
-        osc.samples_per_cycle = 0;  // no loop output here: nothing to store it in
+        const dem::OscillationSpec osc{.gamma0_initial = o.gamma0, .gamma0_probe = o.probe, .omega = o.omega,
+                                       .theta = o.theta, .cycles_initial = o.cycles_initial,
+                                       .cycles_probe = o.cycles_probe,
+                                       .samples_per_cycle = 0};  // no loop output here: nothing to store it in
 
         auto errors = dem::validate(prep);
         for (auto& e : dem::validate(osc)) errors.push_back(e);

@@ -31,31 +31,24 @@ inline void expectSameBits(const std::vector<double>& a, const std::vector<doubl
 
 // Every field of the two states, bit for bit (-0.0 differs from 0.0, NaNs by their payload).
 inline void expectSameState(const WorldState& a, const WorldState& b) {
-    EXPECT_EQ(bits(a.contact.kn), bits(b.contact.kn));
-    EXPECT_EQ(bits(a.contact.kt), bits(b.contact.kt));
-    EXPECT_EQ(bits(a.contact.zeta_n), bits(b.contact.zeta_n));
-    EXPECT_EQ(bits(a.contact.zeta_t), bits(b.contact.zeta_t));
-    EXPECT_EQ(bits(a.contact.mu), bits(b.contact.mu));
-    EXPECT_EQ(bits(a.engine.dt), bits(b.engine.dt));
-    EXPECT_EQ(bits(a.engine.skin), bits(b.engine.skin));
-    EXPECT_EQ(bits(a.engine.max_overlap_fraction), bits(b.engine.max_overlap_fraction));
+    for (double ContactParams::*f : {&ContactParams::kn, &ContactParams::kt, &ContactParams::zeta_n,
+                                     &ContactParams::zeta_t, &ContactParams::mu})
+        EXPECT_EQ(bits(a.contact.*f), bits(b.contact.*f)) << "a contact parameter";
+    for (double EngineParams::*f : {&EngineParams::dt, &EngineParams::skin, &EngineParams::max_overlap_fraction})
+        EXPECT_EQ(bits(a.engine.*f), bits(b.engine.*f)) << "an engine parameter";
     EXPECT_EQ(a.engine.threads, b.engine.threads);
+    EXPECT_EQ(a.engine.implicit_spin_damping, b.engine.implicit_spin_damping);
     EXPECT_EQ(bits(a.L), bits(b.L));
     EXPECT_EQ(bits(a.time), bits(b.time));
     EXPECT_EQ(a.step, b.step);
-    EXPECT_EQ(bits(a.shear.gamma0), bits(b.shear.gamma0));
-    EXPECT_EQ(bits(a.shear.omega), bits(b.shear.omega));
-    EXPECT_EQ(bits(a.shear.theta), bits(b.shear.theta));
-    EXPECT_EQ(bits(a.shear.t_origin), bits(b.shear.t_origin));
-    EXPECT_EQ(bits(a.shear.base), bits(b.shear.base));
+    for (double Oscillation::*f : {&Oscillation::gamma0, &Oscillation::omega, &Oscillation::theta,
+                                   &Oscillation::t_origin, &Oscillation::base})
+        EXPECT_EQ(bits(a.shear.*f), bits(b.shear.*f)) << "a shear parameter";
     EXPECT_EQ(a.particles.id, b.particles.id);
-    expectSameBits(a.particles.x, b.particles.x, "x");
-    expectSameBits(a.particles.y, b.particles.y, "y");
-    expectSameBits(a.particles.cx, b.particles.cx, "cx");
-    expectSameBits(a.particles.cy, b.particles.cy, "cy");
-    expectSameBits(a.particles.w, b.particles.w, "w");
-    expectSameBits(a.particles.d, b.particles.d, "d");
-    expectSameBits(a.particles.m, b.particles.m, "m");
+    const std::pair<const char*, std::vector<double> Particles::*> columns[] = {
+        {"x", &Particles::x}, {"y", &Particles::y}, {"cx", &Particles::cx}, {"cy", &Particles::cy},
+        {"w", &Particles::w}, {"d", &Particles::d}, {"m", &Particles::m}};
+    for (const auto& [name, column] : columns) expectSameBits(a.particles.*column, b.particles.*column, name);
     expectSameBits(a.x_ref, b.x_ref, "x_ref");
     expectSameBits(a.y_ref, b.y_ref, "y_ref");
     EXPECT_EQ(bits(a.strain_ref), bits(b.strain_ref));

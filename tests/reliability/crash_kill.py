@@ -11,22 +11,19 @@ usage: crash_kill.py <shearjamd> <generated python dir> [--kills K] [--n N] [--c
   CI:   --kills 3  --n 64 --cycles 12   (ctest reliability.crash_kill)
   long: --kills 25 --n 128 --cycles 60 --max-interval 4  (docs/RELIABILITY.md)
 """
-import argparse, os, random, sqlite3, sys, tempfile, time
+import os, random, sqlite3, sys, tempfile, time
 
-ap = argparse.ArgumentParser()
-ap.add_argument("shearjamd")
-ap.add_argument("pydir")
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from rel_common import Daemon, check, free_port, parse_script_args, script_parser  # noqa: E402
+
+ap = script_parser(__doc__)
 ap.add_argument("--kills", type=int, default=3)
 ap.add_argument("--n", type=int, default=64)
 ap.add_argument("--cycles", type=int, default=12)
 ap.add_argument("--seed", type=int, default=1)
 ap.add_argument("--workers", type=int, default=2)
 ap.add_argument("--max-interval", type=float, default=1.2, help="kills come 0.05..this many seconds apart")
-a = ap.parse_args()
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from rel_common import Daemon, check, free_port, setup  # noqa: E402
-
-setup(a.pydir)
+a = parse_script_args(ap)
 import grpc  # noqa: E402
 from shearjam.v1 import shearjam_pb2 as pb, shearjam_pb2_grpc as rpc  # noqa: E402
 

@@ -9,20 +9,17 @@ usage: load.py <shearjamd> <generated python dir> [--clients 64] [--seconds 60] 
   CI: --clients 8 --seconds 10 --stalled 8 --min-ratio 0 (ctest reliability.load: the ratio is printed, the job
   must only keep running; 2 shared cores are too noisy for a speed criterion)
 """
-import argparse, os, statistics, sys, tempfile, threading, time
+import os, statistics, sys, tempfile, threading, time
 
-ap = argparse.ArgumentParser()
-ap.add_argument("shearjamd")
-ap.add_argument("pydir")
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from rel_common import Daemon, check, free_port, parse_script_args, script_parser  # noqa: E402
+
+ap = script_parser(__doc__)
 ap.add_argument("--clients", type=int, default=64)
 ap.add_argument("--seconds", type=float, default=60)
 ap.add_argument("--stalled", type=int, default=32)
 ap.add_argument("--min-ratio", type=float, default=0.7, help="steps/s with stalled readers / alone must exceed this")
-a = ap.parse_args()
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from rel_common import Daemon, check, free_port, setup  # noqa: E402
-
-setup(a.pydir)
+a = parse_script_args(ap)
 import grpc  # noqa: E402
 from shearjam.v1 import shearjam_pb2 as pb, shearjam_pb2_grpc as rpc  # noqa: E402
 

@@ -1,5 +1,20 @@
 """Shared helpers of the reliability tests: start a real shearjamd process, raw stubs, checks."""
-import os, signal, socket, sqlite3, subprocess, sys, time
+import argparse, os, signal, socket, sqlite3, subprocess, sys, time
+
+
+def script_parser(doc):
+    """The arguments of a reliability script run by ctest: the daemon, the generated stubs' folder."""
+    ap = argparse.ArgumentParser(description=doc, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("shearjamd")
+    ap.add_argument("pydir")
+    return ap
+
+
+def parse_script_args(ap):
+    """The parsed arguments, with the generated stubs importable (setup)."""
+    a = ap.parse_args()
+    setup(a.pydir)
+    return a
 
 
 def setup(pydir, client_dir=None):

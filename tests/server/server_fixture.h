@@ -37,6 +37,14 @@ private:
 // Default options of the tests: in-process only, 2 workers, checkpoint every cycle.
 ServerOptions testOptions(const std::string& db);
 
+// A test with a started daemon of testOptions() on its own temporary database.
+struct DaemonTest : ::testing::Test {
+    TempDir dir;
+    Daemon daemon{testOptions(dir.file("jobs.db"))};
+    void SetUp() override { daemon.start(); }
+    v1::ShearJam::Stub& stub() { return daemon.stub(); }
+};
+
 // N = 64 disks, compressed from 0.75 by dphi = 5e-3 to the targets.
 v1::PreparationSpec smallPreparation(std::vector<double> phi_targets, uint64_t seed = 1);
 // omega = 0.1 (1257 steps per cycle at dt = 0.05), gamma0_F = 1e-3.

@@ -10,12 +10,7 @@ using namespace shearjam::test;
 
 namespace {
 
-struct QualityServiceTest : ::testing::Test {
-    TempDir dir;
-    Daemon daemon{testOptions(dir.file("jobs.db"))};
-    void SetUp() override { daemon.start(); }
-    v1::ShearJam::Stub& stub() { return daemon.stub(); }
-
+struct QualityServiceTest : DaemonTest {
     std::vector<v1::ResultRow> results(uint64_t sweep) {
         grpc::ClientContext ctx;
         v1::QueryResultsRequest q;

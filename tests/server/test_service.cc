@@ -9,12 +9,7 @@ using namespace shearjam::test;
 
 namespace {
 
-struct ServiceTest : ::testing::Test {
-    TempDir dir;
-    Daemon daemon{testOptions(dir.file("jobs.db"))};
-    void SetUp() override { daemon.start(); }
-    v1::ShearJam::Stub& stub() { return daemon.stub(); }
-
+struct ServiceTest : DaemonTest {
     // A finished preparation at the given targets.
     v1::Job prepared(std::vector<double> targets) {
         v1::JobSpec spec;

@@ -20,27 +20,11 @@
 #include <vector>
 
 #include "dem/protocols.h"
+#include "tool_args.h"
 
 namespace {
 
-std::vector<double> parseList(const std::string& s) {
-    std::vector<double> out;
-    if (auto c1 = s.find(':'); c1 != std::string::npos) {  // lo:hi:step
-        const auto c2 = s.find(':', c1 + 1);
-        const double lo = std::stod(s.substr(0, c1)), hi = std::stod(s.substr(c1 + 1, c2 - c1 - 1)),
-                     st = std::stod(s.substr(c2 + 1));
-        for (int k = 0; lo + k * st <= hi + 1e-9; ++k) out.push_back(std::round((lo + k * st) * 1e6) / 1e6);
-        return out;
-    }
-    std::size_t a = 0;
-    while (a < s.size()) {
-        auto b = s.find(',', a);
-        if (b == std::string::npos) b = s.size();
-        out.push_back(std::stod(s.substr(a, b - a)));
-        a = b + 1;
-    }
-    return out;
-}
+using tool_args::parseList;
 
 }  // namespace
 
@@ -50,13 +34,7 @@ int main(int argc, char** argv) {
                                             {"gamma0", "1e-3"}, {"omega", "0.01"}, {"ci", "4"},      {"cp", "2"},
                                             {"osc", "1"},     {"phi0", "0.75"}, {"header", "1"},
                                             {"progress", "0"}};
-    for (int i = 1; i + 1 < argc; i += 2) {
-        if (std::strncmp(argv[i], "--", 2) != 0 || !a.count(argv[i] + 2)) {
-            std::fprintf(stderr, "unknown option %s\n", argv[i]);
-            return 2;
-        }
-        a[argv[i] + 2] = argv[i + 1];
-    }
+    if (!tool_args::parseOptions(argc, argv, a)) return 2;
     if (a["header"] == "1")
         std::printf("n,seed,dphi,tth,tol,check,minimize,phi,pressure,z,z_nr,rattlers,relax_steps,relax_steps_total,"
                     "relax_steps_max,temperature,force_residual,prep_seconds,storage_modulus,loss_modulus,"

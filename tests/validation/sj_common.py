@@ -26,6 +26,8 @@ import numpy as np  # noqa: E402
 import shearjam  # noqa: E402
 from shearjam import Client  # noqa: E402
 from shearjam.daemon import LocalDaemon  # noqa: E402
+# The figures' label of a phase (0, π/4, 3π/8, ...), also the key of paper_numbers.json entries.
+from shearjam.plot import theta_label as theta_name  # noqa: E402
 
 TERMINAL = ("SUCCEEDED", "FAILED", "CANCELLED")
 
@@ -129,20 +131,6 @@ def fmt_pm(m: float, e: float, n: int | None = None, digits: int = 4) -> str:
     if n is not None:
         s += f" (n={n})"
     return s
-
-
-def theta_name(theta: float) -> str:
-    q = theta / math.pi
-    for den in (1, 2, 4, 8):
-        num = round(q * den)
-        if abs(q * den - num) < 1e-6:
-            if num == 0:
-                return "0"
-            g = math.gcd(num, den)
-            num, den = num // g, den // g
-            head = "π" if num == 1 else f"{num}π"
-            return head if den == 1 else f"{head}/{den}"
-    return f"{theta:.3g}"
 
 
 __all__ = ["shearjam", "Client", "LocalDaemon", "TERMINAL", "log", "add_daemon_args", "connect", "wait_jobs",

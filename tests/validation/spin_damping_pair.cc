@@ -17,20 +17,11 @@
 
 #include "dem/protocols.h"
 #include "dem/world.h"
+#include "tool_args.h"
 
 namespace {
 
-std::vector<double> parseList(const std::string& s) {
-    std::vector<double> out;
-    std::size_t a = 0;
-    while (a < s.size()) {
-        auto b = s.find(',', a);
-        if (b == std::string::npos) b = s.size();
-        out.push_back(std::stod(s.substr(a, b - a)));
-        a = b + 1;
-    }
-    return out;
-}
+using tool_args::parseList;
 
 const char* name(bool implicit) { return implicit ? "implicit" : "explicit"; }
 
@@ -40,13 +31,7 @@ int main(int argc, char** argv) {
     std::map<std::string, std::string> a = {{"n", "256"},      {"seeds", "1"},          {"phis", "0.82,0.83,0.84,0.85"},
                                             {"gamma0s", "1e-3,1e-1"}, {"omega", "0.01"}, {"ci", "10"},
                                             {"cp", "2"},        {"dt", "0.05"},         {"prep", "implicit"}};
-    for (int i = 1; i + 1 < argc; i += 2) {
-        if (std::strncmp(argv[i], "--", 2) != 0 || !a.count(argv[i] + 2)) {
-            std::fprintf(stderr, "unknown option %s\n", argv[i]);
-            return 2;
-        }
-        a[argv[i] + 2] = argv[i + 1];
-    }
+    if (!tool_args::parseOptions(argc, argv, a)) return 2;
     if (a["prep"] != "implicit" && a["prep"] != "both") {
         std::fprintf(stderr, "--prep = %s: allowed implicit or both\n", a["prep"].c_str());
         return 2;

@@ -192,6 +192,15 @@ class Client:
         except grpc.RpcError as e:
             raise from_rpc_error(e) from None
 
+    def _pages(self, name: str, request: Message, field: str) -> Iterator[Message]:
+        """The items in `field` of every page of a paged List call, in order (next_page_token)."""
+        while True:
+            resp = self._call(name, request)
+            yield from getattr(resp, field)
+            if not resp.next_page_token:
+                return
+            request.page_token = resp.next_page_token
+
     def _stream(self, name: str, request: Message, timeout: float | None = None) -> Iterator[Message]:
         call = getattr(self._stub, name)(request, timeout=timeout, metadata=self._metadata)
         try:
@@ -319,13 +328,7 @@ class Client:
         req = pb.ListJobsRequest(states=[_enum_number(pb.JobState.DESCRIPTOR, s) for s in states],
                                  kinds=[_enum_number(pb.JobKind.DESCRIPTOR, k) for k in kinds],
                                  parent_id=parent_id, page_size=page_size)
-        jobs: list[dict] = []
-        while True:
-            resp = self._call("ListJobs", req)
-            jobs += [to_dict(j) for j in resp.jobs]
-            if not resp.next_page_token:
-                return jobs
-            req.page_token = resp.next_page_token
+        return [to_dict(j) for j in self._pages("ListJobs", req, "jobs")]
 
     def cancel(self, job_id: int) -> dict:
         return to_dict(self._call("CancelJob", pb.CancelJobRequest(job_id=job_id)))
@@ -378,18 +381,14 @@ class Client:
                                      theta=_range(theta), mu=_range(mu), n=_range(n), omega=_range(omega),
                                      include_cycles=include_cycles, page_size=page_size)
         rows: list[dict] = []
-        while True:
-            resp = self._call("QueryResults", req)
-            for r in resp.rows:
-                d = to_dict(r)
-                # The quality of a modulus (docs/MODEL.md §8): None for results stored before it
-                # existed; stress_anisotropy is None where P is below its noise floor.
-                if not r.HasField("quality"):
-                    d["quality"] = None
-                rows.append(d)
-            if not resp.next_page_token:
-                return rows
-            req.page_token = resp.next_page_token
+        for r in self._pages("QueryResults", req, "rows"):
+            d = to_dict(r)
+            # The quality of a modulus (docs/MODEL.md §8): None for results stored before it
+            # existed; stress_anisotropy is None where P is below its noise floor.
+            if not r.HasField("quality"):
+                d["quality"] = None
+            rows.append(d)
+        return rows
 
     def ensemble(self, sweep_id: int) -> dict:
         """A sweep's results combined over its seeds (docs/MODEL.md §10): {"rows": [{"phi",
@@ -526,13 +525,7 @@ class Client:
 
     def list_states(self, job_id: int = 0) -> list[dict]:
         req = pb.ListStatesRequest(job_id=job_id)
-        states: list[dict] = []
-        while True:
-            resp = self._call("ListStates", req)
-            states += [to_dict(s) for s in resp.states]
-            if not resp.next_page_token:
-                return states
-            req.page_token = resp.next_page_token
+        return [to_dict(s) for s in self._pages("ListStates", req, "states")]
 
     def import_state(self, lammps_data: str, *, name: str = "", shear_rate: float = 0.0,
                      contact: Mapping | None = None, engine: Mapping | None = None) -> dict:

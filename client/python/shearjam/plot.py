@@ -59,7 +59,7 @@ def _save(fig: Figure, path: str | os.PathLike) -> str:
     return path
 
 
-def _theta_label(theta: float) -> str:
+def theta_label(theta: float) -> str:
     """theta as a multiple of pi: 0, pi/4, pi/2, 3pi/4 ..."""
     q = theta / math.pi
     for den in (1, 2, 3, 4, 6, 8):
@@ -272,7 +272,7 @@ def plot_moduli_vs_amplitude(records: Iterable[Any], path: str | os.PathLike, *,
         gp = np.array([_value(r, "storage_modulus") for r in rs])
         eta = np.array([_value(r, "viscosity") for r in rs])
         color = cmap(0.85 * phis.index(phi) / max(1, len(phis) - 1))
-        label = f"φ = {phi:.4g}" + ("" if theta is not None else f", θ = {_theta_label(th)}")
+        label = f"φ = {phi:.4g}" + ("" if theta is not None else f", θ = {theta_label(th)}")
         ls = styles[thetas.index(th) % len(styles)]
         # Below-noise values are drawn as open downward triangles at their noise floor.
         gx, gy, nx, ny = _split_noise(g0, gp, [_noise(r, "storage_below_noise") for r in rs])
@@ -308,7 +308,7 @@ def plot_moduli_vs_amplitude(records: Iterable[Any], path: str | os.PathLike, *,
         ax.set_ylabel(ylabel)
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize="small")
-    suffix = "" if theta is None else f", θ = {_theta_label(theta)}"
+    suffix = "" if theta is None else f", θ = {theta_label(theta)}"
     fig.suptitle(_title(f"G′ and η against γ0_I{suffix}", n))
     fig.tight_layout()
     return _save(fig, path)
@@ -408,7 +408,7 @@ def plot_phase_diagram(labels: Iterable[Any], path: str | os.PathLike, *, dst: I
         if not pts:
             continue
         px, py = zip(*pts)
-        ax.plot(px, py, "-", label=f"γ_DST, θ = {_theta_label(th)}", zorder=2, **_dst_style(th, thetas))
+        ax.plot(px, py, "-", label=f"γ_DST, θ = {theta_label(th)}", zorder=2, **_dst_style(th, thetas))
     ys = [float(_field(r, "gamma0_initial")) for r in labels]
     if min(ys) > 0:
         ax.set_yscale("log")

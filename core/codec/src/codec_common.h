@@ -6,6 +6,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "dem/codec.h"
@@ -33,6 +34,24 @@ inline void appendNumber(std::string& out, uint64_t v) {
     char buf[32];
     const auto res = std::to_chars(buf, buf + sizeof buf, v);
     out.append(buf, res.ptr);
+}
+
+// Appends text pieces and numbers in order: a line of a LAMMPS file in one statement. An int is
+// ambiguous here on purpose (double or uint64_t?): the caller says which.
+inline void appendPiece(std::string& out, std::string_view s) { out += s; }
+inline void appendPiece(std::string& out, char c) { out += c; }
+inline void appendPiece(std::string& out, double v) { appendNumber(out, v); }
+inline void appendPiece(std::string& out, uint64_t v) { appendNumber(out, v); }
+template <class... Pieces>
+void appendText(std::string& out, const Pieces&... pieces) {
+    (appendPiece(out, pieces), ...);
+}
+
+// Room for a header and n lines of up to about 160 characters, so the writers append in place.
+inline std::string textBuffer(std::size_t n) {
+    std::string out;
+    out.reserve(256 + n * 160);
+    return out;
 }
 
 // The LAMMPS view of our Lees–Edwards box at strain gamma: a triclinic cell with tilt

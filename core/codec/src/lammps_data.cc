@@ -21,9 +21,10 @@
 namespace dem {
 namespace {
 
-using codec_detail::appendNumber;
 using codec_detail::LammpsFrame;
 using codec_detail::lammpsFrame;
+using codec_detail::appendText;
+using codec_detail::textBuffer;
 
 double massFromDensity(double density, double d, LammpsDensity convention) {
     return convention == LammpsDensity::Disc ? density * (std::numbers::pi * d * d / 4.0)
@@ -170,53 +171,22 @@ struct VelocityRecord {
 std::string toLammpsData(const WorldState& state, LammpsDensity density) {
     const LammpsFrame f = lammpsFrame(state, "toLammpsData");
     const Particles& p = state.particles;
-    const std::size_t n = p.size();
-    std::string out;
-    out.reserve(256 + n * 160);
-    out += "LAMMPS data file from shearjam: N = ";
-    appendNumber(out, uint64_t{n});
-    out += ", gamma = ";
-    appendNumber(out, f.gamma);
-    out += ", time = ";
-    appendNumber(out, state.time);
-    out += ", step = ";
-    appendNumber(out, state.step);
-    out += density == LammpsDensity::Disc ? ", density = mass/(pi d^2/4) (set density/disc)"
-                                          : ", density = mass/(pi d^3/6) (read_data sphere volume)";
-    out += ", lab velocities\n\n";
-    appendNumber(out, uint64_t{n});
-    out += " atoms\n2 atom types\n\n0 ";
-    appendNumber(out, f.L);
-    out += " xlo xhi\n0 ";
-    appendNumber(out, f.L);
-    out += " ylo yhi\n-0.5 0.5 zlo zhi\n";
-    appendNumber(out, f.xy);
-    out += " 0 0 xy xz yz\n\nAtoms # sphere\n\n";
-    for (std::size_t k : f.order) {
-        appendNumber(out, uint64_t{p.id[k]} + 1);  // LAMMPS ids start at 1
-        out += ' ';
-        appendNumber(out, uint64_t(f.type[k]));
-        out += ' ';
-        appendNumber(out, p.d[k]);
-        out += ' ';
-        appendNumber(out, densityFromMass(p.m[k], p.d[k], density));
-        out += ' ';
-        appendNumber(out, f.x[k]);
-        out += ' ';
-        appendNumber(out, f.y[k]);
-        out += " 0\n";
-    }
+    const uint64_t n = p.size();
+    std::string out = textBuffer(n);
+    appendText(out, "LAMMPS data file from shearjam: N = ", n, ", gamma = ", f.gamma, ", time = ", state.time,
+               ", step = ", state.step,
+               density == LammpsDensity::Disc ? ", density = mass/(pi d^2/4) (set density/disc)"
+                                              : ", density = mass/(pi d^3/6) (read_data sphere volume)",
+               ", lab velocities\n\n");
+    appendText(out, n, " atoms\n2 atom types\n\n0 ", f.L, " xlo xhi\n0 ", f.L, " ylo yhi\n-0.5 0.5 zlo zhi\n", f.xy,
+               " 0 0 xy xz yz\n\nAtoms # sphere\n\n");
+    // LAMMPS ids start at 1.
+    for (std::size_t k : f.order)
+        appendText(out, uint64_t{p.id[k]} + 1, ' ', uint64_t(f.type[k]), ' ', p.d[k], ' ',
+                   densityFromMass(p.m[k], p.d[k], density), ' ', f.x[k], ' ', f.y[k], " 0\n");
     out += "\nVelocities\n\n";
-    for (std::size_t k : f.order) {
-        appendNumber(out, uint64_t{p.id[k]} + 1);
-        out += ' ';
-        appendNumber(out, f.vx[k]);
-        out += ' ';
-        appendNumber(out, f.vy[k]);
-        out += " 0 0 0 ";
-        appendNumber(out, p.w[k]);
-        out += '\n';
-    }
+    for (std::size_t k : f.order)
+        appendText(out, uint64_t{p.id[k]} + 1, ' ', f.vx[k], ' ', f.vy[k], " 0 0 0 ", p.w[k], '\n');
     return out;
 }
 
