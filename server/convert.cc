@@ -297,6 +297,10 @@ void canonicalizeSweep(v1::SweepSpec& s, const Limits& limits, std::vector<dem::
 
 }  // namespace
 
+void copyOscillationParams(const v1::OscillationParams& p, v1::OscillationSpec& spec) {
+    copyOscillationParams<v1::OscillationParams, v1::OscillationSpec>(p, spec);
+}
+
 const std::vector<ApiLimit>& apiLimits() {
     static const std::vector<ApiLimit> rows = {
         {"EngineParams.dt", 0.0, 0.1, true, false,

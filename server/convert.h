@@ -84,6 +84,8 @@ std::vector<uint64_t> sweepSeeds(const v1::SweepSpec& sweep);
 v1::PreparationSpec sweepPreparation(const v1::SweepSpec& sweep);  // for its first seed
 v1::PreparationSpec sweepPreparation(const v1::SweepSpec& sweep, uint64_t seed);
 std::vector<v1::OscillationSpec> sweepPoints(const v1::SweepSpec& sweep, uint64_t preparation_job_id);
+// Copies the oscillation parameters set in `p` into `spec` (a sweep point, a bisection probe).
+void copyOscillationParams(const v1::OscillationParams& p, v1::OscillationSpec& spec);
 
 // proto -> core (canonical specs only; threads is the daemon's --threads-per-job).
 dem::ContactParams toCore(const v1::ContactParams& p);

@@ -222,14 +222,7 @@ Status ShearJamService::Bisect(grpc::ServerContext* ctx, const v1::BisectRequest
         tmpl.mutable_preparation()->set_phi(phi_th ? req.lo() : req.phi());
         tmpl.set_gamma0_initial(phi_th ? req.gamma0_initial() : req.lo());
         tmpl.set_theta(req.theta());
-        const auto& o = req.oscillation();
-        if (o.has_gamma0_probe()) tmpl.set_gamma0_probe(o.gamma0_probe());
-        if (o.has_omega()) tmpl.set_omega(o.omega());
-        if (o.has_cycles_initial()) tmpl.set_cycles_initial(o.cycles_initial());
-        if (o.has_cycles_probe()) tmpl.set_cycles_probe(o.cycles_probe());
-        if (o.has_samples_per_cycle()) tmpl.set_samples_per_cycle(o.samples_per_cycle());
-        if (o.has_drift_tolerance()) tmpl.set_drift_tolerance(o.drift_tolerance());
-        if (o.has_max_cycles_probe()) tmpl.set_max_cycles_probe(o.max_cycles_probe());
+        copyOscillationParams(req.oscillation(), tmpl);
         {
             v1::JobSpec probe;
             *probe.mutable_oscillation() = tmpl;
