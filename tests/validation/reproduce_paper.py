@@ -174,7 +174,8 @@ def parse_args(argv=None):
     p.add_argument("--large-omega", type=float, help="override the omega of the large amplitudes")
     p.add_argument("--groups", default="main,theta,mu,nc",
                    help="which sweep groups to submit: main (Figs. 3-9, 12-14), iso (only main's smallest "
-                        "amplitude: phi_iso; ignored with main), theta (Fig. 4 inset), "
+                        "amplitude: phi_iso; ignored with main), sj (only the large sweep's "
+                        "largest amplitude at theta = 0: phi_SJ; ignored with main), theta (Fig. 4 inset), "
                         "mu (Fig. 10), nc (Fig. 11)")
     p.add_argument("--estimate", action="store_true", help="print the cost of the mode and exit")
     p.add_argument("--export-every", type=float, default=10,
@@ -220,6 +221,11 @@ def plan(mode: Mode, groups: set[str]) -> list[Sweep]:
             if mode.large_gammas:
                 out.append(Sweep("large", s, 0, mode.phis, mode.large_gammas, mode.large_thetas or mode.thetas,
                                  mode.nc_i, wl))
+        elif "sj" in groups and mode.large_gammas:
+            # Only the large sweep's point that defines phi_SJ (the paper's App. B: phi_th at the largest
+            # gamma0_I, theta = 0), at a quarter of the large sweep's cost; the same oscillation spec, so
+            # the large sweep, run later, finds these points done.
+            out.append(Sweep("sj", s, 0, mode.phis, (max(mode.large_gammas),), (0.0,), mode.nc_i, wl))
         if "theta" in groups:
             out.append(Sweep("theta", s, 0, (PHI_F,), (GAMMA_F,), mode.theta_scan, mode.nc_i, w))
         if "mu" in groups and (not mode.mu_seeds or s in mode.mu_seeds):
@@ -265,7 +271,7 @@ def submit(client, mode: Mode, sweeps: list[Sweep]) -> None:
     for w in sweeps:
         if w.job.get("archived"):
             continue
-        prio = {"iso": 35, "main": 30, "large": 25, "theta": 20, "mu": 10, "nc": 0}[w.group] - w.seed
+        prio = {"iso": 35, "main": 30, "sj": 28, "large": 25, "theta": 20, "mu": 10, "nc": 0}[w.group] - w.seed
         w.job = client.submit_sweep(
             mode.n, w.phis, w.gammas, w.thetas, omega=w.omega, cycles_initial=w.nc_i,
             cycles_probe=mode.nc_f, samples_per_cycle=w.samples, dphi=mode.dphi, seed=w.seed, mu=w.mu,
@@ -358,7 +364,9 @@ def figures(src, mode: Mode, sweeps: list[Sweep], out: str) -> dict:
     # The main sweep of each seed, or where it has not finished, its smallest-amplitude part ("iso").
     main = {w.seed: w for w in sweeps if w.group == "iso" and src.results(w)}
     main.update({w.seed: w for w in sweeps if w.group == "main" and src.results(w)})
-    large = {w.seed: w for w in sweeps if w.group == "large"}
+    # Likewise the large sweep, or its phi_SJ part ("sj").
+    large = {w.seed: w for w in sweeps if w.group == "sj" and src.results(w)}
+    large.update({w.seed: w for w in sweeps if w.group == "large"})
     rows = {s: src.results(w) for s, w in main.items()}
     rows = {s: r for s, r in rows.items() if r}  # a seed with no finished point yet is left out
     pds = {s: src.phase_diagram(main[s], mode.g_th, mode.eta_th) for s in rows}
