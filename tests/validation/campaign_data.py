@@ -269,7 +269,9 @@ def paper_numbers(numbers: dict, mode: dict) -> dict:
     seeds = sorted(int(s) for s in numbers.get("points_main", {}))
     if iso:
         put("phi_iso", iso["phi_iso"], seeds, PAPER["phi_iso"], phis, gamma0_initial=iso["gamma_small"])
-        put("phi_sj", iso["phi_sj"], seeds, PAPER["phi_sj"], phis, gamma0_initial=iso["gamma_large"], theta=0.0)
+        # phi_SJ comes from the large amplitudes, run at their own (lower) omega.
+        put("phi_sj", iso["phi_sj"], seeds, PAPER["phi_sj"], phis, gamma0_initial=iso["gamma_large"], theta=0.0,
+            omega=mode.get("large_omega") or mode["omega"])
     for mu, v in numbers.get("mu", {}).items():
         mu_seeds = list(numbers.get("mu_seeds", {}).get(mu, []))
         for key in ("phi_iso", "phi_sj"):
