@@ -172,6 +172,7 @@ def parse_args(argv=None):
     p.add_argument("--n", type=int, help="override N")
     p.add_argument("--omega", type=float, help="override omega")
     p.add_argument("--large-omega", type=float, help="override the omega of the large amplitudes")
+    p.add_argument("--dphi", type=float, help="override the preparation's compression step")
     p.add_argument("--groups", default="main,theta,mu,nc",
                    help="which sweep groups to submit: main (Figs. 3-9, 12-14), iso (only main's smallest "
                         "amplitude: phi_iso; ignored with main), sj (only the large sweep's "
@@ -183,8 +184,10 @@ def parse_args(argv=None):
     p.add_argument("--wait-minutes", type=float, default=0,
                    help="stop waiting after this long and plot what has finished (0: wait for everything); "
                         "the rest keeps running in the daemon, and a rerun plots it")
-    p.add_argument("--rate", type=float, default=4e7,
-                   help="particle-steps per second per core, for --estimate (measured: ~4e7)")
+    p.add_argument("--rate", type=float, default=1.8e7,
+                   help="particle-steps per second per core, for --estimate (default: the dense jammed "
+                        "scene's oscillation with stress every step, 54 ns of CPU per particle-step, "
+                        "docs/BENCHMARKS.md; the light scene's plain steps run at ~4e7)")
     return p.parse_args(argv)
 
 
@@ -792,6 +795,8 @@ def main(argv=None) -> int:
         mode = replace(mode, omega=args.omega)
     if args.large_omega:
         mode = replace(mode, large_omega=args.large_omega)
+    if args.dphi:
+        mode = replace(mode, dphi=args.dphi)
     groups = set(args.groups.split(","))
     sweeps = plan(mode, groups)
     folder = args.data or os.path.join(REPO, "docs", "data", "campaign", mode.name)
