@@ -234,52 +234,51 @@ void JobQueue::overlay(JobRow& row) const {
     row.lease_expires_ms = 0;
 }
 
-std::vector<uint64_t> JobQueue::cancel(uint64_t id) {
-    auto running = m_store
-                       .write([id](Connection& c) {
-                           std::vector<uint64_t> running;
-                           std::function<void(uint64_t)> cancelOne = [&](uint64_t job) {
-                               auto row = records::job(c, job);
-                               if (!row || isTerminal(row->state)) return;
-                               if (row->kind == JobKind::Sweep) {
-                                   records::requestCancel(c, job);
-                                   // Only the members this sweep created: a deduplicated point
-                                   // shared with another sweep keeps running for that one.
-                                   for (uint64_t m : records::ownSweepMembers(c, job)) cancelOne(m);
-                                   // Members shared with other sweeps may still run: finish now.
-                                   records::cancelSweep(c, job, nowUnixMs());
-                                   return;
-                               }
-                               if (row->state == JobState::Queued) {
-                                   JobQueue::setTerminal(c, job, JobState::Cancelled, "cancelled by request");
-                               } else {
-                                   records::requestCancel(c, job);
-                                   running.push_back(job);
-                               }
-                           };
-                           cancelOne(id);
-                           return running;
-                       }, WriteClass::Essential)
-                       .get();
+template <class F>
+auto JobQueue::writeEssentialAndNotify(F&& f) {
+    auto result = m_store.write(std::forward<F>(f), WriteClass::Essential).get();
     notifyChanged();
-    return running;
+    return result;
+}
+
+std::vector<uint64_t> JobQueue::cancel(uint64_t id) {
+    return writeEssentialAndNotify([id](Connection& c) {
+        std::vector<uint64_t> running;
+        std::function<void(uint64_t)> cancelOne = [&](uint64_t job) {
+            auto row = records::job(c, job);
+            if (!row || isTerminal(row->state)) return;
+            if (row->kind == JobKind::Sweep) {
+                records::requestCancel(c, job);
+                // Only the members this sweep created: a deduplicated point
+                // shared with another sweep keeps running for that one.
+                for (uint64_t m : records::ownSweepMembers(c, job)) cancelOne(m);
+                // Members shared with other sweeps may still run: finish now.
+                records::cancelSweep(c, job, nowUnixMs());
+                return;
+            }
+            if (row->state == JobState::Queued) {
+                JobQueue::setTerminal(c, job, JobState::Cancelled, "cancelled by request");
+            } else {
+                records::requestCancel(c, job);
+                running.push_back(job);
+            }
+        };
+        cancelOne(id);
+        return running;
+    });
 }
 
 int JobQueue::recover(const std::string& dead_owner_prefix) {
-    int n = m_store
-                .write([&](Connection& c) {
-                    auto jobs = records::staleLeases(c, dead_owner_prefix, nowUnixMs());
-                    for (const auto& j : jobs) {
-                        if (j.cancel_requested)
-                            endRun(c, j.id, JobState::Cancelled, "cancelled by request");
-                        else
-                            records::requeue(c, j.id);
-                    }
-                    return static_cast<int>(jobs.size());
-                }, WriteClass::Essential)
-                .get();
-    notifyChanged();
-    return n;
+    return writeEssentialAndNotify([&](Connection& c) {
+        auto jobs = records::staleLeases(c, dead_owner_prefix, nowUnixMs());
+        for (const auto& j : jobs) {
+            if (j.cancel_requested)
+                endRun(c, j.id, JobState::Cancelled, "cancelled by request");
+            else
+                records::requeue(c, j.id);
+        }
+        return static_cast<int>(jobs.size());
+    });
 }
 
 int JobQueue::requeueExpired(const std::string& live_prefix) {

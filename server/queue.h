@@ -120,6 +120,9 @@ private:
         int64_t finished_ms;
     };
     void overlay(JobRow& row) const;
+    // An Essential write (never shed under load) that wakes the waiters once committed.
+    template <class F>
+    auto writeEssentialAndNotify(F&& f);
 
     mutable std::mutex m_mutex;
     mutable std::condition_variable m_cv;

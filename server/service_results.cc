@@ -52,6 +52,19 @@ Status resolveState(Connection& c, const v1::StateRef& ref, StateRecord& out) {
     }
 }
 
+// GetState and GetForceChains: the state a StateRef names, its bytes in `s`, decoded into `w`,
+// and its info as ListStates gives it.
+Status loadState(Store& store, const v1::StateRef& ref, StateRecord& s, dem::WorldState& w, v1::StateInfo* info) {
+    {
+        auto r = store.read();
+        Status st = resolveState(*r, ref, s);
+        if (!st.ok()) return st;
+    }
+    w = dem::decodeState(s.data);
+    toProto(s, &w, info);
+    return Status::OK;
+}
+
 }  // namespace
 
 // ---------------------------------------------------------------- results
@@ -108,13 +121,8 @@ Status ShearJamService::GetState(grpc::ServerContext* ctx, const v1::GetStateReq
             return invalid("format", std::to_string(req->format()),
                            "STATE_FORMAT_NATIVE, STATE_FORMAT_LAMMPS_DATA or STATE_FORMAT_LAMMPS_DUMP");
         StateRecord s;
-        {
-            auto r = m_ctx.store.read();
-            Status st = resolveState(*r, req->state(), s);
-            if (!st.ok()) return st;
-        }
-        dem::WorldState w = dem::decodeState(s.data);
-        toProto(s, &w, out->mutable_info());
+        dem::WorldState w;
+        if (Status st = loadState(m_ctx.store, req->state(), s, w, out->mutable_info()); !st.ok()) return st;
         if (req->format() == v1::STATE_FORMAT_LAMMPS_DATA)
             out->set_lammps_data(dem::toLammpsData(w));
         else if (req->format() == v1::STATE_FORMAT_LAMMPS_DUMP)
@@ -152,13 +160,8 @@ Status ShearJamService::ListStates(grpc::ServerContext* ctx, const v1::ListState
 Status ShearJamService::GetForceChains(grpc::ServerContext* ctx, const v1::GetForceChainsRequest* req, v1::GetForceChainsResponse* out) {
     return guarded(m_ctx, ctx, "GetForceChains", [&]() -> Status {
         StateRecord s;
-        {
-            auto r = m_ctx.store.read();
-            Status st = resolveState(*r, req->state(), s);
-            if (!st.ok()) return st;
-        }
-        dem::WorldState w = dem::decodeState(s.data);
-        toProto(s, &w, out->mutable_info());
+        dem::WorldState w;
+        if (Status st = loadState(m_ctx.store, req->state(), s, w, out->mutable_info()); !st.ok()) return st;
         dem::World world(w, 1);
         const auto& p = world.particles();
         for (std::size_t k = 0; k < p.size(); ++k) {

@@ -295,11 +295,7 @@ void setRange(pb::Range* r, const std::string& text, const std::string& flag) {
 }
 
 std::string readText(const std::string& path, const std::string& what) {
-    std::ifstream in(path, std::ios::binary);
-    if (!in) throw CliError(kUsage, what + " " + path + ": cannot read the file", "check the path");
-    std::ostringstream ss;
-    ss << in.rdbuf();
-    return ss.str();
+    return readFileNamed(path, what + " " + path, "check the path");
 }
 
 void writeOut(const std::string& path, const std::string& bytes) {

@@ -1,22 +1,17 @@
 #include "connection.h"
 
 #include <cstdlib>
-#include <fstream>
 #include <iostream>
-#include <sstream>
 
 #include "embedded.h"
 #include "exit_codes.h"
+#include "values.h"
 
 namespace shearjam::cli {
 namespace {
 
 std::string readFile(const std::string& path, const std::string& flag) {
-    std::ifstream in(path, std::ios::binary);
-    if (!in) throw CliError(kUsage, flag + " = " + path + ": cannot read the file", "give the path of a PEM file");
-    std::ostringstream ss;
-    ss << in.rdbuf();
-    return ss.str();
+    return readFileNamed(path, flag + " = " + path, "give the path of a PEM file");
 }
 
 std::shared_ptr<grpc::Channel> makeChannel(const std::string& address, const ConnectionOptions& o) {

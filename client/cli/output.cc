@@ -265,6 +265,32 @@ std::string fmtUncertain(const pb::Uncertain& u, int precision = 4) {
     return fmt(u.value(), precision) + " ± " + fmt(u.error(), 2) + share;
 }
 
+
+// A phase diagram's cells by (phi, gamma0_I), exact values grouping as the classification does.
+using PhaseCells = std::map<std::pair<double, double>, std::string>;
+
+// The grid both phase views print: phi across, gamma0_I down (largest first), "." where no cell.
+void printPhaseTable(const PhaseCells& cell, std::ostream& os) {
+    std::set<double> phis;
+    std::set<double, std::greater<>> gammas;
+    for (const auto& [key, text] : cell) {
+        phis.insert(key.first);
+        gammas.insert(key.second);
+    }
+    std::vector<std::string> header = {"g0_I \\ phi"};
+    for (double p : phis) header.push_back(fmt(p));
+    Table t(header);
+    for (double g : gammas) {
+        std::vector<std::string> row = {fmt(g)};
+        for (double p : phis) {
+            auto it = cell.find({p, g});
+            row.push_back(it == cell.end() ? "." : it->second);
+        }
+        t.add(row);
+    }
+    t.print(os);
+}
+
 }  // namespace
 
 void printEnsemblePhase(const pb::GetPhaseDiagramResponse& d, std::ostream& os) {
@@ -281,26 +307,9 @@ void printEnsemblePhase(const pb::GetPhaseDiagramResponse& d, std::ostream& os) 
         os << "(no finished points yet)\n";
         return;
     }
-    std::set<double> phis;
-    std::set<double, std::greater<>> gammas;
-    std::map<std::pair<double, double>, const pb::PhaseCell*> cell;
-    for (const auto& c : d.cells()) {
-        phis.insert(c.phi());
-        gammas.insert(c.gamma0_initial());
-        cell[{c.phi(), c.gamma0_initial()}] = &c;
-    }
-    std::vector<std::string> header = {"g0_I \\ phi"};
-    for (double p : phis) header.push_back(fmt(p));
-    Table t(header);
-    for (double g : gammas) {
-        std::vector<std::string> row = {fmt(g)};
-        for (double p : phis) {
-            auto it = cell.find({p, g});
-            row.push_back(it == cell.end() ? "." : it->second->text() + (it->second->unconverged() ? "*" : ""));
-        }
-        t.add(row);
-    }
-    t.print(os);
+    PhaseCells cell;
+    for (const auto& c : d.cells()) cell[{c.phi(), c.gamma0_initial()}] = c.text() + (c.unconverged() ? "*" : "");
+    printPhaseTable(cell, os);
     // Where seeds disagree, every phase present.
     for (const auto& c : d.cells()) {
         if (static_cast<uint32_t>(std::max({c.jammed(), c.shear_jammed(), c.fragile(), c.unjammed()})) == c.seeds()) continue;
@@ -337,36 +346,19 @@ void printEnsemblePhase(const pb::GetPhaseDiagramResponse& d, std::ostream& os) 
 
 void printPhaseGrid(const pb::GetPhaseDiagramResponse& d, std::ostream& os) {
     // Exact values group (as the classification does); print with 4 significant digits.
-    std::set<double> phis;
-    std::set<double, std::greater<>> gammas;
-    std::map<std::pair<double, double>, std::string> cell;
-    for (const auto& l : d.labels()) {
-        phis.insert(l.phi());
-        gammas.insert(l.gamma0_initial());
-        cell[{l.phi(), l.gamma0_initial()}] = l.name() + (l.unconverged() ? "*" : "");
-    }
+    PhaseCells cell;
+    for (const auto& l : d.labels()) cell[{l.phi(), l.gamma0_initial()}] = l.name() + (l.unconverged() ? "*" : "");
     os << "phase diagram (J jammed, SJ shear jammed, F fragile, UJ unjammed; . not computed; "
           "* rests on an unconverged point; G' below its noise floor counts as below G_th)";
     if (d.points_finished() < d.points_total())
         os << " — partial: " << d.points_finished() << "/" << d.points_total() << " points finished";
     os << "\n";
     if (d.thetas_size() > 0) os << "each cell combines theta = " << thetaList(d) << "\n";
-    if (phis.empty()) {
+    if (cell.empty()) {
         os << "(no finished points yet)\n";
         return;
     }
-    std::vector<std::string> header = {"g0_I \\ phi"};
-    for (double p : phis) header.push_back(fmt(p));
-    Table t(header);
-    for (double g : gammas) {
-        std::vector<std::string> row = {fmt(g)};
-        for (double p : phis) {
-            auto it = cell.find({p, g});
-            row.push_back(it == cell.end() ? "." : it->second);
-        }
-        t.add(row);
-    }
-    t.print(os);
+    printPhaseTable(cell, os);
     // G'0 per phi, then gamma_DST per theta.
     std::map<double, std::string> g0;
     for (const auto& l : d.labels())

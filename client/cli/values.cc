@@ -6,7 +6,9 @@
 #include <limits>
 #include <cstdio>
 #include <cstdlib>
+#include <fstream>
 #include <numbers>
+#include <sstream>
 
 #include "exit_codes.h"
 
@@ -175,6 +177,14 @@ void strictIntegers(CLI::App* app) {
         opt->check(CLI::Validator([is_signed](std::string& v) { return checkInteger(v, is_signed); }, ""));
     }
     for (CLI::App* sub : app->get_subcommands([](CLI::App*) { return true; })) strictIntegers(sub);
+}
+
+std::string readFileNamed(const std::string& path, const std::string& subject, const std::string& hint) {
+    std::ifstream in(path, std::ios::binary);
+    if (!in) throw CliError(kUsage, subject + ": cannot read the file", hint);
+    std::ostringstream ss;
+    ss << in.rdbuf();
+    return ss.str();
 }
 
 }  // namespace shearjam::cli

@@ -24,6 +24,10 @@ std::vector<uint64_t> parseSeeds(const std::string& text, const std::string& fla
 // A closed range for result filters: "V" (exactly V), "A:B", "A:" (>= A), ":B" (<= B).
 std::pair<std::optional<double>, std::optional<double>> parseRange(const std::string& text, const std::string& flag);
 
+// The whole content of the file a flag or argument names. Throws CliError(kUsage)
+// "<subject>: cannot read the file" with `hint` when it cannot be opened.
+std::string readFileNamed(const std::string& path, const std::string& subject, const std::string& hint);
+
 // Whole numbers only, in the type's range, on every integer flag and argument of `app` and its
 // subcommands (CLI11 types them INT or UINT): "-3" for an id, "1e3", "99999999999999999999" are
 // usage errors naming the flag, instead of wrapping to 18446744073709551613 or saturating.
