@@ -10,8 +10,8 @@
 # 2 ranks for context. With SHEARJAM_BENCH_ALL=1 it first runs bench_shear over all sizes
 # (N = 1e3 ... 1.024e6, 1 and 2 threads; about 2 more minutes).
 #
-# Then the real workload on the dense jammed scene (scene.h: N = 4000, phi = 0.84, made by
-# dem::prepare and cached in the build folder, P = 0.021, Z = 3.8): our OscillationRun (stress every
+# Then the real workload on the dense jammed scene (scene.h: N = 4000, phi = 0.845, made by
+# dem::prepare and cached in the build folder, P = 0.011, Z = 4.0): our OscillationRun (stress every
 # step, G' per cycle, 256 samples per cycle; one initial and one probe cycle of gamma0 = 0.01 at
 # omega = 0.01, 25,134 steps) against LAMMPS on its exported data file for as many steps of the same
 # dt, writing the virial pxy every 10 steps with fix ave/time. REPS repetitions, ours then LAMMPS.

@@ -134,7 +134,7 @@ std::string describe(const SceneInfo& info) {
     std::ostringstream s;
     s.precision(3);
     if (info.tiles_per_side == 0)  // the dense scene: one prepared packing
-        s << "scene N=" << info.n << " (dem::prepare, phi " << kDensePhiInitial << " -> " << kPhi << " in steps of "
+        s << "scene N=" << info.n << " (dem::prepare, phi " << kDensePhiInitial << " -> " << kDensePhi << " in steps of "
           << kDenseDphi << ", " << info.relax_steps << " relaxation steps" << (info.relax_steps ? "" : ": read from the cache")
           << ", T=" << info.temperature << "): P=" << info.pressure << " Z=" << info.z << ", made in " << info.seconds << " s";
     else
@@ -174,7 +174,7 @@ Scene makeDenseScene(uint64_t seed) {
     spec.seed = seed;
     spec.phi_initial = kDensePhiInitial;
     spec.dphi = kDenseDphi;
-    spec.phi_targets = {kPhi};
+    spec.phi_targets = {kDensePhi};
     Scene scene;
     uint64_t steps = 0;
     dem::PreparationCallbacks cb;
@@ -190,8 +190,8 @@ Scene makeDenseScene(uint64_t seed) {
 }
 
 std::string defaultDenseCache(uint64_t seed) {
-    return std::string(SHEARJAM_BENCH_CACHE_DIR) + "/dense_scene_seed" + std::to_string(seed) + "_engine" +
-           SHEARJAM_ENGINE_VERSION + ".state";
+    return std::string(SHEARJAM_BENCH_CACHE_DIR) + "/dense_scene_seed" + std::to_string(seed) + "_phi" +
+           std::to_string(kDensePhi).substr(0, 5) + "_engine" + SHEARJAM_ENGINE_VERSION + ".state";
 }
 
 Scene denseScene(const std::string& cache_file, uint64_t seed) {

@@ -47,16 +47,18 @@ std::string describe(const SceneInfo& info);
 
 // The dense scene (issue 12): a jammed frictional packing made by the project's own compression,
 // dem::prepare with the paper's contact law (mu = 1): N = 4000 disks placed at random at
-// phi_I = 0.82 (seed), relaxed to T < 1e-8, compressed in steps of 0.005 with a relaxation after
-// each, delivered at phi = 0.84 with its tangential histories (P about 0.02, Z about 3.8). Takes a
-// few seconds; denseScene() keeps it in cache_file (written with dem::encodeState) and reads it
-// back on later runs. Throws std::runtime_error if the packing misses P >= 1e-2 or Z >= 3.5.
+// phi_I = 0.82 (seed), relaxed to mechanical equilibrium (MODEL.md §7), compressed in steps of
+// 0.005 with a relaxation after each, delivered at phi = 0.845 with its tangential histories
+// (seed 1: P = 0.0112, Z = 4.01). phi = 0.845, not 0.84: since the preparation relaxes to force
+// balance (engine 0.2.0), seed 1 at phi = 0.84 has P = 0.0086, short of issue 12's P >= 1e-2.
+// Takes a few seconds; denseScene() keeps it in cache_file (written with dem::encodeState) and
+// reads it back on later runs. Throws std::runtime_error if the packing misses P >= 1e-2 or Z >= 3.5.
 constexpr std::size_t kDenseN = 4000;
-constexpr double kDensePhiInitial = 0.82, kDenseDphi = 0.005;
+constexpr double kDensePhiInitial = 0.82, kDenseDphi = 0.005, kDensePhi = 0.845;
 Scene makeDenseScene(uint64_t seed = 1);
 Scene denseScene(const std::string& cache_file, uint64_t seed = 1);
-// Default cache file: in the build folder (SHEARJAM_BENCH_CACHE_DIR), named after the seed and the
-// engine version, so that an engine whose results changed makes its own scene. A change to
+// Default cache file: in the build folder (SHEARJAM_BENCH_CACHE_DIR), named after the seed, phi and
+// the engine version, so that an engine whose results changed makes its own scene. A change to
 // dem::prepare within one engine version is not seen: delete the file (or the build folder) then.
 std::string defaultDenseCache(uint64_t seed);
 
