@@ -208,10 +208,7 @@ void World::Impl::buildIncidence() {
         inc[fill[pairs[k].i]++] = static_cast<uint32_t>(2 * k);
         inc[fill[pairs[k].j]++] = static_cast<uint32_t>(2 * k + 1);
     }
-    pfx.assign(pairs.size(), 0.0);
-    pfy.assign(pairs.size(), 0.0);
-    pft.assign(pairs.size(), 0.0);
-    pstick.assign(pairs.size(), 0);
+    pout.assign(2 * pairs.size(), PairOut{});
     stats.pairs = pairs.size();
 }
 
@@ -242,10 +239,7 @@ StressTensor World::Impl::advance() {
     const ContactParams cp = this->cp;
     const double* d = p.d.data();
     NeighborPair* pr = pairs.data();
-    double* fxp = pfx.data();
-    double* fyp = pfy.data();
-    double* ftp = pft.data();
-    uint8_t* stp = pstick.data();
+    PairOut* out = pout.data();
     // Spin self-damping per sticking contact, dt zeta_t (d_i/2)^2 / I_i (MODEL.md §4); 0 disables.
     const double self_damping = ep.implicit_spin_damping ? dt * cp.zeta_t * 0.25 : 0.0;
 
@@ -259,8 +253,7 @@ StressTensor World::Impl::advance() {
         NeighborPair& q = pr[k];
         const PairGeometry g = geometry(q, off);
         if (g.r2 >= g.dij * g.dij) {  // apart: no force, history erased (MODEL.md §2)
-            fxp[k] = fyp[k] = ftp[k] = 0.0;
-            stp[k] = 0;
+            out[2 * k] = out[2 * k + 1] = PairOut{};
             q.ut = 0.0;
             return PairResult{0.0, 0.0, g.dx, g.dy, 0.0};
         }
@@ -272,10 +265,13 @@ StressTensor World::Impl::advance() {
         q.ut = c.ut;
         const double fx = c.fn * c.nx - c.ft * c.ny;
         const double fy = c.fn * c.ny + c.ft * c.nx;
-        fxp[k] = fx;
-        fyp[k] = fy;
-        ftp[k] = c.ft;
-        stp[k] = !c.sliding;
+        // j gets -F (MODEL.md §2), as -1.0 * F: the product the gather used to form, for any value.
+        const Lanes f = {fx, fy}, minus_one = {-1.0, -1.0};
+        const Lanes ts = {c.ft, c.sliding ? 0.0 : 1.0};
+        out[2 * k].f = f;
+        out[2 * k].ft_stick = ts;
+        out[2 * k + 1].f = minus_one * f;
+        out[2 * k + 1].ft_stick = ts;
         return PairResult{fx, fy, g.dx, g.dy, -c.un / g.dij};
     };
     // Pass 1 over pairs [kb, ke) (kStress: over stress blocks [kb, ke)); returns the largest overlap.
@@ -287,7 +283,6 @@ StressTensor World::Impl::advance() {
             for (std::size_t b = kb; b < ke; ++b) {
                 // Two lanes (F_x, F_y) per row of r (x) F: the same multiplications and sums as
                 // four scalars, lane by lane, in half the instructions.
-                typedef double Lanes __attribute__((vector_size(16)));
                 Lanes sx = {0.0, 0.0}, sy = {0.0, 0.0};  // (sxx, sxy), (syx, syy)
                 const std::size_t end = std::min(np, (b + 1) * kStressBlock);
                 for (std::size_t k = b * kStressBlock; k < end; ++k) {
@@ -314,16 +309,15 @@ StressTensor World::Impl::advance() {
         double disp2 = 0.0;
         int bad = 0;
         for (std::size_t i = ib; i < ie; ++i) {
-            double fx = 0.0, fy = 0.0, ft = 0.0;
-            unsigned sticking = 0;
+            // Sums in the order of the incidence list, lane by lane: (F_x, F_y) and (F_t, sticking
+            // contacts); the count is a small whole number, exact in a double.
+            Lanes f = {0.0, 0.0}, ts = {0.0, 0.0};
             for (uint32_t e = inc_start[i]; e < inc_start[i + 1]; ++e) {
-                const uint32_t k = inc[e] >> 1;
-                const double sign = (inc[e] & 1u) ? -1.0 : 1.0;
-                fx += sign * fxp[k];
-                fy += sign * fyp[k];
-                ft += ftp[k];
-                sticking += stp[k];
+                const PairOut& o = out[inc[e]];
+                f += o.f;
+                ts += o.ft_stick;
             }
+            const double fx = f[0], fy = f[1], ft = ts[0], sticking = ts[1];
             const double torque = -0.5 * d[i] * ft;  // -(d_i/2) F_t on both disks (MODEL.md §2)
             // Implicit self-damping: with a = dt zeta_t S (d_i/2)^2 / I_i for S sticking contacts,
             // taking that part of the torque at w^{n+1/2} turns the kick into w += dt T/(I (1 + a)).

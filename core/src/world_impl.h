@@ -9,6 +9,20 @@
 
 namespace dem {
 
+// Two doubles in one SSE2 register; GCC/Clang lower each operation to one instruction that does the
+// scalar operation lane by lane (with -ffp-contract=off: the same bits as two scalar operations).
+typedef double Lanes __attribute__((vector_size(16)));
+
+// A pair's force evaluation as one of its two disks gathers it (pass 2 of the step): the force on
+// that disk, the tangential force (same for both: MODEL.md §2) and 1.0 while the pair sticks (its
+// dashpot acts on the spins). Stored per pair and role at index 2 pair + role, the value the
+// incidence lists hold, so that the gather reads one 32-byte record per incidence and adds it in
+// two vector additions.
+struct alignas(32) PairOut {
+    Lanes f;           // (F_x, F_y) on this disk
+    Lanes ft_stick;    // (F_t, sticking)
+};
+
 // Geometry of one Verlet pair at the current positions (docs/MODEL.md §5).
 struct PairGeometry {
     double dx, dy;  // r_ij through the Lees–Edwards image stored with the pair
@@ -67,8 +81,7 @@ struct World::Impl {
 
     // Verlet list and its per-pair force results from the last force evaluation.
     std::vector<NeighborPair> pairs;
-    std::vector<double> pfx, pfy, pft;
-    std::vector<uint8_t> pstick;  // 1 while the pair sticks (its dashpot acts on the spins)
+    std::vector<PairOut> pout;  // 2 per pair: role 0 (i of the pair), role 1 (j)
     // Incidence lists: for particle i, inc[inc_start[i] .. inc_start[i+1]) = 2*pair + role
     // (role 0: i of the pair, 1: j). Summation in this fixed order makes the result independent
     // of how many threads run the loop.
