@@ -249,18 +249,30 @@ StressTensor World::Impl::advance() {
     struct PairResult {
         double fx, fy, dx, dy, overlap;
     };
-    auto pairForce = [&](std::size_t k) __attribute__((always_inline)) {
+    // Captures by value: a lambda holding references to these locals made the compiler reload
+    // each of them after every store of a pair result (the stores might alias them).
+    const double L = this->L;
+    double *px = p.x.data(), *py = p.y.data(), *pcx = p.cx.data(), *pcy = p.cy.data(), *pw = p.w.data();
+    auto pairForce = [=](std::size_t k) __attribute__((always_inline)) {
         NeighborPair& q = pr[k];
-        const PairGeometry g = geometry(q, off);
+        const uint32_t i = q.i, j = q.j;
+        // Geometry through the pair's Lees–Edwards image (MODEL.md §5), as PairGeometry/geometry().
+        PairGeometry g;
+        const double sx = q.kx * L + q.ky * off;
+        const double sy = q.ky * L;
+        g.dx = (px[i] - px[j]) - sx;
+        g.dy = (py[i] - py[j]) - sy;
+        g.r2 = g.dx * g.dx + g.dy * g.dy;
+        g.dij = 0.5 * (d[i] + d[j]);
         if (g.r2 >= g.dij * g.dij) {  // apart: no force, history erased (MODEL.md §2)
             out[2 * k] = out[2 * k + 1] = PairOut{};
             q.ut = 0.0;
             return PairResult{0.0, 0.0, g.dx, g.dy, 0.0};
         }
         // Laboratory relative velocity: c_i - c_j + gdot dy e_x (MODEL.md §3).
-        const double dvx = p.cx[q.i] - p.cx[q.j] + gdot_half * g.dy;
-        const double dvy = p.cy[q.i] - p.cy[q.j];
-        const double spin = d[q.i] * p.w[q.i] + d[q.j] * p.w[q.j];
+        const double dvx = pcx[i] - pcx[j] + gdot_half * g.dy;
+        const double dvy = pcy[i] - pcy[j];
+        const double spin = d[i] * pw[i] + d[j] * pw[j];
         const ContactEval c = evalContact(cp, g, dvx, dvy, spin, q.ut, dt);
         q.ut = c.ut;
         const double fx = c.fn * c.nx - c.ft * c.ny;
@@ -278,6 +290,7 @@ StressTensor World::Impl::advance() {
     // The stress is summed per block of kStressBlock pairs and the blocks in order afterwards, so
     // the sum does not depend on how the blocks are shared among threads.
     auto pairPass = [&](std::size_t kb, std::size_t ke) {
+        const auto force = pairForce;  // a local copy: its captures stay in registers
         double overlap = 0.0;
         if constexpr (kStress) {
             for (std::size_t b = kb; b < ke; ++b) {
@@ -286,7 +299,7 @@ StressTensor World::Impl::advance() {
                 Lanes sx = {0.0, 0.0}, sy = {0.0, 0.0};  // (sxx, sxy), (syx, syy)
                 const std::size_t end = std::min(np, (b + 1) * kStressBlock);
                 for (std::size_t k = b * kStressBlock; k < end; ++k) {
-                    const PairResult r = pairForce(k);
+                    const PairResult r = force(k);
                     overlap = std::max(overlap, r.overlap);
                     const Lanes f = {r.fx, r.fy};
                     sx += r.dx * f;
@@ -298,22 +311,24 @@ StressTensor World::Impl::advance() {
                 block_sums[4 * b + 3] = sy[1];
             }
         } else {
-            for (std::size_t k = kb; k < ke; ++k) overlap = std::max(overlap, pairForce(k).overlap);
+            for (std::size_t k = kb; k < ke; ++k) overlap = std::max(overlap, force(k).overlap);
         }
         return overlap;
     };
     // ---- pass 2: gather, kick, drift (MODEL.md §4) over particles [ib, ie) ----
     // Accumulates in locals and stores once: the per-thread result slots share a cache line, and
     // writing them per particle made two threads 2.5x slower than one (false sharing).
-    auto particlePass = [&](std::size_t ib, std::size_t ie, double& disp2_out, int& bad_out) {
+    const double *inv_mp = inv_m.data(), *inv_Ip = inv_I.data(), *xr = x_ref.data(), *yr = y_ref.data();
+    const uint32_t *inc_s = inc_start.data(), *incp = inc.data();
+    auto kickDrift = [=](std::size_t ib, std::size_t ie, double& disp2_out, int& bad_out) __attribute__((always_inline)) {
         double disp2 = 0.0;
         int bad = 0;
         for (std::size_t i = ib; i < ie; ++i) {
             // Sums in the order of the incidence list, lane by lane: (F_x, F_y) and (F_t, sticking
             // contacts); the count is a small whole number, exact in a double.
             Lanes f = {0.0, 0.0}, ts = {0.0, 0.0};
-            for (uint32_t e = inc_start[i]; e < inc_start[i + 1]; ++e) {
-                const PairOut& o = out[inc[e]];
+            for (uint32_t e = inc_s[i]; e < inc_s[i + 1]; ++e) {
+                const PairOut& o = out[incp[e]];
                 f += o.f;
                 ts += o.ft_stick;
             }
@@ -321,27 +336,32 @@ StressTensor World::Impl::advance() {
             const double torque = -0.5 * d[i] * ft;  // -(d_i/2) F_t on both disks (MODEL.md §2)
             // Implicit self-damping: with a = dt zeta_t S (d_i/2)^2 / I_i for S sticking contacts,
             // taking that part of the torque at w^{n+1/2} turns the kick into w += dt T/(I (1 + a)).
-            const double spin_gain = 1.0 / (1.0 + self_damping * sticking * d[i] * d[i] * inv_I[i]);
-            const double cy_old = p.cy[i];
-            const double cx = p.cx[i] + dt * (fx * inv_m[i] - gdot_half * cy_old);  // SLLOD: -gdot c_y e_x
-            const double cy = cy_old + dt * fy * inv_m[i];
-            const double w = p.w[i] + dt * torque * inv_I[i] * spin_gain;
-            const double y_mid = p.y[i] + 0.5 * dt * cy;
-            const double xn = p.x[i] + dt * cx + dgamma * y_mid;
-            const double yn = p.y[i] + dt * cy;
-            p.cx[i] = cx;
-            p.cy[i] = cy;
-            p.w[i] = w;
-            p.x[i] = xn;
-            p.y[i] = yn;
+            const double spin_gain = 1.0 / (1.0 + self_damping * sticking * d[i] * d[i] * inv_Ip[i]);
+            const double cy_old = pcy[i];
+            const double cx = pcx[i] + dt * (fx * inv_mp[i] - gdot_half * cy_old);  // SLLOD: -gdot c_y e_x
+            const double cy = cy_old + dt * fy * inv_mp[i];
+            const double w = pw[i] + dt * torque * inv_Ip[i] * spin_gain;
+            const double y_mid = py[i] + 0.5 * dt * cy;
+            const double xn = px[i] + dt * cx + dgamma * y_mid;
+            const double yn = py[i] + dt * cy;
+            pcx[i] = cx;
+            pcy[i] = cy;
+            pw[i] = w;
+            px[i] = xn;
+            py[i] = yn;
             const double step2 = dt * dt * (cx * cx + cy * cy);
             bad |= !std::isfinite(xn + yn + cx + cy + w) || step2 > max_step2;
-            const double ux = xn - x_ref[i] - dgamma_ref * y_ref[i];  // non-affine, for the rebuild test
-            const double uy = yn - y_ref[i];
+            const double ux = xn - xr[i] - dgamma_ref * yr[i];  // non-affine, for the rebuild test
+            const double uy = yn - yr[i];
             disp2 = std::max(disp2, ux * ux + uy * uy);
         }
         disp2_out = std::max(disp2_out, disp2);
         bad_out |= bad;
+    };
+
+    auto particlePass = [&](std::size_t ib, std::size_t ie, double& disp2_out, int& bad_out) {
+        const auto body = kickDrift;  // a local copy: its captures stay in registers
+        body(ib, ie, disp2_out, bad_out);
     };
 
     const std::size_t pass1_items = kStress ? nblocks : np;
