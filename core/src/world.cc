@@ -8,8 +8,10 @@
 #include <chrono>
 #include <cmath>
 #include <cstring>
+#include <limits>
 #include <numeric>
 #include <sstream>
+#include <type_traits>
 #include <tuple>
 #include <utility>
 
@@ -320,43 +322,81 @@ StressTensor World::Impl::advance() {
     // writing them per particle made two threads 2.5x slower than one (false sharing).
     const double *inv_mp = inv_m.data(), *inv_Ip = inv_I.data(), *xr = x_ref.data(), *yr = y_ref.data();
     const uint32_t *inc_s = inc_start.data(), *incp = inc.data();
+    // The kick and drift of particles i (T = double) or i, i + 1 (T = Lanes, one particle per lane):
+    // the same operations in the same order in every lane, so the same bits as one at a time.
+    // Returns the squared non-affine displacement(s); sets bad where a particle is non-finite or
+    // outran the skin (a mask per lane for Lanes).
+    auto kickDriftOf = [=](std::size_t i, auto fx, auto fy, auto ft, auto sticking, auto& bad) __attribute__((always_inline)) {
+        using T = decltype(fx);
+        auto at = [i](const double* a) __attribute__((always_inline)) {
+            T v;
+            std::memcpy(&v, a + i, sizeof v);
+            return v;
+        };
+        auto put = [i](double* a, T v) __attribute__((always_inline)) { std::memcpy(a + i, &v, sizeof v); };
+        const T di = at(d), inv_Ii = at(inv_Ip), inv_mi = at(inv_mp);
+        const T torque = -0.5 * di * ft;  // -(d_i/2) F_t on both disks (MODEL.md §2)
+        // Implicit self-damping: with a = dt zeta_t S (d_i/2)^2 / I_i for S sticking contacts,
+        // taking that part of the torque at w^{n+1/2} turns the kick into w += dt T/(I (1 + a)).
+        const T spin_gain = 1.0 / (1.0 + self_damping * sticking * di * di * inv_Ii);
+        const T cy_old = at(pcy), y_old = at(py);
+        const T cx = at(pcx) + dt * (fx * inv_mi - gdot_half * cy_old);  // SLLOD: -gdot c_y e_x
+        const T cy = cy_old + dt * fy * inv_mi;
+        const T w = at(pw) + dt * torque * inv_Ii * spin_gain;
+        const T y_mid = y_old + 0.5 * dt * cy;
+        const T xn = at(px) + dt * cx + dgamma * y_mid;
+        const T yn = y_old + dt * cy;
+        put(pcx, cx);
+        put(pcy, cy);
+        put(pw, w);
+        put(px, xn);
+        put(py, yn);
+        const T step2 = dt * dt * (cx * cx + cy * cy);
+        // Not finite, as !(|s| <= DBL_MAX): the same test as !std::isfinite(s), in either width.
+        const T sum = xn + yn + cx + cy + w;
+        const T big = (sum < 0.0 ? -sum : sum);
+        if constexpr (std::is_same_v<T, double>)
+            bad |= !(big <= std::numeric_limits<double>::max()) || step2 > max_step2;
+        else
+            bad |= ~(big <= std::numeric_limits<double>::max()) | (step2 > max_step2);
+        const T ux = xn - at(xr) - dgamma_ref * at(yr);  // non-affine, for the rebuild test
+        const T uy = yn - at(yr);
+        return ux * ux + uy * uy;
+    };
+    // Sums of particle i's pair results in the order of its incidence list, lane by lane: (F_x, F_y)
+    // and (F_t, sticking contacts); the count is a small whole number, exact in a double.
+    auto gather = [=](std::size_t i, Lanes& f, Lanes& ts) __attribute__((always_inline)) {
+        f = Lanes{0.0, 0.0};
+        ts = Lanes{0.0, 0.0};
+        for (uint32_t e = inc_s[i]; e < inc_s[i + 1]; ++e) {
+            const PairOut& o = out[incp[e]];
+            f += o.f;
+            ts += o.ft_stick;
+        }
+    };
     auto kickDrift = [=](std::size_t ib, std::size_t ie, double& disp2_out, int& bad_out) __attribute__((always_inline)) {
+        typedef long long Mask __attribute__((vector_size(16)));
         double disp2 = 0.0;
         int bad = 0;
-        for (std::size_t i = ib; i < ie; ++i) {
-            // Sums in the order of the incidence list, lane by lane: (F_x, F_y) and (F_t, sticking
-            // contacts); the count is a small whole number, exact in a double.
-            Lanes f = {0.0, 0.0}, ts = {0.0, 0.0};
-            for (uint32_t e = inc_s[i]; e < inc_s[i + 1]; ++e) {
-                const PairOut& o = out[incp[e]];
-                f += o.f;
-                ts += o.ft_stick;
-            }
-            const double fx = f[0], fy = f[1], ft = ts[0], sticking = ts[1];
-            const double torque = -0.5 * d[i] * ft;  // -(d_i/2) F_t on both disks (MODEL.md §2)
-            // Implicit self-damping: with a = dt zeta_t S (d_i/2)^2 / I_i for S sticking contacts,
-            // taking that part of the torque at w^{n+1/2} turns the kick into w += dt T/(I (1 + a)).
-            const double spin_gain = 1.0 / (1.0 + self_damping * sticking * d[i] * d[i] * inv_Ip[i]);
-            const double cy_old = pcy[i];
-            const double cx = pcx[i] + dt * (fx * inv_mp[i] - gdot_half * cy_old);  // SLLOD: -gdot c_y e_x
-            const double cy = cy_old + dt * fy * inv_mp[i];
-            const double w = pw[i] + dt * torque * inv_Ip[i] * spin_gain;
-            const double y_mid = py[i] + 0.5 * dt * cy;
-            const double xn = px[i] + dt * cx + dgamma * y_mid;
-            const double yn = py[i] + dt * cy;
-            pcx[i] = cx;
-            pcy[i] = cy;
-            pw[i] = w;
-            px[i] = xn;
-            py[i] = yn;
-            const double step2 = dt * dt * (cx * cx + cy * cy);
-            bad |= !std::isfinite(xn + yn + cx + cy + w) || step2 > max_step2;
-            const double ux = xn - xr[i] - dgamma_ref * yr[i];  // non-affine, for the rebuild test
-            const double uy = yn - yr[i];
-            disp2 = std::max(disp2, ux * ux + uy * uy);
+        Lanes disp2v = {0.0, 0.0};
+        Mask badv = {0, 0};
+        std::size_t i = ib;
+        for (; i + 1 < ie; i += 2) {
+            Lanes f0, ts0, f1, ts1;
+            gather(i, f0, ts0);
+            gather(i + 1, f1, ts1);
+            const Lanes fx = {f0[0], f1[0]}, fy = {f0[1], f1[1]}, ft = {ts0[0], ts1[0]}, st = {ts0[1], ts1[1]};
+            const Lanes u2 = kickDriftOf(i, fx, fy, ft, st, badv);
+            disp2v = disp2v < u2 ? u2 : disp2v;  // std::max per lane (a NaN is flagged by bad)
         }
+        for (; i < ie; ++i) {
+            Lanes f, ts;
+            gather(i, f, ts);
+            disp2 = std::max(disp2, kickDriftOf(i, f[0], f[1], ts[0], ts[1], bad));
+        }
+        disp2 = std::max(disp2, std::max(disp2v[0], disp2v[1]));
         disp2_out = std::max(disp2_out, disp2);
-        bad_out |= bad;
+        bad_out |= bad | (badv[0] != 0) | (badv[1] != 0);
     };
 
     auto particlePass = [&](std::size_t ib, std::size_t ie, double& disp2_out, int& bad_out) {
@@ -498,7 +538,8 @@ std::vector<FieldError> validate(const WorldState& s) {
     if (!e.empty()) return e;
     const double L = s.L;
     for (std::size_t k = 0; k < n; ++k) {
-        const std::string at = "[" + std::to_string(k) + "]";
+        // Built by appending: "[" + std::to_string(k) draws a false -Wrestrict from GCC 12 here.
+        const std::string at = std::string("[").append(std::to_string(k)).append("]");
         // Between rebuilds disks are not wrapped, but they never stray further than this.
         if (!(std::isfinite(p.x[k]) && p.x[k] >= -L && p.x[k] <= 2 * L)) bad("particles.x" + at, num(p.x[k]), "[-L, 2L]");
         if (!(std::isfinite(p.y[k]) && p.y[k] >= -L && p.y[k] <= 2 * L)) bad("particles.y" + at, num(p.y[k]), "[-L, 2L]");

@@ -249,6 +249,33 @@ TEST(Determinism, GoldenHash) {
     EXPECT_EQ(stateHash(plain.state()), 5471502289957039062ull) << "golden hash (explicit spin damping) changed";
 }
 
+// The step's vector paths (two disks per lane pair in the kick-drift, one left over at an odd
+// end; the stress in 2-lane sums) must give the bits of the plain scalar step: an odd N, a
+// team of 3 (chunks of 133 and 134 disks starting at odd indices) and the stress of every step
+// folded into the hash. The hash was taken with the engine before the vector paths (main at
+// 7c01f2c, one thread); 1 and 3 threads must both reproduce it.
+TEST(Determinism, GoldenHashOddSizeThreeThreadsWithStress) {
+    for (int threads : {1, 3}) {
+        double L;
+        Particles p = randomPacking(401, 0.84, 5, &L);
+        World w(ContactParams{}, randomStartEngine(threads), std::move(p), L);
+        w.setAdaptiveThreads(false);
+        w.step(300);
+        Oscillation osc;
+        osc.gamma0 = 0.05;
+        osc.omega = 0.01;
+        osc.t_origin = w.time();
+        w.setShear(osc);
+        uint64_t h = 0x9e3779b97f4a7c15ull;
+        for (int k = 0; k < 400; ++k) {
+            const StressTensor s = w.stepMeasuringStress();
+            const double v[4] = {s.xx, s.xy, s.yx, s.yy};
+            h = fnv1a(v, sizeof v, h);
+        }
+        EXPECT_EQ(stateHash(w.state()) ^ h, 17995630948431840528ull) << "golden hash changed, threads = " << threads;
+    }
+}
+
 TEST(Failure, RunawayOverlapStopsWithStepAndParticle) {
     double L;
     Particles p = randomPacking(100, 0.8, 4, &L);
