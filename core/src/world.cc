@@ -288,32 +288,119 @@ StressTensor World::Impl::advance() {
         out[2 * k + 1].ft_stick = ts;
         return PairResult{fx, fy, g.dx, g.dy, -c.un / g.dij};
     };
+    // Pairs k and k + 1 at once, one per lane: pairForce's operations in the same order in each
+    // lane (evalContact written out for Lanes), so the same bits. Both lanes compute the contact
+    // law; an apart pair's lane is then replaced by pairForce's apart results (zeros, history
+    // erased). The zero force of an apart pair reaches j as -0.0 here and +0.0 in pairForce: the
+    // same sums, since a sum begun at +0.0 is never -0.0 and adding a zero leaves it unchanged.
+    auto pairForce2 = [=](std::size_t k, PairResult& r0, PairResult& r1) __attribute__((always_inline)) {
+        NeighborPair& q0 = pr[k];
+        NeighborPair& q1 = pr[k + 1];
+        const uint32_t i0 = q0.i, j0 = q0.j, i1 = q1.i, j1 = q1.j;
+        auto of = [](const double* a, uint32_t u, uint32_t v) __attribute__((always_inline)) { return Lanes{a[u], a[v]}; };
+        const Lanes kx = {static_cast<double>(q0.kx), static_cast<double>(q1.kx)};
+        const Lanes ky = {static_cast<double>(q0.ky), static_cast<double>(q1.ky)};
+        const Lanes sx = kx * L + ky * off;
+        const Lanes sy = ky * L;
+        const Lanes dx = (of(px, i0, i1) - of(px, j0, j1)) - sx;
+        const Lanes dy = (of(py, i0, i1) - of(py, j0, j1)) - sy;
+        const Lanes r2 = dx * dx + dy * dy;
+        const Lanes di = of(d, i0, i1), dj = of(d, j0, j1);
+        const Lanes dij = 0.5 * (di + dj);
+        const LaneMask touch = ~(r2 >= dij * dij);  // pairForce's test, negated (a NaN r2 touches)
+        const Lanes zero = {0.0, 0.0};
+        if (!touch[0] && !touch[1]) {
+            out[2 * k] = out[2 * k + 1] = out[2 * k + 2] = out[2 * k + 3] = PairOut{};
+            q0.ut = q1.ut = 0.0;
+            r0 = PairResult{0.0, 0.0, dx[0], dy[0], 0.0};
+            r1 = PairResult{0.0, 0.0, dx[1], dy[1], 0.0};
+            return;
+        }
+        // Laboratory relative velocity: c_i - c_j + gdot dy e_x (MODEL.md §3).
+        const Lanes dvx = of(pcx, i0, i1) - of(pcx, j0, j1) + gdot_half * dy;
+        const Lanes dvy = of(pcy, i0, i1) - of(pcy, j0, j1);
+        const Lanes spin = di * of(pw, i0, i1) + dj * of(pw, j0, j1);
+        const Lanes ut = {q0.ut, q1.ut};
+        // evalContact (world_impl.h, MODEL.md §2, §4), lane by lane.
+        const Lanes r = sqrtLanes(r2);
+        const Lanes inv_r = 1.0 / r;
+        const Lanes nx = dx * inv_r, ny = dy * inv_r;
+        const Lanes vn = dvx * nx + dvy * ny;
+        const Lanes vt = -dvx * ny + dvy * nx - 0.5 * spin;
+        const Lanes un = r - dij;
+        const Lanes fn_el = -cp.kn * un;
+        const Lanes fn = fn_el - cp.zeta_n * vn;
+        const Lanes ut_trial = ut + vt * dt;
+        const Lanes ft_trial = -cp.kt * ut_trial - cp.zeta_t * vt;
+        const Lanes cap = cp.mu * fn_el;
+        const LaneMask sign = (LaneMask)Lanes{-0.0, -0.0};
+        const Lanes abs_ft = (Lanes)((LaneMask)ft_trial & ~sign);                    // std::fabs
+        const LaneMask sliding = ~(abs_ft < cap);
+        const Lanes capped = (Lanes)(((LaneMask)cap & ~sign) | ((LaneMask)ft_trial & sign));  // std::copysign
+        const Lanes ft = sliding ? capped : ft_trial;
+        const Lanes ut_new = sliding ? ut : ut_trial;
+        const Lanes fx_c = fn * nx - ft * ny;
+        const Lanes fy_c = fn * ny + ft * nx;
+        const Lanes overlap_c = -un / dij;
+        // Apart lanes take pairForce's apart results.
+        const Lanes fx = touch ? fx_c : zero, fy = touch ? fy_c : zero;
+        const Lanes ftm = touch ? ft : zero, stick = (touch & ~sliding) ? Lanes{1.0, 1.0} : zero;
+        const Lanes ut_out = touch ? ut_new : zero, overlap = touch ? overlap_c : zero;
+        q0.ut = ut_out[0];
+        q1.ut = ut_out[1];
+        const Lanes f0 = {fx[0], fy[0]}, f1 = {fx[1], fy[1]}, minus_one = {-1.0, -1.0};
+        const Lanes ts0 = {ftm[0], stick[0]}, ts1 = {ftm[1], stick[1]};
+        out[2 * k].f = f0;
+        out[2 * k].ft_stick = ts0;
+        out[2 * k + 1].f = minus_one * f0;
+        out[2 * k + 1].ft_stick = ts0;
+        out[2 * k + 2].f = f1;
+        out[2 * k + 2].ft_stick = ts1;
+        out[2 * k + 3].f = minus_one * f1;
+        out[2 * k + 3].ft_stick = ts1;
+        r0 = PairResult{fx[0], fy[0], dx[0], dy[0], overlap[0]};
+        r1 = PairResult{fx[1], fy[1], dx[1], dy[1], overlap[1]};
+    };
     // Pass 1 over pairs [kb, ke) (kStress: over stress blocks [kb, ke)); returns the largest overlap.
     // The stress is summed per block of kStressBlock pairs and the blocks in order afterwards, so
     // the sum does not depend on how the blocks are shared among threads.
     auto pairPass = [&](std::size_t kb, std::size_t ke) {
-        const auto force = pairForce;  // a local copy: its captures stay in registers
+        const auto force = pairForce;    // local copies: their captures stay in registers
+        const auto force2 = pairForce2;
         double overlap = 0.0;
         if constexpr (kStress) {
             for (std::size_t b = kb; b < ke; ++b) {
                 // Two lanes (F_x, F_y) per row of r (x) F: the same multiplications and sums as
                 // four scalars, lane by lane, in half the instructions.
                 Lanes sx = {0.0, 0.0}, sy = {0.0, 0.0};  // (sxx, sxy), (syx, syy)
-                const std::size_t end = std::min(np, (b + 1) * kStressBlock);
-                for (std::size_t k = b * kStressBlock; k < end; ++k) {
-                    const PairResult r = force(k);
+                auto add = [&](const PairResult& r) __attribute__((always_inline)) {
                     overlap = std::max(overlap, r.overlap);
                     const Lanes f = {r.fx, r.fy};
                     sx += r.dx * f;
                     sy += r.dy * f;
+                };
+                const std::size_t end = std::min(np, (b + 1) * kStressBlock);
+                std::size_t k = b * kStressBlock;
+                for (; k + 1 < end; k += 2) {
+                    PairResult r0, r1;
+                    force2(k, r0, r1);
+                    add(r0);  // pair order kept: k, then k + 1
+                    add(r1);
                 }
+                if (k < end) add(force(k));
                 block_sums[4 * b + 0] = sx[0];
                 block_sums[4 * b + 1] = sx[1];
                 block_sums[4 * b + 2] = sy[0];
                 block_sums[4 * b + 3] = sy[1];
             }
         } else {
-            for (std::size_t k = kb; k < ke; ++k) overlap = std::max(overlap, force(k).overlap);
+            std::size_t k = kb;
+            for (; k + 1 < ke; k += 2) {
+                PairResult r0, r1;
+                force2(k, r0, r1);
+                overlap = std::max(overlap, std::max(r0.overlap, r1.overlap));
+            }
+            if (k < ke) overlap = std::max(overlap, force(k).overlap);
         }
         return overlap;
     };

@@ -4,6 +4,10 @@
 #include <cmath>
 #include <vector>
 
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
+
 #include "dem/world.h"
 #include "thread_team.h"
 
@@ -12,6 +16,16 @@ namespace dem {
 // Two doubles in one SSE2 register; GCC/Clang lower each operation to one instruction that does the
 // scalar operation lane by lane (with -ffp-contract=off: the same bits as two scalar operations).
 typedef double Lanes __attribute__((vector_size(16)));
+typedef decltype(Lanes{} < Lanes{}) LaneMask;  // a comparison's result: all ones where true
+
+// sqrt per lane, correctly rounded as std::sqrt is (IEEE 754).
+inline Lanes sqrtLanes(Lanes v) {
+#if defined(__SSE2__)
+    return (Lanes)_mm_sqrt_pd((__m128d)v);
+#else
+    return Lanes{std::sqrt(v[0]), std::sqrt(v[1])};
+#endif
+}
 
 // A pair's force evaluation as one of its two disks gathers it (pass 2 of the step): the force on
 // that disk, the tangential force (same for both: MODEL.md §2) and 1.0 while the pair sticks (its
