@@ -8,7 +8,6 @@
 #include <chrono>
 #include <cmath>
 #include <cstring>
-#include <limits>
 #include <numeric>
 #include <sstream>
 #include <type_traits>
@@ -411,8 +410,8 @@ StressTensor World::Impl::advance() {
     const uint32_t *inc_s = inc_start.data(), *incp = inc.data();
     // The kick and drift of particles i (T = double) or i, i + 1 (T = Lanes, one particle per lane):
     // the same operations in the same order in every lane, so the same bits as one at a time.
-    // Returns the squared non-affine displacement(s); sets bad where a particle is non-finite or
-    // outran the skin (a mask per lane for Lanes).
+    // Returns the squared non-affine displacement(s); flags a particle that is non-finite or outran
+    // the skin (T = double: sets bad; Lanes: clears that lane of the ok mask).
     auto kickDriftOf = [=](std::size_t i, auto fx, auto fy, auto ft, auto sticking, auto& bad) __attribute__((always_inline)) {
         using T = decltype(fx);
         auto at = [i](const double* a) __attribute__((always_inline)) {
@@ -439,13 +438,15 @@ StressTensor World::Impl::advance() {
         put(px, xn);
         put(py, yn);
         const T step2 = dt * dt * (cx * cx + cy * cy);
-        // Not finite, as !(|s| <= DBL_MAX): the same test as !std::isfinite(s), in either width.
         const T sum = xn + yn + cx + cy + w;
-        const T big = (sum < 0.0 ? -sum : sum);
-        if constexpr (std::is_same_v<T, double>)
-            bad |= !(big <= std::numeric_limits<double>::max()) || step2 > max_step2;
-        else
-            bad |= ~(big <= std::numeric_limits<double>::max()) | (step2 > max_step2);
+        if constexpr (std::is_same_v<T, double>) {
+            bad |= !std::isfinite(sum) || step2 > max_step2;
+        } else {
+            // ok (all ones) while s - s == 0 (s finite) and step2 <= max_step2. Only whether some
+            // disk failed matters here (the failure is located and checked again after the loop),
+            // and a NaN step2 comes with a non-finite sum, so this flags the disks the scalar test does.
+            bad &= ((sum - sum) == 0.0) & (step2 <= max_step2);
+        }
         const T ux = xn - at(xr) - dgamma_ref * at(yr);  // non-affine, for the rebuild test
         const T uy = yn - at(yr);
         return ux * ux + uy * uy;
@@ -462,18 +463,17 @@ StressTensor World::Impl::advance() {
         }
     };
     auto kickDrift = [=](std::size_t ib, std::size_t ie, double& disp2_out, int& bad_out) __attribute__((always_inline)) {
-        typedef long long Mask __attribute__((vector_size(16)));
         double disp2 = 0.0;
         int bad = 0;
         Lanes disp2v = {0.0, 0.0};
-        Mask badv = {0, 0};
+        LaneMask okv = {-1, -1};
         std::size_t i = ib;
         for (; i + 1 < ie; i += 2) {
             Lanes f0, ts0, f1, ts1;
             gather(i, f0, ts0);
             gather(i + 1, f1, ts1);
             const Lanes fx = {f0[0], f1[0]}, fy = {f0[1], f1[1]}, ft = {ts0[0], ts1[0]}, st = {ts0[1], ts1[1]};
-            const Lanes u2 = kickDriftOf(i, fx, fy, ft, st, badv);
+            const Lanes u2 = kickDriftOf(i, fx, fy, ft, st, okv);
             disp2v = disp2v < u2 ? u2 : disp2v;  // std::max per lane (a NaN is flagged by bad)
         }
         for (; i < ie; ++i) {
@@ -483,7 +483,7 @@ StressTensor World::Impl::advance() {
         }
         disp2 = std::max(disp2, std::max(disp2v[0], disp2v[1]));
         disp2_out = std::max(disp2_out, disp2);
-        bad_out |= bad | (badv[0] != 0) | (badv[1] != 0);
+        bad_out |= bad | (okv[0] == 0) | (okv[1] == 0);
     };
 
     auto particlePass = [&](std::size_t ib, std::size_t ie, double& disp2_out, int& bad_out) {
