@@ -172,6 +172,8 @@ def parse_args(argv=None):
     p.add_argument("--n", type=int, help="override N")
     p.add_argument("--omega", type=float, help="override omega")
     p.add_argument("--large-omega", type=float, help="override the omega of the large amplitudes")
+    p.add_argument("--priority-boost", type=int, default=0,
+                   help="added to every sweep's queue priority (e.g. to run a cheap group ahead of a running campaign)")
     p.add_argument("--dphi", type=float, help="override the preparation's compression step")
     p.add_argument("--groups", default="main,theta,mu,nc",
                    help="which sweep groups to submit: main (Figs. 3-9, 12-14), iso (only main's smallest "
@@ -270,11 +272,11 @@ def estimate(mode: Mode, sweeps: list[Sweep], rate: float, folder: str) -> None:
         print(f"  up to {worst * mode.n:.3g} particle-steps if every point runs all {mode.max_cycles_probe} probe cycles")
 
 
-def submit(client, mode: Mode, sweeps: list[Sweep]) -> None:
+def submit(client, mode: Mode, sweeps: list[Sweep], boost: int = 0) -> None:
     for w in sweeps:
         if w.job.get("archived"):
             continue
-        prio = {"iso": 35, "main": 30, "sj": 28, "large": 25, "theta": 20, "mu": 10, "nc": 0}[w.group] - w.seed
+        prio = {"iso": 35, "main": 30, "sj": 28, "large": 25, "theta": 20, "mu": 10, "nc": 0}[w.group] - w.seed + boost
         w.job = client.submit_sweep(
             mode.n, w.phis, w.gammas, w.thetas, omega=w.omega, cycles_initial=w.nc_i,
             cycles_probe=mode.nc_f, samples_per_cycle=w.samples, dphi=mode.dphi, seed=w.seed, mu=w.mu,
@@ -812,7 +814,7 @@ def main(argv=None) -> int:
         todo = [w for w in sweeps if not w.job.get("archived")]
         log(f"{len(sweeps) - len(todo)} of {len(sweeps)} sweeps are complete in {folder} "
             f"(engine {info['engine_version']}): not run again")
-        submit(client, mode, todo)
+        submit(client, mode, todo, args.priority_boost)
         jobs = run_and_export(client, mode, todo, folder, info, args)
         bad = [j for j in jobs.values() if j["state"] in ("FAILED", "CANCELLED") and j["kind"] != "SWEEP"]
         unfinished = sum(j["state"] not in TERMINAL for j in jobs.values())
