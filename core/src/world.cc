@@ -210,6 +210,7 @@ void World::Impl::buildIncidence() {
         inc[fill[pairs[k].j]++] = static_cast<uint32_t>(2 * k + 1);
     }
     pout.assign(2 * pairs.size(), PairOut{});
+    pacc.assign(n, PairOut{});
     stats.pairs = pairs.size();
 }
 
@@ -250,11 +251,55 @@ StressTensor World::Impl::advance() {
     struct PairResult {
         double fx, fy, dx, dy, overlap;
     };
+    // Where a pair's results go. With the team: per pair and role (RecordSink), gathered per disk
+    // in pass 2 in the order of its incidence list, i.e. in pair order. On one thread: added at once
+    // to per-disk sums (ScatterSink), in pair order too, so the same sums in the same order: same
+    // bits, without the records and the gather. The sums of the disk that is i of a run of
+    // consecutive pairs stay in registers while the run lasts (no other pair of the run touches
+    // that disk); apart pairs add nothing (zeros leave a sum begun at +0.0 unchanged).
+    const Lanes minus_one = {-1.0, -1.0};  // j gets -F (MODEL.md §2) as -1.0 * F, for any value
+    struct RecordSink {
+        PairOut* out;
+        Lanes minus_one;
+        void apart(std::size_t k) { out[2 * k] = out[2 * k + 1] = PairOut{}; }
+        void put(std::size_t k, uint32_t, uint32_t, Lanes f, Lanes ts) {
+            out[2 * k].f = f;
+            out[2 * k].ft_stick = ts;
+            out[2 * k + 1].f = minus_one * f;
+            out[2 * k + 1].ft_stick = ts;
+        }
+        void flush() {}
+    };
+    struct ScatterSink {
+        PairOut* acc;
+        Lanes minus_one;
+        uint32_t cur = UINT32_MAX;  // the disk whose sums are in f, ts
+        Lanes f = {0.0, 0.0}, ts = {0.0, 0.0};
+        void apart(std::size_t) {}
+        void put(std::size_t, uint32_t i, uint32_t j, Lanes fi, Lanes tsi) {
+            if (i != cur) {
+                flush();
+                cur = i;
+                f = acc[i].f;
+                ts = acc[i].ft_stick;
+            }
+            f += fi;
+            ts += tsi;
+            acc[j].f += minus_one * fi;
+            acc[j].ft_stick += tsi;
+        }
+        void flush() {
+            if (cur == UINT32_MAX) return;
+            acc[cur].f = f;
+            acc[cur].ft_stick = ts;
+        }
+    };
+
     // Captures by value: a lambda holding references to these locals made the compiler reload
     // each of them after every store of a pair result (the stores might alias them).
     const double L = this->L;
     double *px = p.x.data(), *py = p.y.data(), *pcx = p.cx.data(), *pcy = p.cy.data(), *pw = p.w.data();
-    auto pairForce = [=](std::size_t k) __attribute__((always_inline)) {
+    auto pairForce = [=](std::size_t k, auto& sink) __attribute__((always_inline)) {
         NeighborPair& q = pr[k];
         const uint32_t i = q.i, j = q.j;
         // Geometry through the pair's Lees–Edwards image (MODEL.md §5), as PairGeometry/geometry().
@@ -266,7 +311,7 @@ StressTensor World::Impl::advance() {
         g.r2 = g.dx * g.dx + g.dy * g.dy;
         g.dij = 0.5 * (d[i] + d[j]);
         if (g.r2 >= g.dij * g.dij) {  // apart: no force, history erased (MODEL.md §2)
-            out[2 * k] = out[2 * k + 1] = PairOut{};
+            sink.apart(k);
             q.ut = 0.0;
             return PairResult{0.0, 0.0, g.dx, g.dy, 0.0};
         }
@@ -278,13 +323,7 @@ StressTensor World::Impl::advance() {
         q.ut = c.ut;
         const double fx = c.fn * c.nx - c.ft * c.ny;
         const double fy = c.fn * c.ny + c.ft * c.nx;
-        // j gets -F (MODEL.md §2), as -1.0 * F: the product the gather used to form, for any value.
-        const Lanes f = {fx, fy}, minus_one = {-1.0, -1.0};
-        const Lanes ts = {c.ft, c.sliding ? 0.0 : 1.0};
-        out[2 * k].f = f;
-        out[2 * k].ft_stick = ts;
-        out[2 * k + 1].f = minus_one * f;
-        out[2 * k + 1].ft_stick = ts;
+        sink.put(k, i, j, Lanes{fx, fy}, Lanes{c.ft, c.sliding ? 0.0 : 1.0});
         return PairResult{fx, fy, g.dx, g.dy, -c.un / g.dij};
     };
     // Pairs k and k + 1 at once, one per lane: pairForce's operations in the same order in each
@@ -292,7 +331,7 @@ StressTensor World::Impl::advance() {
     // law; an apart pair's lane is then replaced by pairForce's apart results (zeros, history
     // erased). The zero force of an apart pair reaches j as -0.0 here and +0.0 in pairForce: the
     // same sums, since a sum begun at +0.0 is never -0.0 and adding a zero leaves it unchanged.
-    auto pairForce2 = [=](std::size_t k, PairResult& r0, PairResult& r1) __attribute__((always_inline)) {
+    auto pairForce2 = [=](std::size_t k, PairResult& r0, PairResult& r1, auto& sink) __attribute__((always_inline)) {
         NeighborPair& q0 = pr[k];
         NeighborPair& q1 = pr[k + 1];
         const uint32_t i0 = q0.i, j0 = q0.j, i1 = q1.i, j1 = q1.j;
@@ -309,7 +348,8 @@ StressTensor World::Impl::advance() {
         const LaneMask touch = ~(r2 >= dij * dij);  // pairForce's test, negated (a NaN r2 touches)
         const Lanes zero = {0.0, 0.0};
         if (!touch[0] && !touch[1]) {
-            out[2 * k] = out[2 * k + 1] = out[2 * k + 2] = out[2 * k + 3] = PairOut{};
+            sink.apart(k);
+            sink.apart(k + 1);
             q0.ut = q1.ut = 0.0;
             r0 = PairResult{0.0, 0.0, dx[0], dy[0], 0.0};
             r1 = PairResult{0.0, 0.0, dx[1], dy[1], 0.0};
@@ -347,23 +387,15 @@ StressTensor World::Impl::advance() {
         const Lanes ut_out = touch ? ut_new : zero, overlap = touch ? overlap_c : zero;
         q0.ut = ut_out[0];
         q1.ut = ut_out[1];
-        const Lanes f0 = {fx[0], fy[0]}, f1 = {fx[1], fy[1]}, minus_one = {-1.0, -1.0};
-        const Lanes ts0 = {ftm[0], stick[0]}, ts1 = {ftm[1], stick[1]};
-        out[2 * k].f = f0;
-        out[2 * k].ft_stick = ts0;
-        out[2 * k + 1].f = minus_one * f0;
-        out[2 * k + 1].ft_stick = ts0;
-        out[2 * k + 2].f = f1;
-        out[2 * k + 2].ft_stick = ts1;
-        out[2 * k + 3].f = minus_one * f1;
-        out[2 * k + 3].ft_stick = ts1;
+        sink.put(k, i0, j0, Lanes{fx[0], fy[0]}, Lanes{ftm[0], stick[0]});  // pair k first, then k + 1
+        sink.put(k + 1, i1, j1, Lanes{fx[1], fy[1]}, Lanes{ftm[1], stick[1]});
         r0 = PairResult{fx[0], fy[0], dx[0], dy[0], overlap[0]};
         r1 = PairResult{fx[1], fy[1], dx[1], dy[1], overlap[1]};
     };
     // Pass 1 over pairs [kb, ke) (kStress: over stress blocks [kb, ke)); returns the largest overlap.
     // The stress is summed per block of kStressBlock pairs and the blocks in order afterwards, so
     // the sum does not depend on how the blocks are shared among threads.
-    auto pairPass = [&](std::size_t kb, std::size_t ke) {
+    auto pairPass = [&](std::size_t kb, std::size_t ke, auto sink) {
         const auto force = pairForce;    // local copies: their captures stay in registers
         const auto force2 = pairForce2;
         double overlap = 0.0;
@@ -382,11 +414,11 @@ StressTensor World::Impl::advance() {
                 std::size_t k = b * kStressBlock;
                 for (; k + 1 < end; k += 2) {
                     PairResult r0, r1;
-                    force2(k, r0, r1);
+                    force2(k, r0, r1, sink);
                     add(r0);  // pair order kept: k, then k + 1
                     add(r1);
                 }
-                if (k < end) add(force(k));
+                if (k < end) add(force(k, sink));
                 block_sums[4 * b + 0] = sx[0];
                 block_sums[4 * b + 1] = sx[1];
                 block_sums[4 * b + 2] = sy[0];
@@ -396,11 +428,12 @@ StressTensor World::Impl::advance() {
             std::size_t k = kb;
             for (; k + 1 < ke; k += 2) {
                 PairResult r0, r1;
-                force2(k, r0, r1);
+                force2(k, r0, r1, sink);
                 overlap = std::max(overlap, std::max(r0.overlap, r1.overlap));
             }
-            if (k < ke) overlap = std::max(overlap, force(k).overlap);
+            if (k < ke) overlap = std::max(overlap, force(k, sink).overlap);
         }
+        sink.flush();
         return overlap;
     };
     // ---- pass 2: gather, kick, drift (MODEL.md §4) over particles [ib, ie) ----
@@ -453,7 +486,14 @@ StressTensor World::Impl::advance() {
     };
     // Sums of particle i's pair results in the order of its incidence list, lane by lane: (F_x, F_y)
     // and (F_t, sticking contacts); the count is a small whole number, exact in a double.
-    auto gather = [=](std::size_t i, Lanes& f, Lanes& ts) __attribute__((always_inline)) {
+    PairOut* accp = pacc.data();
+    auto gather = [=](std::size_t i, Lanes& f, Lanes& ts, auto scattered) __attribute__((always_inline)) {
+        if constexpr (scattered) {  // summed in pass 1 (ScatterSink); left zero for the next step
+            f = accp[i].f;
+            ts = accp[i].ft_stick;
+            accp[i] = PairOut{};
+            return;
+        }
         f = Lanes{0.0, 0.0};
         ts = Lanes{0.0, 0.0};
         for (uint32_t e = inc_s[i]; e < inc_s[i + 1]; ++e) {
@@ -462,7 +502,7 @@ StressTensor World::Impl::advance() {
             ts += o.ft_stick;
         }
     };
-    auto kickDrift = [=](std::size_t ib, std::size_t ie, double& disp2_out, int& bad_out) __attribute__((always_inline)) {
+    auto kickDrift = [=](std::size_t ib, std::size_t ie, double& disp2_out, int& bad_out, auto scattered) __attribute__((always_inline)) {
         double disp2 = 0.0;
         int bad = 0;
         Lanes disp2v = {0.0, 0.0};
@@ -470,15 +510,15 @@ StressTensor World::Impl::advance() {
         std::size_t i = ib;
         for (; i + 1 < ie; i += 2) {
             Lanes f0, ts0, f1, ts1;
-            gather(i, f0, ts0);
-            gather(i + 1, f1, ts1);
+            gather(i, f0, ts0, scattered);
+            gather(i + 1, f1, ts1, scattered);
             const Lanes fx = {f0[0], f1[0]}, fy = {f0[1], f1[1]}, ft = {ts0[0], ts1[0]}, st = {ts0[1], ts1[1]};
             const Lanes u2 = kickDriftOf(i, fx, fy, ft, st, okv);
             disp2v = disp2v < u2 ? u2 : disp2v;  // std::max per lane (a NaN is flagged by bad)
         }
         for (; i < ie; ++i) {
             Lanes f, ts;
-            gather(i, f, ts);
+            gather(i, f, ts, scattered);
             disp2 = std::max(disp2, kickDriftOf(i, f[0], f[1], ts[0], ts[1], bad));
         }
         disp2 = std::max(disp2, std::max(disp2v[0], disp2v[1]));
@@ -486,9 +526,9 @@ StressTensor World::Impl::advance() {
         bad_out |= bad | (okv[0] == 0) | (okv[1] == 0);
     };
 
-    auto particlePass = [&](std::size_t ib, std::size_t ie, double& disp2_out, int& bad_out) {
+    auto particlePass = [&](std::size_t ib, std::size_t ie, double& disp2_out, int& bad_out, auto scattered) {
         const auto body = kickDrift;  // a local copy: its captures stay in registers
-        body(ib, ie, disp2_out, bad_out);
+        body(ib, ie, disp2_out, bad_out, scattered);
     };
 
     const std::size_t pass1_items = kStress ? nblocks : np;
@@ -514,8 +554,8 @@ StressTensor World::Impl::advance() {
     }
     if (single) {
         // One thread: no team, no synchronization.
-        max_overlap = pairPass(0, pass1_items);
-        particlePass(0, n, max_disp2_new, bad_particle);
+        max_overlap = pairPass(0, pass1_items, ScatterSink{pacc.data(), minus_one});
+        particlePass(0, n, max_disp2_new, bad_particle, std::true_type{});
         if (threads > 1) ++stats.single_thread_steps;
     } else {
         // Static contiguous chunks, one barrier between the passes. The chunking
@@ -526,9 +566,9 @@ StressTensor World::Impl::advance() {
         if (!team || team->size() != threads) team = std::make_unique<ThreadTeam>(threads);
         auto task = [&](int member, int members) {
             const std::size_t t = static_cast<std::size_t>(member), nt = static_cast<std::size_t>(members);
-            overlap_of[t] = pairPass(pass1_items * t / nt, pass1_items * (t + 1) / nt);
+            overlap_of[t] = pairPass(pass1_items * t / nt, pass1_items * (t + 1) / nt, RecordSink{out, minus_one});
             team->barrier();
-            particlePass(n * t / nt, n * (t + 1) / nt, disp2_of[t], bad_of[t]);
+            particlePass(n * t / nt, n * (t + 1) / nt, disp2_of[t], bad_of[t], std::false_type{});
         };
         team->run(task);
         for (int t = 0; t < threads; ++t) {

@@ -96,6 +96,7 @@ struct World::Impl {
     // Verlet list and its per-pair force results from the last force evaluation.
     std::vector<NeighborPair> pairs;
     std::vector<PairOut> pout;  // 2 per pair: role 0 (i of the pair), role 1 (j)
+    std::vector<PairOut> pacc;  // 1 per disk: its sums, added in pair order on one thread (all zero between steps)
     // Incidence lists: for particle i, inc[inc_start[i] .. inc_start[i+1]) = 2*pair + role
     // (role 0: i of the pair, 1: j). Summation in this fixed order makes the result independent
     // of how many threads run the loop.
