@@ -320,6 +320,10 @@ const std::vector<ApiLimit>& apiLimits() {
         {"OscillationParams.gamma0_probe", 0.0, 10.0, true, false, "as gamma0_initial"},
         {"OscillationParams.cycles_initial", 0.0, 10000.0, false, false, "a job that runs for years is a typo"},
         {"OscillationParams.cycles_probe", 1.0, 10000.0, false, false, "a job that runs for years is a typo"},
+        // No core counterpart: the queue's order is the daemon's alone. SetPriorityRequest and
+        // BisectRequest (its probes) use this row too.
+        {"SubmitJobRequest.priority", -1000.0, 1000.0, false, false,
+         "the scale SubmitJobRequest documents (higher runs first, FIFO within a priority)"},
     };
     return rows;
 }
@@ -411,7 +415,7 @@ std::vector<std::string> specWarnings(const v1::JobSpec& spec) {
 
 std::vector<dem::FieldError> validatePriority(int32_t priority) {
     std::vector<dem::FieldError> errors;
-    Check(errors, "").integer("priority", priority, -1000, 1000);
+    Check(errors, "").limited("priority", priority, "SubmitJobRequest.priority");
     return errors;
 }
 
@@ -469,7 +473,7 @@ std::vector<dem::FieldError> validateBisect(v1::BisectRequest& req, const v1::Pr
     Check c(errors, "");
     c.real("storage_modulus_threshold", req.storage_modulus_threshold(), 0.0, 1e6, true);
     c.real("viscosity_threshold", req.viscosity_threshold(), 0.0, 1e12, true);
-    c.integer("priority", req.priority(), -1000, 1000);
+    c.limited("priority", req.priority(), "SubmitJobRequest.priority");
     if (!(std::isfinite(req.resolution()) && req.resolution() > 0))
         c.error("resolution", num(req.resolution()), "> 0");
     else if (phi_th && req.resolution() < prep.dphi() * (1 - 1e-9))

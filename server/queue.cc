@@ -268,6 +268,28 @@ std::vector<uint64_t> JobQueue::cancel(uint64_t id) {
     });
 }
 
+std::optional<JobQueue::PriorityChange> JobQueue::setPriority(uint64_t id, int priority) {
+    auto out = m_store
+                   .write([id, priority](Connection& c) -> std::optional<PriorityChange> {
+                       auto row = records::job(c, id);
+                       if (!row) return std::nullopt;
+                       PriorityChange ch{row->kind, row->state, 0};
+                       if (row->kind == JobKind::Sweep) {
+                           if (isTerminal(row->state)) return ch;
+                           records::setSweepPriority(c, id, priority);
+                           ++ch.changed;
+                           for (uint64_t m : records::ownSweepMembers(c, id))
+                               if (records::setQueuedPriority(c, m, priority)) ++ch.changed;
+                       } else if (records::setQueuedPriority(c, id, priority)) {
+                           ++ch.changed;
+                       }
+                       return ch;
+                   })
+                   .get();
+    if (out && out->changed > 0) notifyChanged();
+    return out;
+}
+
 int JobQueue::recover(const std::string& dead_owner_prefix) {
     return writeEssentialAndNotify([&](Connection& c) {
         auto jobs = records::staleLeases(c, dead_owner_prefix, nowUnixMs());

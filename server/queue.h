@@ -89,6 +89,18 @@ public:
     // executor can stop them. A sweep cancels its own unfinished members.
     std::vector<uint64_t> cancel(uint64_t id);
 
+    // Reorders the queue: a QUEUED job gets `priority`; a sweep that has not finished gets it with
+    // the QUEUED members it created (as cancel: a point shared with another sweep is left alone).
+    // One writer transaction, so a job cannot be leased between the check and the change.
+    // nullopt: no such job. Otherwise the job's kind and state as the transaction found them, and
+    // how many rows changed (0 for a RUNNING or finished job: nothing was written).
+    struct PriorityChange {
+        JobKind kind = JobKind::Preparation;
+        JobState state = JobState::Queued;
+        int changed = 0;
+    };
+    std::optional<PriorityChange> setPriority(uint64_t id, int priority);
+
     // Startup recovery: RUNNING jobs whose owner starts with `dead_owner_prefix` (a previous local
     // daemon) or whose lease expired go back to QUEUED; those with a cancel request are CANCELLED.
     int recover(const std::string& dead_owner_prefix);

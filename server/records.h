@@ -149,6 +149,10 @@ void endJob(Connection& c, uint64_t id, JobState state, const std::string& error
 // RUNNING -> QUEUED (a no-op in any other state).
 void requeue(Connection& c, uint64_t id);
 void requestCancel(Connection& c, uint64_t id);
+// A QUEUED job's new priority; false (and nothing written) in any other state.
+bool setQueuedPriority(Connection& c, uint64_t id, int priority);
+// A sweep's own priority (its state is its members', so no state guard).
+void setSweepPriority(Connection& c, uint64_t id, int priority);
 void setProgress(Connection& c, uint64_t id, const std::string& progress);
 // QUEUED jobs depending on `id`.
 std::vector<uint64_t> queuedDependents(Connection& c, uint64_t id);

@@ -220,6 +220,16 @@ void requestCancel(Connection& c, uint64_t id) {
     c.prepare("UPDATE jobs SET cancel_requested = 1 WHERE id = ?")->bind(1, id).exec();
 }
 
+bool setQueuedPriority(Connection& c, uint64_t id, int priority) {
+    auto q = c.prepare("UPDATE jobs SET priority = ? WHERE id = ? AND state = ?");
+    q->bind(1, priority).bind(2, id).bind(3, code(JobState::Queued)).exec();
+    return c.changes() > 0;
+}
+
+void setSweepPriority(Connection& c, uint64_t id, int priority) {
+    c.prepare("UPDATE jobs SET priority = ? WHERE id = ? AND kind = ?")->bind(1, priority).bind(2, id).bind(3, code(JobKind::Sweep)).exec();
+}
+
 void setProgress(Connection& c, uint64_t id, const std::string& progress) {
     c.prepare("UPDATE jobs SET progress = ? WHERE id = ?")->bindBlob(1, progress).bind(2, id).exec();
 }

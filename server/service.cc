@@ -291,6 +291,25 @@ Status ShearJamService::CancelJob(grpc::ServerContext* ctx, const v1::CancelJobR
     });
 }
 
+Status ShearJamService::SetPriority(grpc::ServerContext* ctx, const v1::SetPriorityRequest* req, v1::Job* out) {
+    return guarded(m_ctx, ctx, "SetPriority", [&]() -> Status {
+        auto errors = validatePriority(req->priority());
+        if (!errors.empty()) return invalid(errors);
+        const auto change = m_ctx.queue.setPriority(req->job_id(), req->priority());
+        if (!change) return Status(StatusCode::NOT_FOUND, "job_id = " + std::to_string(req->job_id()) + " does not exist");
+        if (change->changed == 0) {
+            const std::string state = v1::JobState_Name(static_cast<v1::JobState>(change->state));
+            return Status(StatusCode::FAILED_PRECONDITION,
+                          "job " + std::to_string(req->job_id()) + " is " + state.substr(std::string("JOB_STATE_").size()) +
+                              ": a priority orders only queued jobs; its priority stays as it was");
+        }
+        jobToProto(req->job_id(), out);
+        spdlog::info("SetPriority: job {} to {} ({} job{})", req->job_id(), req->priority(), change->changed,
+                     change->changed == 1 ? "" : "s");
+        return Status::OK;
+    });
+}
+
 Status ShearJamService::WatchJob(grpc::ServerContext* ctx, const v1::WatchJobRequest* req, grpc::ServerWriter<v1::JobEvent>* writer) {
     return guarded(m_ctx, ctx, "WatchJob", [&]() -> Status {
         StreamSlot slot(m_open_streams, m_ctx.limits.max_streams);

@@ -37,6 +37,7 @@ public:
     grpc::Status GetJob(grpc::ServerContext*, const v1::GetJobRequest*, v1::Job*) override;
     grpc::Status ListJobs(grpc::ServerContext*, const v1::ListJobsRequest*, v1::ListJobsResponse*) override;
     grpc::Status CancelJob(grpc::ServerContext*, const v1::CancelJobRequest*, v1::Job*) override;
+    grpc::Status SetPriority(grpc::ServerContext*, const v1::SetPriorityRequest*, v1::Job*) override;
     grpc::Status WatchJob(grpc::ServerContext*, const v1::WatchJobRequest*, grpc::ServerWriter<v1::JobEvent>*) override;
     grpc::Status StreamLoop(grpc::ServerContext*, const v1::StreamLoopRequest*, grpc::ServerWriter<v1::LoopSample>*) override;
     grpc::Status QueryResults(grpc::ServerContext*, const v1::QueryResultsRequest*, v1::QueryResultsResponse*) override;

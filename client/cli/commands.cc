@@ -933,6 +933,23 @@ int cmdCancel(Session& s, uint64_t id) {
     return kOk;
 }
 
+int cmdPriority(Session& s, uint64_t id, int priority) {
+    auto& c = s.connection();
+    pb::SetPriorityRequest req;
+    req.set_job_id(id);
+    req.set_priority(priority);
+    pb::Job after;
+    auto ctx = c.context();
+    const grpc::Status st = c.stub().SetPriority(ctx.get(), req, &after);
+    if (st.error_code() == grpc::StatusCode::FAILED_PRECONDITION)  // waiting would not help: say what would
+        throw CliError(kNotReady, "set the priority of job " + std::to_string(id) + ": " + st.error_message(),
+                       "only queued jobs take a priority; `shearjam list --state queued` shows them");
+    c.check(st, "set the priority of job " + std::to_string(id));
+    std::cout << "job " << id << ": priority " << after.priority() << " (" << jobStateName(after.state()) << ")"
+              << (after.kind() == pb::JOB_KIND_SWEEP ? ", with its queued points" : "") << "\n";
+    return kOk;
+}
+
 int cmdState(Session& s, const StateOptions& o) {
     auto& c = s.connection();
     if (o.list) {

@@ -129,6 +129,7 @@ int cmdWatch(Session& s, uint64_t id, bool quiet);
 int cmdLoop(Session& s, const LoopOptions& o);
 int cmdResults(Session& s, const ResultsOptions& o);
 int cmdCancel(Session& s, uint64_t id);
+int cmdPriority(Session& s, uint64_t id, int priority);
 int cmdState(Session& s, const StateOptions& o);
 int cmdPhase(Session& s, const PhaseOptions& o);
 int cmdImport(Session& s, const ImportOptions& o);

@@ -86,7 +86,7 @@ int main(int argc, char** argv) {
         sub->footer("Lists: 0.80,0.82 | 0.80:0.84:0.01 (step) | 0.01:1:x10 (factor); angles: pi/2, 3pi/4.\n"
                     "Unset values take the daemon's defaults (the paper's parameters).");
 
-    // ---- list / show / watch / cancel
+    // ---- list / show / watch / cancel / priority
     auto* list = app.add_subcommand("list", "list jobs");
     ListOptions lo;
     list->add_option("--state", lo.states, "queued, running, succeeded, failed, cancelled (repeatable)")->delimiter(',');
@@ -106,6 +106,12 @@ int main(int argc, char** argv) {
     uint64_t cancel_id = 0;
     auto* cancel = app.add_subcommand("cancel", "cancel a job (a sweep: all its unfinished points)");
     cancel->add_option("id", cancel_id, "job id")->required();
+
+    uint64_t priority_id = 0;
+    int priority_value = 0;
+    auto* priority = app.add_subcommand("priority", "change a queued job's priority (a sweep: with its queued points)");
+    priority->add_option("id", priority_id, "job id")->required();
+    priority->add_option("priority", priority_value, "-1000..1000, higher runs first")->required();
 
     // ---- loop
     auto* loop = app.add_subcommand("loop", "stream an oscillation's sigma(gamma) loop live as CSV (or --view)");
@@ -208,6 +214,7 @@ int main(int argc, char** argv) {
         if (app.got_subcommand(show)) return cmdShow(session, show_id, show_json);
         if (app.got_subcommand(watch)) return cmdWatch(session, watch_id, co.quiet);
         if (app.got_subcommand(cancel)) return cmdCancel(session, cancel_id);
+        if (app.got_subcommand(priority)) return cmdPriority(session, priority_id, priority_value);
         if (app.got_subcommand(loop)) return cmdLoop(session, lpo);
         if (app.got_subcommand(results)) return cmdResults(session, ro);
         if (app.got_subcommand(state)) return cmdState(session, sto);

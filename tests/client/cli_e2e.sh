@@ -159,6 +159,15 @@ check "nested params and the same flat flags name one job ($NESTED, $FLAT)" test
 
 # Cancel: a long run, cancelled; watching it then exits 4.
 LONG=$("$CLI" "${S[@]}" -q submit oscillate --from-prep "$PREP" --phi 0.82 --gamma0 0.1 --omega 0.01 --cycles-initial 1000)
+# Priority: a job waiting behind LONG takes a new one; a finished job, an unknown one and a value
+# out of range are refused with the exit codes of docs/CLIENTS.md, and nothing changes.
+WAITING=$("$CLI" "${S[@]}" -q submit prepare --n 64 --phi 0.8 --dphi 1e-3 --seed 29 --depends-on "$LONG")
+expect 0 "job $WAITING: priority -3 \(QUEUED\)" "$CLI" "${S[@]}" priority "$WAITING" -3
+expect 0 "priority: -3" "$CLI" "${S[@]}" show "$WAITING"
+expect 2 "priority = 1001 is out of range: allowed \[-1000, 1000\]" "$CLI" "${S[@]}" priority "$WAITING" 1001
+expect 9 "job $PREP is SUCCEEDED: a priority orders only queued jobs" "$CLI" "${S[@]}" priority "$PREP" 5
+expect 5 "job_id = 999999 does not exist" "$CLI" "${S[@]}" priority 999999 5
+expect 0 "priority: -3" "$CLI" "${S[@]}" show "$WAITING"
 # CancelJob waits up to 3 s for the run to stop; a loaded machine may need longer (then RUNNING, stopping).
 expect 0 "CANCELLED|RUNNING" "$CLI" "${S[@]}" cancel "$LONG"
 expect 4 "CANCELLED" "$CLI" "${S[@]}" watch "$LONG"

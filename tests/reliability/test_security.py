@@ -67,6 +67,7 @@ with tempfile.TemporaryDirectory() as tmp:
         "ListJobs": lambda md: stub.ListJobs(pb.ListJobsRequest(), metadata=md, timeout=5),
         "GetJob": lambda md: stub.GetJob(pb.GetJobRequest(job_id=1), metadata=md, timeout=5),
         "CancelJob": lambda md: stub.CancelJob(pb.CancelJobRequest(job_id=1), metadata=md, timeout=5),
+        "SetPriority": lambda md: stub.SetPriority(pb.SetPriorityRequest(job_id=1, priority=5), metadata=md, timeout=5),
         "QueryResults": lambda md: stub.QueryResults(pb.QueryResultsRequest(), metadata=md, timeout=5),
         "ImportState": lambda md: stub.ImportState(pb.ImportStateRequest(lammps_data="x"), metadata=md, timeout=5),
         "WatchJob": lambda md: list(stub.WatchJob(pb.WatchJobRequest(job_id=1), metadata=md, timeout=5)),

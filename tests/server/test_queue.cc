@@ -107,6 +107,49 @@ TEST_F(QueueTest, CancelQueuedAtOnceRunningByRequest) {
     EXPECT_NE(queue.get(c)->error.find("was cancelled"), std::string::npos);
 }
 
+// SetPriority's queue side: a job raised above an earlier one is leased first; a running or
+// finished job keeps its priority (nothing written); a sweep takes its queued points with it.
+TEST_F(QueueTest, RaisedPriorityIsLeasedFirstAndOnlyQueuedJobsChange) {
+    uint64_t a = submitOne(queue, "a"), b = submitOne(queue, "b"), c = submitOne(queue, "c");
+    EXPECT_FALSE(queue.setPriority(999, 5));
+    auto ch = queue.setPriority(c, 5);
+    ASSERT_TRUE(ch);
+    EXPECT_EQ(ch->changed, 1);
+    EXPECT_EQ(queue.get(c)->priority, 5);
+    ASSERT_EQ(queue.lease("w", 1000ms)->id, c);  // raised above a and b, which came first
+    ch = queue.setPriority(c, -5);
+    ASSERT_TRUE(ch);
+    EXPECT_EQ(ch->state, JobState::Running);
+    EXPECT_EQ(ch->changed, 0);
+    EXPECT_EQ(queue.get(c)->priority, 5);
+    ASSERT_TRUE(queue.setPriority(a, -1));  // lowered below b
+    EXPECT_EQ(queue.lease("w", 1000ms)->id, b);
+    finish(store, b, JobState::Succeeded);
+    ch = queue.setPriority(b, 9);
+    EXPECT_EQ(ch->state, JobState::Succeeded);
+    EXPECT_EQ(ch->changed, 0);
+    EXPECT_EQ(queue.get(b)->priority, 0);
+    EXPECT_EQ(queue.lease("w", 1000ms)->id, a);
+
+    SubmitPlan p;
+    p.jobs.push_back(job("sweep", JobKind::Sweep));
+    p.jobs.push_back(job("prep"));
+    p.jobs[1].parent = 0;
+    auto point = job("point", JobKind::Oscillation);
+    point.parent = 0;
+    point.depends_on_plan = {1};
+    p.jobs.push_back(point);
+    auto o = queue.submit(p);
+    const uint64_t other = submitOne(queue, "other", 3);
+    ch = queue.setPriority(o.ids[0], 4);
+    ASSERT_TRUE(ch);
+    EXPECT_EQ(ch->kind, JobKind::Sweep);
+    EXPECT_EQ(ch->changed, 3);  // the sweep, its preparation and its point
+    for (uint64_t id : o.ids) EXPECT_EQ(queue.get(id)->priority, 4);
+    EXPECT_EQ(queue.lease("w", 1000ms)->id, o.ids[1]);  // ahead of `other` (3)
+    EXPECT_EQ(queue.lease("w", 1000ms)->id, other);     // the point waits for its preparation
+}
+
 TEST_F(QueueTest, RecoverRequeuesJobsOfADeadDaemon) {
     uint64_t a = submitOne(queue, "a"), b = submitOne(queue, "b");
     queue.lease("local/host/1/0", 60000ms);

@@ -340,3 +340,80 @@ TEST_F(ServiceTest, WatchReportsStateChangesAndEndsWhenTheJobEnds) {
     EXPECT_EQ(events.back().type(), v1::JobEvent::TYPE_STATE_CHANGED);
     EXPECT_EQ(events.back().job().state(), v1::JOB_STATE_SUCCEEDED);
 }
+
+namespace {
+
+grpc::Status setPriority(v1::ShearJam::Stub& stub, uint64_t id, int priority, v1::Job* out) {
+    grpc::ClientContext ctx;
+    ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(30));
+    v1::SetPriorityRequest req;
+    req.set_job_id(id);
+    req.set_priority(priority);
+    return stub.SetPriority(&ctx, req, out);
+}
+
+// One worker, so that the queue's order is the order in which jobs run.
+struct OneWorkerTest : ::testing::Test {
+    TempDir dir;
+    Daemon daemon{[this] {
+        auto o = testOptions(dir.file("jobs.db"));
+        o.workers = 1;
+        return o;
+    }()};
+    void SetUp() override { daemon.start(); }
+    v1::ShearJam::Stub& stub() { return daemon.stub(); }
+};
+
+}  // namespace
+
+// SetPriority through the API: while one job holds the only worker, a later job raised above an
+// earlier one runs first (read from the jobs' own start and end times, not from a clock); bad
+// input and a running or finished job are refused and change nothing.
+TEST_F(OneWorkerTest, SetPriorityReordersTheQueueAndRefusesWhatItCannotChange) {
+    v1::JobSpec prep_spec, blocker_spec;
+    *prep_spec.mutable_preparation() = smallPreparation({0.80});
+    const auto prep = submitOk(stub(), prep_spec);
+    *blocker_spec.mutable_oscillation() = smallOscillation(prep.id(), 0.80, 2000, 1);  // minutes if not stopped
+    const auto blocker = submitOk(stub(), blocker_spec);
+    waitUntil(stub(), blocker.id(), [](const v1::Job& j) { return j.state() == v1::JOB_STATE_RUNNING; });
+    v1::JobSpec first_spec, second_spec;
+    *first_spec.mutable_preparation() = smallPreparation({0.80}, 2);
+    *second_spec.mutable_preparation() = smallPreparation({0.80}, 3);
+    const auto first = submitOk(stub(), first_spec);
+    const auto second = submitOk(stub(), second_spec);
+
+    v1::Job out;
+    auto st = setPriority(stub(), second.id(), 5000, &out);
+    EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+    EXPECT_NE(st.error_message().find("priority = 5000 is out of range: allowed [-1000, 1000]"), std::string::npos)
+        << st.error_message();
+    EXPECT_EQ(setPriority(stub(), 99999, 1, &out).error_code(), grpc::StatusCode::NOT_FOUND);
+    st = setPriority(stub(), blocker.id(), 7, &out);
+    EXPECT_EQ(st.error_code(), grpc::StatusCode::FAILED_PRECONDITION);
+    EXPECT_NE(st.error_message().find("is RUNNING"), std::string::npos) << st.error_message();
+    EXPECT_EQ(getJob(stub(), blocker.id()).priority(), 0);
+    EXPECT_EQ(getJob(stub(), second.id()).priority(), 0);
+
+    ASSERT_TRUE(setPriority(stub(), second.id(), 7, &out).ok());
+    EXPECT_EQ(out.priority(), 7);
+    EXPECT_EQ(out.state(), v1::JOB_STATE_QUEUED);
+
+    grpc::ClientContext ctx;
+    v1::CancelJobRequest cancel;
+    cancel.set_job_id(blocker.id());
+    v1::Job cancelled;
+    ASSERT_TRUE(stub().CancelJob(&ctx, cancel, &cancelled).ok());
+    const auto a = waitTerminal(stub(), first.id());
+    const auto b = waitTerminal(stub(), second.id());
+    ASSERT_EQ(a.state(), v1::JOB_STATE_SUCCEEDED) << a.error();
+    ASSERT_EQ(b.state(), v1::JOB_STATE_SUCCEEDED) << b.error();
+    // One worker: the raised job ran to its end before the earlier one started.
+    EXPECT_LE(b.finished_unix_ms(), a.started_unix_ms());
+    EXPECT_EQ(a.attempts(), 1);
+    EXPECT_EQ(b.attempts(), 1);
+
+    st = setPriority(stub(), first.id(), 1, &out);
+    EXPECT_EQ(st.error_code(), grpc::StatusCode::FAILED_PRECONDITION);
+    EXPECT_NE(st.error_message().find("is SUCCEEDED"), std::string::npos) << st.error_message();
+    EXPECT_EQ(getJob(stub(), first.id()).priority(), 0);
+}

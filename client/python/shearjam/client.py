@@ -333,6 +333,12 @@ class Client:
     def cancel(self, job_id: int) -> dict:
         return to_dict(self._call("CancelJob", pb.CancelJobRequest(job_id=job_id)))
 
+    def set_priority(self, job_id: int, priority: int) -> dict:
+        """Reorders the queue: a QUEUED job (a sweep: with its queued points) gets `priority`
+        (-1000..1000, higher runs first). A running or finished job raises ShearjamError with code
+        FAILED_PRECONDITION; its priority stays. Returns the job after the change."""
+        return to_dict(self._call("SetPriority", pb.SetPriorityRequest(job_id=job_id, priority=priority)))
+
     def watch(self, job_id: int, timeout: float | None = None) -> Iterator[dict]:
         """Events of a job: {"type": "SNAPSHOT"|"STATE_CHANGED"|"PROGRESS", "job": {...}} until the
         job reaches a terminal state."""

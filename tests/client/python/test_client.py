@@ -169,6 +169,27 @@ def test_cancel(client):
     assert client.get_job(osc["id"])["state"] == "CANCELLED"
 
 
+def test_set_priority(client):
+    prep = client.submit_preparation(64, [0.80], seed=14, **SMALL)
+    osc = client.submit_oscillation(preparation=(prep["id"], 0.80), gamma0_initial=0.1, omega=0.01,
+                                    cycles_initial=1000, cycles_probe=1)
+    with pytest.raises(shearjam.InvalidArgument) as e:
+        client.set_priority(osc["id"], 1001)
+    assert "priority = 1001 is out of range: allowed [-1000, 1000]" in str(e.value)
+    with pytest.raises(shearjam.NotFound):
+        client.set_priority(99999, 1)
+    try:
+        # The point waits for its preparation at first; once it runs, its priority is final.
+        after = client.set_priority(osc["id"], -7)
+        assert after["priority"] == -7 and client.get_job(osc["id"])["priority"] == -7
+    except shearjam.ShearjamError as e:  # the preparation finished first and the point started
+        assert e.code == "FAILED_PRECONDITION" and "is RUNNING" in str(e), e
+    client.cancel(osc["id"])
+    with pytest.raises(shearjam.ShearjamError) as e:
+        client.set_priority(osc["id"], 3)
+    assert e.value.code == "FAILED_PRECONDITION" and "CANCELLED" in str(e.value)
+
+
 def test_states_download_and_import(client, sweep):
     rows = client.results(sweep_id=sweep["id"])
     native = client.get_state({"job_final": rows[0]["job_id"]})
