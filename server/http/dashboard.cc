@@ -9,6 +9,7 @@
 #include <unistd.h>
 
 #include <cctype>
+#include <charconv>
 #include <cerrno>
 #include <algorithm>
 #include <cstring>
@@ -17,6 +18,7 @@
 #include <stdexcept>
 #include <thread>
 
+#include "convert.h"
 #include "http/pages.h"
 #include "shearjam/v1/shearjam.grpc.pb.h"
 
@@ -335,6 +337,24 @@ void Dashboard::Impl::routes() {
         const auto st = stub->CancelJob(&ctx, r, &job);
         json(res, st, toJson(job));
     }));
+    // ?priority=P (or the same as a form field): SetPriority, whose own checks (range, state) answer.
+    s.Post(R"(/api/jobs/(\d{1,19})/priority)", guarded(false, [this](const httplib::Request& req, httplib::Response& res) {
+        const std::string text = req.get_param_value("priority");
+        int priority = 0;
+        const auto [end, ec] = std::from_chars(text.data(), text.data() + text.size(), priority);
+        if (text.empty() || ec != std::errc() || end != text.data() + text.size())
+            return json(res, grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                                          "priority = '" + text + "' is not a whole number: allowed " +
+                                              describeRange(apiLimit("SubmitJobRequest.priority"))), "");
+        grpc::ClientContext ctx;
+        prepare(ctx, req, true);
+        v1::SetPriorityRequest r;
+        r.set_job_id(std::stoull(req.matches[1]));
+        r.set_priority(priority);
+        v1::Job job;
+        const auto st = stub->SetPriority(&ctx, r, &job);
+        json(res, st, toJson(job));
+    }));
     s.Get("/api/results", guarded(false, [this](const httplib::Request& req, httplib::Response& res) {
         v1::QueryResultsRequest r;
         if (req.has_param("sweep")) r.set_sweep_id(std::stoull("0" + req.get_param_value("sweep")));
@@ -360,6 +380,15 @@ void Dashboard::Impl::routes() {
         v1::GetPhaseDiagramResponse d;
         const auto st = stub->GetPhaseDiagram(&ctx, r, &d);
         json(res, st, toJson(d));
+    }));
+    s.Get(R"(/api/ensemble/(\d{1,19}))", guarded(false, [this](const httplib::Request& req, httplib::Response& res) {
+        grpc::ClientContext ctx;
+        prepare(ctx, req, true);
+        v1::QueryEnsembleRequest r;
+        r.set_sweep_id(std::stoull(req.matches[1]));
+        v1::QueryEnsembleResponse e;
+        const auto st = stub->QueryEnsemble(&ctx, r, &e);
+        json(res, st, toJson(e));
     }));
     s.Get(R"(/state/(\d{1,19}))", guarded(true, [this](const httplib::Request& req, httplib::Response& res) {
         grpc::ClientContext ctx;

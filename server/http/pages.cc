@@ -44,9 +44,10 @@ std::string queuePage() {
     return layout("queue",
                   "<p id=\"count\" class=\"muted\">loading…</p>\n"
                   "<table id=\"jobs\"><thead><tr><th>id</th><th>kind</th><th>state</th><th>done</th>"
-                  "<th>cycle</th><th>ETA</th><th>parent</th><th></th></tr></thead><tbody></tbody></table>\n"
+                  "<th>cycle</th><th>ETA</th><th>parent</th><th>priority</th><th></th></tr></thead><tbody></tbody></table>\n"
                   "<p class=\"muted\">Refreshed every 2 s. Cancel asks the daemon (CancelJob); a sweep cancels its "
-                  "unfinished points.</p>",
+                  "unfinished points. A queued job's priority (−1000..1000, higher runs first) can be changed "
+                  "(SetPriority); a sweep's goes to its queued points.</p>",
                   "queueMain();");
 }
 
@@ -68,10 +69,15 @@ std::string sweepPage(uint64_t id) {
                   "<p>state <b id=\"state\">…</b> · <span id=\"points\"></span></p>\n"
                   "<h2>phase diagram</h2><p class=\"muted\">J jammed, SJ shear jammed, F fragile, UJ unjammed; "
                   "* rests on an unconverged point; θ of the grid: <span id=\"grid-theta\"></span></p>\n"
-                  "<table id=\"phase\"></table>\n"
-                  "<h2>G′(γ0_I)</h2><svg id=\"moduli\" width=\"640\" height=\"420\" data-points=\"0\"></svg>\n"
-                  "<p class=\"muted\">open triangles: below the noise floor (drawn at the floor); open squares: "
-                  "negative (drawn at |G′|).</p>",
+                  "<table id=\"phase\"></table>\n<p id=\"seeds\" class=\"muted\"></p>\n"
+                  "<h2>G′(γ0_I)</h2><svg id=\"moduli\" width=\"640\" height=\"420\" data-points=\"0\" "
+                  "data-errorbars=\"0\"></svg>\n"
+                  "<h2>G′0(φ)</h2><svg id=\"g0\" width=\"640\" height=\"360\" data-points=\"0\" "
+                  "data-errorbars=\"0\"></svg>\n"
+                  "<p class=\"muted\">open triangles: below the noise floor (G′: drawn at the floor; G′0, which "
+                  "counts such G′ as 0: drawn at the foot of the axis); open squares: negative (drawn at |G′|). "
+                  "With several seeds each point is the mean over the seeds, its bar ± one standard error; a bar "
+                  "reaching below zero runs to the foot of the log axis.</p>",
                   "sweepMain(\"" + n + "\");");
 }
 
@@ -152,11 +158,15 @@ function plot(svg, series, opt) {
   const W = Number(svg.getAttribute("width")), H = Number(svg.getAttribute("height"));
   const m = {l: 70, r: 120, t: 10, b: 45};
   const fx = opt.logx ? Math.log10 : (x) => x, fy = opt.logy ? Math.log10 : (y) => y;
-  const all = series.flatMap((s) => s.points).filter((p) => isFinite(fx(p[0])) && isFinite(fy(p[1])));
+  const drawable = (p) => isFinite(fx(p[0])) && (isFinite(fy(p[1])) || p[2] === "below");
+  const all = series.flatMap((s) => s.points).filter(drawable);
   svg.dataset.points = String(all.length);
+  svg.dataset.errorbars = "0";
   if (!all.length) { node("text", {x: W / 2, y: H / 2, "text-anchor": "middle"}, svg).textContent = "no data yet"; return; }
+  // The y range covers the points and their bars' ends (a lower end at or below 0 on a log axis: not).
+  const ys = all.flatMap((p) => [p[1], ...(p[3] ? [p[1] + p[3], p[1] - p[3]] : [])]).filter((y) => isFinite(fy(y)));
   let [x0, x1] = [Math.min(...all.map((p) => p[0])), Math.max(...all.map((p) => p[0]))];
-  let [y0, y1] = [Math.min(...all.map((p) => p[1])), Math.max(...all.map((p) => p[1]))];
+  let [y0, y1] = ys.length ? [Math.min(...ys), Math.max(...ys)] : [1, 1];
   if (x0 === x1) { x0 = opt.logx ? x0 / 2 : x0 - 1; x1 = opt.logx ? x1 * 2 : x1 + 1; }
   if (y0 === y1) { y0 = opt.logy ? y0 / 2 : y0 - 1; y1 = opt.logy ? y1 * 2 : y1 + 1; }
   const X = (x) => m.l + (fx(x) - fx(x0)) / (fx(x1) - fx(x0)) * (W - m.l - m.r);
@@ -172,8 +182,16 @@ function plot(svg, series, opt) {
   }
   node("text", {x: (W - m.r + m.l) / 2, y: H - 8, "text-anchor": "middle"}, svg).textContent = opt.xlabel;
   node("text", {x: 14, y: (H - m.b) / 2, transform: `rotate(-90 14 ${(H - m.b) / 2})`, "text-anchor": "middle"}, svg).textContent = opt.ylabel;
+  let bars = 0;
   series.forEach((s, i) => {
-    const pts = s.points.filter((p) => isFinite(fx(p[0])) && isFinite(fy(p[1])));
+    // A below-noise value that is not drawable (0 on a log axis) sits at the foot of the axis.
+    const pts = s.points.filter(drawable).map((p) => isFinite(fy(p[1])) ? p : [p[0], y0, p[2], p[3]]);
+    for (const p of s.line ? [] : pts.filter((p) => p[3] > 0)) {
+      const lo = p[1] - p[3], top = Y(p[1] + p[3]), foot = isFinite(fy(lo)) ? Y(Math.max(lo, y0)) : Y(y0);
+      node("line", {class: "errorbar", x1: X(p[0]), x2: X(p[0]), y1: top, y2: foot, stroke: s.color}, svg);
+      for (const y of [top, foot]) node("line", {x1: X(p[0]) - 3, x2: X(p[0]) + 3, y1: y, y2: y, stroke: s.color}, svg);
+      ++bars;
+    }
     if (s.line && pts.length > 1)
       node("polyline", {class: "series", points: pts.map((p) => X(p[0]).toFixed(1) + "," + Y(p[1]).toFixed(1)).join(" "),
                         fill: "none", stroke: s.color, "stroke-width": 1.2, opacity: s.opacity || 1}, svg);
@@ -188,11 +206,13 @@ function plot(svg, series, opt) {
       node("text", {x: W - m.r + 24, y: m.t + 12 + 16 * i}, svg).textContent = s.label;
     }
   });
+  svg.dataset.errorbars = String(bars);
 }
 const COLORS = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2", "#17becf"];
 
 // ---- the queue
 async function refreshQueue() {
+  if (editing) return;
   try {
     const d = await api("/api/jobs");
     const jobs = d.jobs || [];
@@ -203,19 +223,34 @@ async function refreshQueue() {
         `<td>${esc(kind.toLowerCase())}</td><td class="state">${esc(st)}</td><td>${(100 * (p.fraction || 0)).toFixed(1)}%</td>` +
         `<td>${p.cycles_total ? p.cycle + "/" + p.cycles_total : ""}</td><td>${TERMINAL.includes(st) ? "" : eta(p.eta_seconds)}</td>` +
         `<td>${j.parent_id !== "0" ? j.parent_id : ""}</td>` +
+        `<td>${reorderable(j) ? `<input type="number" min="-1000" max="1000" step="1" size="5" value="${j.priority}" ` +
+          `data-priority-input="${j.id}"> <button data-priority="${j.id}">set</button>` : j.priority}</td>` +
         `<td>${TERMINAL.includes(st) ? "" : `<button data-cancel="${j.id}">cancel</button>`}</td></tr>`;
     }).join("");
     $("count").textContent = `${jobs.length} jobs, ${jobs.filter((j) => !TERMINAL.includes(short(j.state))).length} unfinished`;
     $("error").textContent = "";
   } catch (e) { showError(e); }
 }
+// SetPriority changes what waits: a queued job, or a sweep that has not finished (its queued points).
+const reorderable = (j) => short(j.state) === "QUEUED" || (short(j.kind) === "SWEEP" && !TERMINAL.includes(short(j.state)));
+let editing = false;  // a refresh would replace the number being typed
 function queueMain() {
   document.addEventListener("click", async (ev) => {
-    const id = ev.target.dataset ? ev.target.dataset.cancel : undefined;
+    const d = ev.target.dataset || {};
+    if (d.priority) {
+      const input = document.querySelector(`input[data-priority-input="${d.priority}"]`);
+      editing = false;
+      try { await api(`/api/jobs/${d.priority}/priority?priority=${encodeURIComponent(input.value.trim())}`, {method: "POST"}); }
+      catch (e) { showError(e); return; }
+      return refreshQueue();
+    }
+    const id = d.cancel;
     if (!id || !window.confirm("cancel job " + id + "?")) return;
     try { await api(`/api/jobs/${id}/cancel`, {method: "POST"}); } catch (e) { showError(e); }
     refreshQueue();
   });
+  document.addEventListener("focusin", (ev) => { if (ev.target.dataset && ev.target.dataset.priorityInput) editing = true; });
+  document.addEventListener("focusout", (ev) => { if (ev.target.dataset && ev.target.dataset.priorityInput) editing = false; });
   refreshQueue();
   setInterval(refreshQueue, 2000);
 }
@@ -319,39 +354,80 @@ async function stateMain(id) {
   } catch (e) { showError(e); }
 }
 
-// ---- a sweep: the phase grid filling in, G'(gamma0_I) per phi
+// ---- a sweep: the phase grid filling in (with several seeds: each cell's most frequent phase and
+// its fraction, "J 5/5"), G'(gamma0_I) per phi and G'0(phi) (several seeds: mean ± SE)
+const phaseName = (text) => String(text).split(" ")[0];
+function phaseGrid(d, multi) {
+  // One seed: the labels. Several: the cells, each seed classified on its own (GetPhaseDiagram).
+  const items = multi ? (d.cells || []) : (d.labels || []);
+  const phis = [...new Set(items.map((l) => l.phi))].sort((a, b) => a - b);
+  const gammas = [...new Set(items.map((l) => l.gamma0_initial))].sort((a, b) => b - a);
+  const at = new Map(items.map((l) => [l.phi + "/" + l.gamma0_initial, l]));
+  $("phase").innerHTML = `<thead><tr><th>γ0_I \\ φ</th>${phis.map((p) => `<th>${p}</th>`).join("")}</tr></thead><tbody>` +
+    gammas.map((g) => `<tr><th>${g}</th>` + phis.map((p) => {
+      const l = at.get(p + "/" + g);
+      if (!l) return `<td class="cell">.</td>`;
+      const name = multi ? phaseName(l.text) : l.name, star = l.unconverged ? "*" : "";
+      return multi ? `<td class="cell phase-${esc(name)}" data-phase="${esc(name)}" data-seeds="${l.seeds}" ` +
+                     `title="J ${l.jammed}, SJ ${l.shear_jammed}, F ${l.fragile}, UJ ${l.unjammed}">${esc(l.text)}${star}</td>`
+                   : `<td class="cell phase-${esc(name)}" data-phase="${esc(name)}">${esc(name)}${star}</td>`;
+    }).join("") + "</tr>").join("") + "</tbody>";
+}
+// [x, y, mark, error]: a mean over seeds with its standard error, or one seed's value.
+function modulusPoint(x, value, below, floor, error) {
+  if (below) return [x, floor, "below"];  // noise: a bar around the floor would say nothing
+  return [x, Math.abs(value), value < 0 ? "neg" : "", error];
+}
 async function sweepMain(id) {
   const refresh = async () => {
     try {
-      const [job, d, res] = await Promise.all([api(`/api/jobs/${id}`), api(`/api/phase/${id}`), api(`/api/results?sweep=${id}`)]);
+      const [job, d, res, ens] = await Promise.all([api(`/api/jobs/${id}`), api(`/api/phase/${id}`),
+        api(`/api/results?sweep=${id}`), api(`/api/ensemble/${id}`)]);
       $("state").textContent = short(job.state) + (job.error ? ": " + job.error : "");
       $("points").textContent = `${d.points_finished}/${d.points_total} points finished`;
-      const labels = d.labels || [];
-      const phis = [...new Set(labels.map((l) => l.phi))].sort((a, b) => a - b);
-      const gammas = [...new Set(labels.map((l) => l.gamma0_initial))].sort((a, b) => b - a);
-      const cell = new Map(labels.map((l) => [l.phi + "/" + l.gamma0_initial, l]));
-      $("phase").innerHTML = `<thead><tr><th>γ0_I \\ φ</th>${phis.map((p) => `<th>${p}</th>`).join("")}</tr></thead><tbody>` +
-        gammas.map((g) => `<tr><th>${g}</th>` + phis.map((p) => {
-          const l = cell.get(p + "/" + g);
-          return l ? `<td class="cell phase-${esc(l.name)}" data-phase="${esc(l.name)}">${esc(l.name)}${l.unconverged ? "*" : ""}</td>` : `<td class="cell">.</td>`;
-        }).join("") + "</tr>").join("") + "</tbody>";
-      const rows = res.rows || [];
+      const seeds = ens.seeds || [], multi = seeds.length > 1;
+      phaseGrid(d, multi);
+      $("seeds").textContent = multi ? `${seeds.length} seeds (${seeds.join(", ")}): each cell shows its most frequent phase ` +
+        `and the fraction of the seeds in it; hover for all four counts` : "";
+      const rows = multi ? (ens.rows || []) : (res.rows || []);
       const thetas = [...new Set(rows.map((r) => r.theta))].sort((a, b) => a - b);
       $("grid-theta").textContent = thetas.length ? "the classification combines every θ; G′ below at θ = " + thetas[0] : "";
       const byPhi = new Map();
       for (const r of rows.filter((r) => r.theta === thetas[0])) {
-        const q = r.quality || {};
-        const y = q.storage_below_noise ? q.noise_floor : Math.abs(r.storage_modulus);
-        const mark = q.storage_below_noise ? "below" : (r.storage_modulus < 0 ? "neg" : "");
+        let p;
+        if (multi) {
+          const g = r.storage_modulus || {};
+          if (g.mean === undefined) continue;
+          // Below noise when every seed was (their mean is noise); the bar is the seeds' spread.
+          p = modulusPoint(r.gamma0_initial, g.mean, r.storage_below_noise === (r.seeds || []).length, r.noise_floor, g.standard_error);
+        } else {
+          const q = r.quality || {};
+          p = modulusPoint(r.gamma0_initial, r.storage_modulus, q.storage_below_noise, q.noise_floor);
+        }
         if (!byPhi.has(r.phi)) byPhi.set(r.phi, []);
-        byPhi.get(r.phi).push([r.gamma0_initial, y, mark]);
+        byPhi.get(r.phi).push(p);
       }
       const series = [...byPhi.keys()].sort((a, b) => a - b).flatMap((phi, i) => {
         const pts = byPhi.get(phi).sort((a, b) => a[0] - b[0]);
         return [{points: pts.filter((p) => !p[2]), line: true, color: COLORS[i % COLORS.length], label: "φ = " + phi},
                 {points: pts, line: false, color: COLORS[i % COLORS.length]}];
       });
-      plot($("moduli"), series, {xlabel: "γ0_I (initial strain amplitude)", ylabel: "G′ [kn]", logx: true, logy: true});
+      plot($("moduli"), series, {xlabel: "γ0_I (initial strain amplitude)", ylabel: (multi ? "mean G′ [kn]" : "G′ [kn]"), logx: true, logy: true});
+      // G'0(phi): one value per phi (every cell of a phi carries the same).
+      const g0 = new Map();
+      for (const c of multi ? (d.cells || []) : (d.labels || [])) {
+        if (g0.has(c.phi)) continue;
+        if (multi) {
+          const e = c.storage_modulus_zero || {};
+          if (e.mean !== undefined) g0.set(c.phi, e.mean > 0 ? [c.phi, e.mean, "", e.standard_error] : [c.phi, Math.abs(e.mean), e.mean < 0 ? "neg" : "below", e.standard_error]);
+        } else {
+          g0.set(c.phi, [c.phi, c.storage_modulus_zero, c.storage_modulus_zero_below_noise ? "below" : "", undefined]);
+        }
+      }
+      const g0pts = [...g0.values()].sort((a, b) => a[0] - b[0]);
+      plot($("g0"), [{points: g0pts.filter((p) => !p[2]), line: true, color: COLORS[0], label: multi ? "mean over seeds" : "G′0"},
+                     {points: g0pts, line: false, color: COLORS[0]}],
+           {xlabel: "φ (area fraction)", ylabel: "G′0 [kn]", logy: true});
       $("error").textContent = "";
       if (!TERMINAL.includes(short(job.state))) setTimeout(refresh, 3000);
     } catch (e) { showError(e); setTimeout(refresh, 5000); }

@@ -8,7 +8,9 @@ token gets and the page of a bad job id. One screenshot per page goes to
 import os
 import re
 import shutil
+import json
 import subprocess
+import urllib.request
 
 import pytest
 
@@ -89,3 +91,56 @@ def test_login_page_for_a_missing_token_and_a_page_for_a_bad_job(token_daemon, o
     assert 'id="auth-error"' in dom and "needs the daemon's token" in dom and 'name="token"' in dom
     dom = browse(open_daemon.base + "/job/99999", tmp_path, "bad_job")
     assert re.search(r'id="http-error" data-status="404">404: ', dom) and "99999" in dom
+
+
+def test_queue_page_has_a_priority_control_and_a_post_changes_the_priority(open_daemon, tmp_path):
+    c = open_daemon.client
+    prep = c.submit_preparation(64, [0.80], seed=81, dphi=1e-2)
+    running = c.submit_oscillation(preparation=(prep["id"], 0.80), gamma0_initial=0.1, omega=0.01,
+                                   cycles_initial=1000, cycles_probe=1)
+    waiting = c.submit_oscillation(preparation=(prep["id"], 0.80), gamma0_initial=0.2, omega=0.01,
+                                   cycles_initial=1, cycles_probe=1, depends_on=[running["id"]])
+    try:
+        dom = browse(open_daemon.base + "/", tmp_path, "queue_priority")
+        assert error_text(dom) == "", error_text(dom)
+        wid = waiting["id"]
+        row = re.search(rf'<tr class="job" data-id="{wid}" data-state="QUEUED">(.*?)</tr>', dom, re.S).group(1)
+        # The control sits next to cancel, showing the job's priority now.
+        assert re.search(rf'<input type="number"[^>]*value="0" data-priority-input="{wid}">', row), row
+        assert f'<button data-priority="{wid}">set</button>' in row and f'<button data-cancel="{wid}">cancel</button>' in row
+        finished = re.search(rf'<tr class="job" data-id="{open_daemon.sweep["id"]}"[^>]*>(.*?)</tr>', dom, re.S).group(1)
+        assert "data-priority" not in finished  # a finished job has nothing to reorder
+        # What the button sends.
+        req = urllib.request.Request(open_daemon.base + f"/api/jobs/{wid}/priority?priority=9", data=b"", method="POST")
+        with urllib.request.urlopen(req, timeout=60) as r:
+            assert r.status == 200 and json.loads(r.read())["priority"] == 9
+        assert c.get_job(wid)["priority"] == 9
+        dom = browse(open_daemon.base + "/", tmp_path)
+        assert re.search(rf'<input type="number"[^>]*value="9" data-priority-input="{wid}">', dom)
+    finally:
+        c.cancel(running["id"])
+
+
+def test_sweep_page_shows_phase_fractions_over_seeds_with_error_bars(open_daemon, tmp_path):
+    """A 2-seed sweep: each cell reads like `J 2/2`, and the G'(gamma0_I) and G'0(phi) points carry
+    error bars (mean ± SE over the seeds). Seed 5's points are those of the fixture's sweep
+    (deduplicated); seed 6 runs its own."""
+    c = open_daemon.client
+    job = c.submit_sweep(64, phis=[0.80, 0.84], gamma0_initials=[0.01, 0.1], thetas=[0.0], dphi=1e-2, omega=0.1,
+                         cycles_initial=2, cycles_probe=1, samples_per_cycle=32, seeds=[5, 6])
+    sweep = c.wait(job["id"], timeout=300)
+    dom = browse(open_daemon.base + f"/sweep/{sweep['id']}", tmp_path, "sweep_seeds")
+    assert error_text(dom) == "", error_text(dom)
+    cells = re.findall(r'<td class="cell phase-(\w+)" data-phase="(\w+)" data-seeds="(\d+)"[^>]*>((?:J|SJ|F|UJ) [12]/2)\*?</td>', dom)
+    api_cells = c.phase_diagram(sweep["id"])["cells"]
+    assert len(cells) == len(api_cells) == 4  # 2 phi x 2 gamma0_I
+    assert sorted(text for _, _, _, text in cells) == sorted(cell["text"] for cell in api_cells)
+    assert all(seeds == "2" and text.startswith(name + " ") for name, _, seeds, text in cells)
+    assert "2 seeds (5, 6)" in dom
+    for svg_id, points in (("moduli", 4), ("g0", 2)):
+        svg = re.search(rf'<svg id="{svg_id}"[^>]*data-errorbars="(\d+)"[^>]*>(.*?)</svg>', dom, re.S)
+        markers = re.findall(r'class="point[ "]', svg.group(2))  # one marker per point, whatever its mark
+        assert len(markers) == points, (svg_id, len(markers))
+        bars = len(re.findall(r'class="errorbar"', svg.group(2)))
+        assert bars == int(svg.group(1)) > 0, (svg_id, bars)  # mean ± SE: at least one point has its bar
+    assert "mean G′ [kn]" in dom and "G′0 [kn]" in dom

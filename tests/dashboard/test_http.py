@@ -229,3 +229,36 @@ def test_live_streams_are_limited_and_leave_room_for_pages(open_daemon):
         c.cancel(osc["id"])  # ends the watches
         for h in conns:
             h.close()
+
+
+def test_priority_through_the_dashboard(token_daemon):
+    """POST /api/jobs/ID/priority is SetPriority with the cancel button's token rule: a queued job
+    takes the new priority; a bad value, a running job and a wrong token are refused, and nothing
+    changes."""
+    c = token_daemon.client
+    prep = c.submit_preparation(64, [0.80], seed=71, dphi=1e-2)
+    running = c.submit_oscillation(preparation=(prep["id"], 0.80), gamma0_initial=0.1, omega=0.01,
+                                   cycles_initial=1000, cycles_probe=1)
+    waiting = c.submit_oscillation(preparation=(prep["id"], 0.80), gamma0_initial=0.2, omega=0.01,
+                                   cycles_initial=1, cycles_probe=1, depends_on=[running["id"]])
+    url = token_daemon.base + f"/api/jobs/{waiting['id']}/priority"
+    try:
+        status, _, body = get(url + "?priority=12", bearer("not-the-token"), data=b"", method="POST")
+        assert status == 401 and "wrong token" in json.loads(body)["error"]
+        status, _, body = get(url + "?priority=abc", bearer(TOKEN), data=b"", method="POST")
+        assert status == 400 and "priority = 'abc' is not a whole number: allowed [-1000, 1000]" in json.loads(body)["error"]
+        status, _, body = get(url + "?priority=1001", bearer(TOKEN), data=b"", method="POST")
+        assert status == 400 and "priority = 1001 is out of range" in json.loads(body)["error"]
+        assert c.get_job(waiting["id"])["priority"] == 0
+        status, _, body = get(url + "?priority=-12", bearer(TOKEN), data=b"", method="POST")
+        assert status == 200, body
+        assert json.loads(body)["priority"] == -12 and c.get_job(waiting["id"])["priority"] == -12
+        # Behind its preparation at first: wait for it to start (the first event that is not QUEUED).
+        job = next(e["job"] for e in c.watch(running["id"]) if e["job"]["state"] != "QUEUED")
+        assert job["state"] == "RUNNING", job
+        status, _, body = get(token_daemon.base + f"/api/jobs/{running['id']}/priority",
+                              bearer(TOKEN), data=urllib.parse.urlencode({"priority": "3"}).encode(), method="POST")
+        assert status == 409 and "is RUNNING" in json.loads(body)["error"], body
+        assert c.get_job(running["id"])["priority"] == 0
+    finally:
+        c.cancel(running["id"])
