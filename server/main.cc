@@ -39,6 +39,10 @@ int main(int argc, char** argv) {
     std::string http;
     app.add_option("--http", http,
                    "HOST:PORT to serve the dashboard on (off by default; the same token, TLS and loopback rules as gRPC)");
+    double http_keepalive = 15;
+    app.add_option("--http-keepalive", http_keepalive,
+                   "seconds between the comment lines that keep an idle live stream of the dashboard open through proxies")
+        ->capture_default_str()->check(CLI::Range(0.01, 3600.0));
     app.add_option("--token-file", o.security.token_file,
                    "file holding the bearer token every call must send (authorization: Bearer <token>)")
         ->check(CLI::ExistingFile);
@@ -118,8 +122,9 @@ int main(int argc, char** argv) {
     try {
         server.start();
         if (!http.empty()) {
-            dashboard = std::make_unique<shearjam::Dashboard>(server.inProcessChannel(),
-                                                              shearjam::DashboardOptions{http, o.security});
+            shearjam::DashboardOptions d{http, o.security};
+            d.keepalive = std::chrono::milliseconds(static_cast<int64_t>(http_keepalive * 1000));
+            dashboard = std::make_unique<shearjam::Dashboard>(server.inProcessChannel(), d);
             dashboard->start();
         }
     } catch (const std::exception& e) {

@@ -13,6 +13,8 @@
 #include <cerrno>
 #include <algorithm>
 #include <cstring>
+#include <condition_variable>
+#include <functional>
 #include <mutex>
 #include <set>
 #include <stdexcept>
@@ -133,6 +135,60 @@ std::string bindError(const std::string& host, int port) {
     return why;
 }
 
+// Writes to an event stream from its reader's thread, and every `interval` of silence a comment
+// line from its own thread; on a failed write (the browser went away) it calls `gone`, which ends
+// the reader.
+class KeepAlive {
+public:
+    KeepAlive(httplib::DataSink& sink, std::chrono::milliseconds interval, std::function<void()> gone)
+        : m_sink(sink), m_gone(std::move(gone)), m_thread([this, interval] { run(interval); }) {}
+    ~KeepAlive() { stop(); }
+    KeepAlive(const KeepAlive&) = delete;
+    KeepAlive& operator=(const KeepAlive&) = delete;
+
+    bool write(const std::string& text) {
+        std::lock_guard<std::mutex> lk(m_mu);
+        m_ok = m_ok && m_sink.write(text.data(), text.size());
+        m_wrote = true;
+        return m_ok;
+    }
+    void stop() {
+        {
+            std::lock_guard<std::mutex> lk(m_mu);
+            m_stop = true;
+        }
+        m_cv.notify_all();
+        if (m_thread.joinable()) m_thread.join();
+    }
+
+private:
+    void run(std::chrono::milliseconds interval) {
+        std::unique_lock<std::mutex> lk(m_mu);
+        while (!m_stop) {
+            // Woken early only by stop(); a write in between postpones the comment (not needed).
+            if (m_cv.wait_for(lk, interval, [this] { return m_stop; })) break;
+            if (m_wrote) {
+                m_wrote = false;
+                continue;
+            }
+            static constexpr char kComment[] = ": keepalive\n\n";
+            if (m_ok && !m_sink.write(kComment, sizeof kComment - 1)) {
+                m_ok = false;
+                lk.unlock();
+                m_gone();
+                lk.lock();
+            }
+        }
+    }
+
+    httplib::DataSink& m_sink;
+    std::function<void()> m_gone;
+    std::mutex m_mu;
+    std::condition_variable m_cv;
+    bool m_stop = false, m_ok = true, m_wrote = false;
+    std::thread m_thread;  // last: started once the members above exist
+};
+
 }  // namespace
 
 struct Dashboard::Impl {
@@ -226,15 +282,19 @@ struct Dashboard::Impl {
             "text/event-stream",
             [this, ctx, request, open](size_t, httplib::DataSink& sink) {
                 auto reader = open(ctx.get(), request);
+                // The reader blocks while the job is idle, so a second thread sends the keepalive
+                // comments (SSE: a line starting with ':' is ignored by EventSource); one mutex
+                // keeps each chunk whole.
+                KeepAlive keep(sink, o.keepalive, [ctx] { ctx->TryCancel(); });
                 Reply msg;
                 while (reader->Read(&msg)) {
-                    std::string event = "data: " + toJson(msg) + "\n\n";
-                    if (!sink.write(event.data(), event.size())) {
+                    if (!keep.write("data: " + toJson(msg) + "\n\n")) {
                         ctx->TryCancel();  // the browser went away
                         break;
                     }
                 }
                 const grpc::Status st = reader->Finish();
+                keep.stop();
                 const std::string end = "event: end\ndata: {\"code\": " + std::to_string(st.error_code()) +
                                         ", \"error\": " + jsonString(st.error_message()) + "}\n\n";
                 sink.write(end.data(), end.size());

@@ -8,6 +8,7 @@
 
 #include <grpcpp/grpcpp.h>
 
+#include <chrono>
 #include <memory>
 #include <string>
 
@@ -19,6 +20,9 @@ struct DashboardOptions {
     std::string listen;          // host:port; port 0 picks a free one
     SecurityOptions security;    // the daemon's: the same token file, TLS certificate and loopback rule
     int threads = 16;            // HTTP worker threads: each open live stream holds one
+    // An idle live stream sends a comment line this often, so that proxies (nginx cuts at 60 s by
+    // default) and browsers do not take it for dead (--http-keepalive).
+    std::chrono::milliseconds keepalive{15000};
 };
 
 class Dashboard {

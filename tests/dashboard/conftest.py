@@ -19,7 +19,7 @@ TOKEN = "dashboard-test-token-1234"
 
 
 class HttpDaemon:
-    def __init__(self, root, token: str | None):
+    def __init__(self, root, token: str | None, extra_args=()):
         from shearjam.daemon import free_port
         self.root = str(root)
         self.port = free_port()
@@ -28,7 +28,7 @@ class HttpDaemon:
         self.base = f"http://127.0.0.1:{self.http_port}"
         self.token = token
         args = [os.environ["SHEARJAMD"], "--listen", self.address, "--db", os.path.join(self.root, "d.db"),
-                "--workers", "2", "--http", f"127.0.0.1:{self.http_port}"]
+                "--workers", "2", "--http", f"127.0.0.1:{self.http_port}", *extra_args]
         if token:
             path = os.path.join(self.root, "token")
             with open(path, "w") as f:

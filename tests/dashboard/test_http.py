@@ -262,3 +262,34 @@ def test_priority_through_the_dashboard(token_daemon):
         assert c.get_job(running["id"])["priority"] == 0
     finally:
         c.cancel(running["id"])
+
+
+def test_idle_live_streams_send_keepalive_comments(tmp_path):
+    """An idle stream (a queued job's events after its snapshot) sends an SSE comment line every
+    --http-keepalive seconds, which EventSource ignores and which keeps proxies from cutting it. The
+    interval is 0.05 s here, and the test reads lines as they come (no sleep): three comments must
+    arrive before anything else does, and the stream then still ends with its `end` event."""
+    from conftest import HttpDaemon
+    d = HttpDaemon(tmp_path, token=None, extra_args=("--http-keepalive", "0.05"))
+    try:
+        c = d.client
+        prep = c.submit_preparation(64, [0.80], seed=91, dphi=1e-2)
+        running = c.submit_oscillation(preparation=(prep["id"], 0.80), gamma0_initial=0.1, omega=0.01,
+                                       cycles_initial=1000, cycles_probe=1)
+        waiting = c.submit_oscillation(preparation=(prep["id"], 0.80), gamma0_initial=0.2, omega=0.01,
+                                       cycles_initial=1, cycles_probe=1, depends_on=[running["id"]])
+        lines = []
+        with urllib.request.urlopen(d.base + f"/events/job/{waiting['id']}", timeout=60) as r:
+            for raw in r:
+                line = raw.decode().rstrip("\n")
+                lines.append(line)
+                if lines.count(": keepalive") == 3:
+                    break
+            assert lines[0].startswith("data: ") and '"TYPE_SNAPSHOT"' in lines[0], lines[:3]
+            # Between the snapshot and the third comment: comments and blank separators only.
+            assert set(lines[1:]) == {": keepalive", ""}, lines
+            c.cancel(running["id"])  # fails `waiting` (its dependency): the stream ends
+            rest = [raw.decode().rstrip("\n") for raw in r]
+        assert "event: end" in rest and rest[rest.index("event: end") + 1] == 'data: {"code": 0, "error": ""}', rest
+    finally:
+        assert d.stop() == 0, open(d.log_path).read()[-3000:]
