@@ -64,7 +64,7 @@ std::string defaultDenseCache(uint64_t seed);
 
 // The real workload on the dense scene, as a user submits it: OscillationRun with stress every
 // step, gamma0_I = gamma0_F = 0.01, omega = 0.01, one initial and one probe cycle, 256 loop samples
-// per cycle (25,133 steps of dt = 0.0499995).
+// per cycle (25,134 steps of dt = 0.0499975).
 dem::OscillationSpec denseOscillation();
 
 }  // namespace bench
