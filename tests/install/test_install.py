@@ -2,7 +2,7 @@
 Python client and --version, each checked where it is cheap and without touching this machine's
 system: installs go to a DESTDIR or a virtual environment under a temporary directory, the package
 is read with dpkg-deb (never installed), and the maintainer scripts run against stand-ins of
-adduser/getent/dpkg-statoverride/systemctl that record their arguments.
+adduser/getent/dpkg-statoverride/systemctl/install/chown that record their arguments.
 
 ctest sets SHEARJAM_SOURCE_DIR, SHEARJAM_BUILD_DIR, SHEARJAM_VERSION (the release) and
 SHEARJAM_ENGINE_VERSION (tests/install/CMakeLists.txt).
@@ -179,7 +179,7 @@ def run_script(name: str, args: list[str], tmp_path, user_exists: bool, override
     log = tmp_path / "calls.log"
     log.write_text("")
     for tool, rc in (("adduser", 0), ("getent", 0 if user_exists else 2), ("systemctl", 0),
-                     ("dpkg-statoverride", None)):
+                     ("dpkg-statoverride", None), ("install", 0), ("chown", 0)):
         body = f'#!/bin/sh\necho "{tool} $*" >> "{log}"\n'
         if tool == "dpkg-statoverride":  # --list: 0 if an override exists, 1 if not
             body += f'[ "$1" = --list ] && exit {0 if overrides else 1}\nexit 0\n'
@@ -200,6 +200,9 @@ def test_postinst_makes_the_system_user_once_and_keeps_the_env_file_private(tmp_
     assert "--home /var/lib/shearjam" in adds[0] and "--shell /usr/sbin/nologin" in adds[0]
     assert "dpkg-statoverride --update --add root shearjam 0640 /etc/shearjam/shearjamd.env" in calls
     assert "dpkg-statoverride --update --add root shearjam 0750 /etc/shearjam" in calls
+    if not os.path.isdir("/var/lib/shearjam"):  # the state directory, before adduser names it as the home
+        assert calls.index("install -d -m 0750 /var/lib/shearjam") < calls.index(adds[0])
+        assert calls.index("chown shearjam:shearjam /var/lib/shearjam") > calls.index(adds[0])
     # An upgrade: the user and the overrides exist; nothing is added twice.
     calls = run_script("postinst", ["configure", "0.1.0"], tmp_path, user_exists=True, overrides=True)
     assert not [c for c in calls if c.startswith("adduser ") or "--add" in c], calls
