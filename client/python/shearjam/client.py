@@ -337,7 +337,14 @@ class Client:
         """Reorders the queue: a QUEUED job (a sweep: with its queued points) gets `priority`
         (-1000..1000, higher runs first). A running or finished job raises ShearjamError with code
         FAILED_PRECONDITION; its priority stays. Returns the job after the change."""
-        return to_dict(self._call("SetPriority", pb.SetPriorityRequest(job_id=job_id, priority=priority)))
+        try:
+            return to_dict(self._call("SetPriority", pb.SetPriorityRequest(job_id=job_id, priority=priority)))
+        except ShearjamError as e:
+            if e.code != "FAILED_PRECONDITION":
+                raise
+            # The generic hint says to wait for the job, which would not help here.
+            raise ShearjamError(e.details, code=e.code, hint="only queued jobs take a priority; "
+                                "list_jobs(states=['QUEUED']) lists them") from None
 
     def watch(self, job_id: int, timeout: float | None = None) -> Iterator[dict]:
         """Events of a job: {"type": "SNAPSHOT"|"STATE_CHANGED"|"PROGRESS", "job": {...}} until the

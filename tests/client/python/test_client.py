@@ -188,6 +188,7 @@ def test_set_priority(client):
     with pytest.raises(shearjam.ShearjamError) as e:
         client.set_priority(osc["id"], 3)
     assert e.value.code == "FAILED_PRECONDITION" and "CANCELLED" in str(e.value)
+    assert "only queued jobs take a priority" in e.value.hint
 
 
 def test_states_download_and_import(client, sweep):
