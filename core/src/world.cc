@@ -211,6 +211,14 @@ void World::Impl::buildIncidence() {
     }
     pout.assign(2 * pairs.size(), PairOut{});
     pacc.assign(n, PairOut{});
+    img_kxL.resize(pairs.size());
+    img_kyL.resize(pairs.size());
+    img_ky.resize(pairs.size());
+    for (std::size_t k = 0; k < pairs.size(); ++k) {
+        img_kxL[k] = pairs[k].kx * L;  // the products geometry() forms
+        img_kyL[k] = pairs[k].ky * L;
+        img_ky[k] = pairs[k].ky;
+    }
     stats.pairs = pairs.size();
 }
 
@@ -331,15 +339,19 @@ StressTensor World::Impl::advance() {
     // law; an apart pair's lane is then replaced by pairForce's apart results (zeros, history
     // erased). The zero force of an apart pair reaches j as -0.0 here and +0.0 in pairForce: the
     // same sums, since a sum begun at +0.0 is never -0.0 and adding a zero leaves it unchanged.
+    const double *kxL = img_kxL.data(), *kyL = img_kyL.data(), *kyd = img_ky.data();
+    auto at2 = [](const double* a, std::size_t k) __attribute__((always_inline)) {
+        Lanes v;
+        std::memcpy(&v, a + k, sizeof v);
+        return v;
+    };
     auto pairForce2 = [=](std::size_t k, PairResult& r0, PairResult& r1, auto& sink) __attribute__((always_inline)) {
         NeighborPair& q0 = pr[k];
         NeighborPair& q1 = pr[k + 1];
         const uint32_t i0 = q0.i, j0 = q0.j, i1 = q1.i, j1 = q1.j;
         auto of = [](const double* a, uint32_t u, uint32_t v) __attribute__((always_inline)) { return Lanes{a[u], a[v]}; };
-        const Lanes kx = {static_cast<double>(q0.kx), static_cast<double>(q1.kx)};
-        const Lanes ky = {static_cast<double>(q0.ky), static_cast<double>(q1.ky)};
-        const Lanes sx = kx * L + ky * off;
-        const Lanes sy = ky * L;
+        const Lanes sx = at2(kxL, k) + at2(kyd, k) * off;  // kx L + ky off, as geometry()
+        const Lanes sy = at2(kyL, k);
         const Lanes dx = (of(px, i0, i1) - of(px, j0, j1)) - sx;
         const Lanes dy = (of(py, i0, i1) - of(py, j0, j1)) - sy;
         const Lanes r2 = dx * dx + dy * dy;

@@ -97,6 +97,10 @@ struct World::Impl {
     std::vector<NeighborPair> pairs;
     std::vector<PairOut> pout;  // 2 per pair: role 0 (i of the pair), role 1 (j)
     std::vector<PairOut> pacc;  // 1 per disk: its sums, added in pair order on one thread (all zero between steps)
+    // Per pair, from its image (kx, ky) and L at the last rebuild or restore (buildIncidence; L only
+    // changes in scaleBox, which forces a rebuild): kx L, ky L and ky as doubles, the factors of the
+    // image shift (kx L + ky gamma L, ky L) that do not change between rebuilds.
+    std::vector<double> img_kxL, img_kyL, img_ky;
     // Incidence lists: for particle i, inc[inc_start[i] .. inc_start[i+1]) = 2*pair + role
     // (role 0: i of the pair, 1: j). Summation in this fixed order makes the result independent
     // of how many threads run the loop.
