@@ -1,9 +1,12 @@
 // The step loop: Verlet list with Lees–Edwards images, the contact law, SLLOD leapfrog.
 //
 // Determinism: every floating-point sum has a fixed order that does not depend on the thread
-// count. Pair forces are computed per pair (pass 1) and gathered per particle in the order of
-// the incidence lists (pass 2); stress sums go through fixed-size blocks. Hence the same state
-// steps to the same bits on 1 or 2 threads.
+// count. Pair forces are computed per pair (pass 1) and summed per particle in pair order: on a
+// team, gathered in pass 2 through the incidence lists (which list a particle's pairs in pair
+// order); on one thread, added to the particle's sums as pass 1 goes. Stress sums go through
+// fixed-size blocks. Hence the same state steps to the same bits on any thread count. The 2-lane
+// vector code (SSE2 through GCC vector extensions) does in each lane the operations the scalar
+// code does, in the same order; with -ffp-contract=off that gives the same bits.
 #include <algorithm>
 #include <chrono>
 #include <cmath>
