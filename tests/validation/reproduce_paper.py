@@ -341,20 +341,36 @@ def shade_fragile(ax, pds, phi, gammas):
             ax.axvspan(lo, hi, color="tab:orange", alpha=0.12 + 0.25 * frac, lw=0)
 
 
-def seed_curves(ax, rows_by_seed, phi, theta, key, color, label, floor=None):
+def seed_curves(ax, rows_by_seed, phi, theta, key, color, label, floor=None, usable=None):
+    """Mean ± SE over seeds of rows[key] against gamma0_I, each seed's value as a faint dot. Rows for
+    which usable(row) is false are left out of both (returns how many were left out)."""
     gs = sorted({r["gamma0_initial"] for rows in rows_by_seed.values() for r in pick(rows, phi=phi, theta=theta)})
-    means, errs = [], []
+    means, errs, shown_gs, left_out = [], [], [], 0
     for g in gs:
         vals = [one(rows, phi=phi, gamma=g, theta=theta) for rows in rows_by_seed.values()]
-        vals = [v[key] for v in vals if v is not None]
-        m, e, _ = mean_std(vals)
+        vals = [v for v in vals if v is not None]
+        kept = [v[key] for v in vals if usable is None or usable(v)]
+        left_out += len(vals) - len(kept)
+        if not kept:
+            continue
+        m, e, _ = mean_std(kept)
         means.append(m)
         errs.append(e if np.isfinite(e) else 0.0)
-        for v in vals:
+        shown_gs.append(g)
+        for v in kept:
             ax.plot([g], [max(v, floor) if floor else v], ".", color=color, alpha=0.35, ms=5)
     means = np.array(means)
     shown = np.maximum(means, floor) if floor else means
-    ax.errorbar(gs, shown, yerr=errs, fmt="o-", color=color, ms=4, capsize=2, label=label)
+    if left_out:
+        label = f"{label} ({left_out} points left out)"
+    ax.errorbar(shown_gs, shown, yerr=errs, fmt="o-", color=color, ms=4, capsize=2, label=label)
+    return left_out
+
+
+def pressure_resolved(row) -> bool:
+    """tau/P means something only where P is above its noise floor (MODEL.md §8's pressure_below_noise);
+    rows from before the quality flags count as resolved."""
+    return not (row.get("quality") or {}).get("pressure_below_noise", False)
 
 
 # ---------------------------------------------------------------- figures
@@ -531,10 +547,14 @@ def figures(src, mode: Mode, sweeps: list[Sweep], out: str) -> dict:
             fig = new_fig()
             ax = fig.add_subplot(1, 1, 1)
             shade_fragile(ax, [pds[s] for s in seeds], phi_f, all_gammas)
-            seed_curves(ax, rows, phi_f, 0.0, key, "k", "θ = 0")
-            seed_curves(ax, rows, phi_f, PI / 2, key, "tab:red", "θ = π/2")
-            ax.set(xscale="log", xlabel="γ0_I", ylabel=ylabel,
-                   title=f"{ylabel} at φ = {phi_f} ({tag}; shaded: F)")
+            # tau/P only where P is resolved (issue 14 item 8): an unjammed point's P is noise, and
+            # dividing by it gave tau/P of -70 ... +420 in the first quick run.
+            usable = pressure_resolved if key == "stress_anisotropy" else None
+            seed_curves(ax, rows, phi_f, 0.0, key, "k", "θ = 0", usable=usable)
+            seed_curves(ax, rows, phi_f, PI / 2, key, "tab:red", "θ = π/2", usable=usable)
+            note = "; points with P below its noise floor left out" if usable else ""
+            ax.set(xscale="log", xlabel="γ0_I", ylabel=ylabel)
+            ax.set_title(f"{ylabel} at φ = {phi_f} ({tag})\nshaded: F{note}", fontsize=9)
             ax.legend(fontsize="small")
             written.append(save(fig, out, fname))
 
