@@ -26,7 +26,7 @@ add_library(shearjam_server
 )
 target_include_directories(shearjam_server PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(shearjam_server
-  PUBLIC shearjam_proto dem_protocols dem_codec dem_core gRPC::grpc++ SQLite::SQLite3 spdlog::spdlog
+  PUBLIC shearjam_proto dem_protocols dem_codec dem_core shearjam_version gRPC::grpc++ SQLite::SQLite3 spdlog::spdlog
   PRIVATE gRPC::grpc++_reflection)
 # The engine version is part of the deduplication key (top-level CMakeLists.txt).
 target_compile_definitions(shearjam_server PRIVATE

@@ -4,6 +4,7 @@
 
 #include <google/protobuf/io/coded_stream.h>
 #include <google/protobuf/io/zero_copy_stream_impl_lite.h>
+#include <google/protobuf/util/json_util.h>
 
 #include <algorithm>
 #include <cmath>
@@ -490,6 +491,21 @@ std::vector<dem::FieldError> validateBisect(v1::BisectRequest& req, const v1::Pr
     }
     if (!(req.lo() < req.hi())) c.error("lo", num(req.lo()), "< hi = " + num(req.hi()));
     return errors;
+}
+
+std::string canonicalJson(const google::protobuf::Message& m) {
+    // Fixed options, so that a spec always prints the same: the proto's field names, no
+    // whitespace, zero-valued fields without presence left out (a canonical spec sets every
+    // optional field, so its defaults print). Fields print in field-number order.
+    google::protobuf::util::JsonPrintOptions opts;
+    opts.add_whitespace = false;
+    opts.always_print_primitive_fields = false;
+    opts.always_print_enums_as_ints = false;
+    opts.preserve_proto_field_names = true;
+    std::string out;
+    const auto st = google::protobuf::util::MessageToJsonString(m, &out, opts);
+    if (!st.ok()) throw std::runtime_error("canonicalJson: " + st.ToString());
+    return out;
 }
 
 std::string canonicalBytes(const google::protobuf::Message& m) {

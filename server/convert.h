@@ -19,6 +19,7 @@ namespace shearjam {
 struct StateRecord;
 struct CycleRecord;
 struct ResultRecord;
+struct ProvenanceRecord;
 struct ValueRange;
 
 // v1:: below is the nested namespace shearjam::v1 itself (an alias of the same name is ill-formed; clang rejects it).
@@ -75,6 +76,9 @@ std::vector<dem::FieldError> validateBisect(v1::BisectRequest& req, const v1::Pr
 
 // Deterministic bytes of a message; their specHash (spec_hash.h) is the deduplication key.
 std::string canonicalBytes(const google::protobuf::Message& m);
+// The canonical spec as JSON (Provenance.canonical_spec): the one rendering every result, state
+// and export carries. Deterministic; parses back (JsonStringToMessage) to the same message.
+std::string canonicalJson(const google::protobuf::Message& m);
 
 // Sweep expansion: the preparation (phi_targets = the sweep's phis, sorted) and one oscillation
 // spec per (phi, gamma0_I, theta), in that nesting order. Their source is
@@ -125,7 +129,13 @@ void toProto(const dem::EnsemblePhaseDiagram& d, v1::GetPhaseDiagramResponse* ou
 void toProto(const StateRecord& s, const dem::WorldState* w, v1::StateInfo* out);
 void toProto(const StateRecord& s, v1::PreparedStateInfo* out);
 void toProto(const CycleRecord& c, v1::CycleModuli* out);  // NULL columns stay unset
-void toProto(const ResultRecord& r, v1::ResultRow* out);
+void toProto(const ResultRecord& r, v1::ResultRow* out);  // provenance apart (service_common.h)
+// What the record holds; one not recorded gets git revision "unknown" and its canonical spec from
+// the job's stored bytes. Its seed, when not recorded, is the caller's to find (it may live in
+// another job's spec).
+void toProto(const ProvenanceRecord& p, v1::Provenance* out);
+// One line for LAMMPS comments: "shearjam job 7: spec_hash ..., engine ..., git ..., seed 1".
+std::string provenanceLine(const v1::Provenance& p);
 ValueRange toRecords(const v1::Range& r);
 
 // Area fraction of a state: sum pi d^2/4 / L^2 (docs/MODEL.md §1).

@@ -67,6 +67,29 @@ void toProto(const ResultRecord& r, v1::ResultRow* row) {
     }
 }
 
+void toProto(const ProvenanceRecord& p, v1::Provenance* out) {
+    out->set_job_id(p.job_id);
+    out->set_spec_hash(p.spec_hash);
+    out->set_engine_version(p.engine_version);
+    // Never the reading daemon's revision: a row nobody recorded says so.
+    out->set_git_revision(p.recorded && !p.git_revision.empty() ? p.git_revision : "unknown");
+    if (p.seed) out->set_seed(*p.seed);
+    if (!p.canonical_spec.empty()) {
+        out->set_canonical_spec(p.canonical_spec);
+    } else if (!p.spec.empty()) {
+        v1::JobSpec spec;
+        if (spec.ParseFromString(p.spec)) out->set_canonical_spec(canonicalJson(spec));
+    }
+    out->set_recorded(p.recorded);
+}
+
+std::string provenanceLine(const v1::Provenance& p) {
+    if (p.job_id() == 0) return "shearjam: imported state (no job, no spec)";
+    return "shearjam job " + std::to_string(p.job_id()) + ": spec_hash " + p.spec_hash() + ", engine " +
+           p.engine_version() + ", git " + p.git_revision() + ", seed " + std::to_string(p.seed()) +
+           (p.recorded() ? "" : " (not recorded at the job's end)");
+}
+
 ValueRange toRecords(const v1::Range& r) {
     ValueRange out;
     if (r.has_min()) out.min = r.min();

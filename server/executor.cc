@@ -11,6 +11,7 @@
 #include "convert.h"
 #include "run_driver.h"
 #include "dem/codec.h"
+#include "shearjam_version.h"
 
 namespace shearjam {
 
@@ -61,6 +62,11 @@ struct PostedWriteFailure {
     }
 };
 
+uint64_t preparationSeed(const std::string& spec_bytes) {
+    v1::JobSpec js;
+    return js.ParseFromString(spec_bytes) && js.has_preparation() ? js.preparation().seed() : 0;
+}
+
 SourceState loadSource(Store& store, const v1::OscillationSpec& spec) {
     auto r = store.read();
     std::optional<StateRecord> state;
@@ -79,10 +85,7 @@ SourceState loadSource(Store& store, const v1::OscillationSpec& spec) {
     s.n = s.world.particles.size();
     s.mu = s.world.contact.mu;
     if (state->job_id != 0) {
-        if (auto bytes = records::jobSpec(*r, state->job_id)) {
-            v1::JobSpec js;
-            if (js.ParseFromString(*bytes) && js.has_preparation()) s.seed = js.preparation().seed();
-        }
+        if (auto bytes = records::jobSpec(*r, state->job_id)) s.seed = preparationSeed(*bytes);
     }
     return s;
 }
@@ -107,10 +110,27 @@ void saveRunState(Connection& c, StateOrigin origin, uint64_t job_id, double phi
     records::saveState(c, s);
 }
 
+RunIdentity thisBinary() { return {engineVersion(), gitRevision()}; }
+
+void recordProvenance(Connection& c, uint64_t job_id, uint64_t seed, const RunIdentity& who) {
+    auto job = records::provenance(c, job_id);  // the job row's spec hash and spec bytes
+    if (!job) throw std::runtime_error("job " + std::to_string(job_id) + " vanished before its provenance was recorded");
+    v1::JobSpec spec;
+    if (!spec.ParseFromString(job->spec)) throw std::runtime_error("job " + std::to_string(job_id) + ": stored spec does not parse");
+    ProvenanceRecord p;
+    p.job_id = job_id;
+    p.spec_hash = job->spec_hash;  // the deduplication key's, as stored with the job
+    p.engine_version = who.engine_version.empty() ? "unknown" : who.engine_version;
+    p.git_revision = who.git_revision.empty() ? "unknown" : who.git_revision;
+    p.seed = seed;
+    p.canonical_spec = canonicalJson(spec);
+    records::saveProvenance(c, p);
+}
+
 void writeOscillationResult(Connection& c, uint64_t job_id, const SourceState& source, const dem::OscillationSpec& spec,
                             const dem::OscillationResult& r, const dem::WorldState& final_state,
                             const std::string& final_data, double final_pressure, double final_z,
-                            const std::string& final_progress) {
+                            const std::string& final_progress, const RunIdentity& who) {
     const dem::Measurements& a = r.after_switch;
     ResultRecord row;
     row.job_id = job_id;
@@ -142,6 +162,7 @@ void writeOscillationResult(Connection& c, uint64_t job_id, const SourceState& s
     records::dropCycles(c, job_id);
     for (const auto& m : r.cycles) records::saveCycle(c, job_id, m);
     saveRunState(c, StateOrigin::Final, job_id, areaFraction(final_state), final_state, final_pressure, final_z, final_data);
+    recordProvenance(c, job_id, source.seed, who);
     JobQueue::endRun(c, job_id, JobState::Succeeded, "", &final_progress);
 }
 
@@ -224,7 +245,12 @@ public:
 
     void preparationFinished() override {
         const std::string final_progress = m_r.finalProgress(m_job.id, false);
-        m_r.m_store.write([&](Connection& c) { JobQueue::endRun(c, m_job.id, JobState::Succeeded, "", &final_progress); }).get();
+        m_r.m_store
+            .write([&](Connection& c) {
+                recordProvenance(c, m_job.id, preparationSeed(m_job.spec), thisBinary());
+                JobQueue::endRun(c, m_job.id, JobState::Succeeded, "", &final_progress);
+            })
+            .get();
         spdlog::info("job {}: preparation finished", m_job.id);
     }
 
@@ -237,7 +263,7 @@ public:
         m_r.m_store
             .write([&](Connection& c) {
                 writeOscillationResult(c, m_job.id, *m_source, *m_spec, r, final_state, final_data, fm.pressure, fm.z,
-                                       final_progress);
+                                       final_progress, thisBinary());
             })
             .get();
         spdlog::info("job {}: oscillation finished, G' = {:.6g}, G'' = {:.6g}", m_job.id, r.storage_modulus, r.loss_modulus);

@@ -64,6 +64,8 @@ struct SourceState {
     uint64_t n = 0, seed = 0;
     double mu = 0, phi = 0;
 };
+// The placement seed of a stored preparation spec (0 for any other spec).
+uint64_t preparationSeed(const std::string& spec_bytes);
 // The prepared (or imported) state an oscillation starts from, with the metadata of its results row.
 SourceState loadSource(Store& store, const shearjam::v1::OscillationSpec& spec);
 std::optional<std::string> loadCheckpoint(Store& store, uint64_t job_id);
@@ -71,12 +73,21 @@ std::optional<std::string> loadCheckpoint(Store& store, uint64_t job_id);
 // `relaxation`: how a prepared state was relaxed (null for final states).
 void saveRunState(Connection& c, StateOrigin origin, uint64_t job_id, double phi, const dem::WorldState& st,
                   double pressure, double z, const std::string& data, const dem::RelaxationRecord* relaxation = nullptr);
-// The results row, the per-cycle rows, the final state; drops the checkpoint, stores the final
-// progress; SUCCEEDED.
+// Which binary ran a job: its provenance (records.h ProvenanceRecord).
+struct RunIdentity {
+    std::string engine_version, git_revision;
+};
+// This process's (SHEARJAM_ENGINE_VERSION, the build's git revision).
+RunIdentity thisBinary();
+// The provenance of a job that succeeded: its spec hash, `who`, the seed and its canonical spec
+// as JSON, in the transaction that ends it.
+void recordProvenance(Connection& c, uint64_t job_id, uint64_t seed, const RunIdentity& who);
+// The results row, the per-cycle rows, the final state, the provenance; drops the checkpoint,
+// stores the final progress; SUCCEEDED.
 void writeOscillationResult(Connection& c, uint64_t job_id, const SourceState& source, const dem::OscillationSpec& spec,
                             const dem::OscillationResult& r, const dem::WorldState& final_state,
                             const std::string& final_data, double final_pressure, double final_z,
-                            const std::string& final_progress);
+                            const std::string& final_progress, const RunIdentity& who);
 
 class JobRunner {
 public:

@@ -88,6 +88,19 @@ struct ResultRecord {
     std::optional<dem::ModulusQuality> quality;  // unset: stored before quality was measured
 };
 
+// Where a job's results and states come from (docs/CLIENTS.md, "Provenance"). Written when a job
+// succeeds, by the binary that ran it (records::saveProvenance); read back with the job's own
+// spec hash, engine version and spec bytes, so that a job finished before provenance was
+// recorded still has those (recorded = false, git revision and canonical spec empty).
+struct ProvenanceRecord {
+    uint64_t job_id = 0;
+    std::string spec_hash, engine_version, git_revision;
+    std::optional<uint64_t> seed;  // unset: not recorded
+    std::string canonical_spec;    // JSON; empty: not recorded
+    std::string spec;              // the job's canonical serialized shearjam.v1.JobSpec (read only)
+    bool recorded = false;
+};
+
 struct ValueRange {
     std::optional<double> min, max;  // inclusive bounds; unset: open
 };
@@ -175,6 +188,12 @@ std::vector<uint64_t> sweepsOf(Connection& c, uint64_t job_id);
 void finishSweep(Connection& c, uint64_t id, JobState state, const std::string& error, int64_t now_ms);
 void startSweep(Connection& c, uint64_t id, int64_t now_ms);
 void cancelSweep(Connection& c, uint64_t id, int64_t now_ms);
+
+// ----- provenance (records_jobs.cc) -----
+// Replaces an earlier one of the job (a job that is rerun after a reset records its last run).
+void saveProvenance(Connection& c, const ProvenanceRecord& p);
+// The job's provenance: the recorded one, or what the job row itself holds. Nothing for no such job.
+std::optional<ProvenanceRecord> provenance(Connection& c, uint64_t job_id);
 
 // ----- checkpoints (records_results.cc) -----
 std::optional<std::string> checkpoint(Connection& c, uint64_t job_id);

@@ -295,4 +295,39 @@ void cancelSweep(Connection& c, uint64_t id, int64_t now_ms) {
     q->bind(4, code(JobState::Queued)).bind(5, code(JobState::Running)).exec();
 }
 
+// ---------------------------------------------------------------- provenance
+
+void saveProvenance(Connection& c, const ProvenanceRecord& p) {
+    auto q = c.prepare(
+        "INSERT OR REPLACE INTO provenance(job_id, spec_hash, engine_version, git_revision, seed, canonical_spec, "
+        "recorded_ms) VALUES (?, ?, ?, ?, ?, ?, ?)");
+    q->bind(1, p.job_id).bind(2, p.spec_hash).bind(3, p.engine_version).bind(4, p.git_revision);
+    q->bind(5, p.seed.value_or(0)).bind(6, p.canonical_spec).bind(7, nowUnixMs()).exec();
+}
+
+std::optional<ProvenanceRecord> provenance(Connection& c, uint64_t job_id) {
+    // The job row's own spec hash and engine version stand in where nothing was recorded: they
+    // are the job's, never the reading daemon's.
+    auto q = c.prepare(
+        "SELECT j.spec_hash, j.engine_version, j.spec, p.job_id IS NOT NULL, p.spec_hash, p.engine_version, "
+        "p.git_revision, p.seed, p.canonical_spec FROM jobs j LEFT JOIN provenance p ON p.job_id = j.id WHERE j.id = ?");
+    q->bind(1, job_id);
+    if (!q->step()) return std::nullopt;
+    ProvenanceRecord p;
+    p.job_id = job_id;
+    p.spec = q->getBlob(2);
+    p.recorded = q->getInt(3) != 0;
+    if (p.recorded) {
+        p.spec_hash = q->getText(4);
+        p.engine_version = q->getText(5);
+        p.git_revision = q->getText(6);
+        p.seed = static_cast<uint64_t>(q->getInt(7));
+        p.canonical_spec = q->getText(8);
+    } else {
+        p.spec_hash = q->getText(0);
+        p.engine_version = q->getText(1);
+    }
+    return p;
+}
+
 }  // namespace shearjam::records

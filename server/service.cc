@@ -73,6 +73,7 @@ void ShearJamService::jobToProto(const JobRow& row, v1::Job* out) {
         if (auto s = records::finalState(*r, row.id, false)) out->set_final_state_id(s->id);
         if (auto n = records::samplesStored(*r, row.id)) out->set_samples_stored(*n);
     }
+    service_detail::fillProvenance(*r, row.id, out->mutable_provenance());
 }
 
 bool ShearJamService::jobToProto(uint64_t id, v1::Job* out) {

@@ -5,6 +5,7 @@
 
 #include <spdlog/spdlog.h>
 
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -69,5 +70,11 @@ inline Status requireSweep(JobQueue& queue, uint64_t sweep_id, JobRow* row = nul
     if (row) *row = std::move(*sweep);
     return Status::OK;
 }
+
+// The provenance of what job `job_id` produced (service_results.cc): the recorded one, or, for a
+// job that finished before it was recorded, the job's own spec hash and engine version with git
+// revision "unknown"; the seed then comes from `seed_hint` (a results row has it) or the specs.
+// False for no such job.
+bool fillProvenance(Connection& c, uint64_t job_id, v1::Provenance* out, std::optional<uint64_t> seed_hint = {});
 
 }  // namespace shearjam::service_detail

@@ -14,6 +14,7 @@
 
 #include "dem/bisection.h"
 #include "dem/codec.h"
+#include "executor.h"
 #include "records.h"
 #include "service_common.h"
 
@@ -62,10 +63,53 @@ Status loadState(Store& store, const v1::StateRef& ref, StateRecord& s, dem::Wor
     }
     w = dem::decodeState(s.data);
     toProto(s, &w, info);
+    if (s.job_id) {
+        auto r = store.read();
+        fillProvenance(*r, s.job_id, info->mutable_provenance());
+    }
     return Status::OK;
 }
 
+// The placement seed behind a job's spec, where no provenance recorded it: a preparation's own,
+// an oscillation's source preparation's (0 from an imported state), a one-seed sweep's.
+std::optional<uint64_t> seedBehind(Connection& c, const std::string& spec_bytes) {
+    v1::JobSpec spec;
+    if (!spec.ParseFromString(spec_bytes)) return std::nullopt;
+    if (spec.has_preparation()) return spec.preparation().seed();
+    if (spec.has_sweep()) {
+        if (spec.sweep().has_seeds()) return std::nullopt;  // several
+        return spec.sweep().preparation().seed();
+    }
+    if (!spec.has_oscillation()) return std::nullopt;
+    uint64_t source_job = 0;
+    if (spec.oscillation().has_preparation()) {
+        source_job = spec.oscillation().preparation().job_id();
+    } else if (auto st = records::stateById(c, spec.oscillation().state_id(), false)) {
+        source_job = st->job_id;
+    }
+    if (source_job == 0) return 0;
+    auto bytes = records::jobSpec(c, source_job);
+    return bytes ? std::optional<uint64_t>(preparationSeed(*bytes)) : std::nullopt;
+}
+
+// The LAMMPS comment of an exported state (the codec writes it where each format allows).
+std::string lammpsComment(const v1::StateInfo& info, bool with_spec) {
+    if (!info.has_provenance()) return "shearjam: imported state " + std::to_string(info.state_id()) +
+                                       (info.name().empty() ? "" : " '" + info.name() + "'");
+    std::string c = provenanceLine(info.provenance()) + "; state " + std::to_string(info.state_id());
+    if (with_spec && !info.provenance().canonical_spec().empty()) c += "\nspec " + info.provenance().canonical_spec();
+    return c;
+}
+
 }  // namespace
+
+bool service_detail::fillProvenance(Connection& c, uint64_t job_id, v1::Provenance* out, std::optional<uint64_t> seed_hint) {
+    auto p = records::provenance(c, job_id);
+    if (!p) return false;
+    if (!p->seed) p->seed = seed_hint ? seed_hint : seedBehind(c, p->spec);
+    toProto(*p, out);
+    return true;
+}
 
 // ---------------------------------------------------------------- results
 
@@ -103,7 +147,11 @@ Status ShearJamService::QueryResults(grpc::ServerContext* ctx, const v1::QueryRe
         f.limit = limit + 1;
         auto r = m_ctx.store.read();
         auto rows = records::results(*r, f);
-        for (std::size_t k = 0; k < rows.size() && k < static_cast<std::size_t>(limit); ++k) toProto(rows[k], out->add_rows());
+        for (std::size_t k = 0; k < rows.size() && k < static_cast<std::size_t>(limit); ++k) {
+            v1::ResultRow* row = out->add_rows();
+            toProto(rows[k], row);
+            fillProvenance(*r, rows[k].job_id, row->mutable_provenance(), rows[k].seed);
+        }
         if (rows.size() > static_cast<std::size_t>(limit)) out->set_next_page_token(std::to_string(rows[static_cast<std::size_t>(limit) - 1].job_id));
         if (req->include_cycles()) {
             for (auto& row : *out->mutable_rows())
@@ -123,10 +171,12 @@ Status ShearJamService::GetState(grpc::ServerContext* ctx, const v1::GetStateReq
         StateRecord s;
         dem::WorldState w;
         if (Status st = loadState(m_ctx.store, req->state(), s, w, out->mutable_info()); !st.ok()) return st;
+        // The provenance goes into the file's comments: a data file has room for the spec, a
+        // dump's one header line only for the short form (dem/codec.h).
         if (req->format() == v1::STATE_FORMAT_LAMMPS_DATA)
-            out->set_lammps_data(dem::toLammpsData(w));
+            out->set_lammps_data(dem::toLammpsData(w, dem::LammpsDensity::Disc, lammpsComment(out->info(), true)));
         else if (req->format() == v1::STATE_FORMAT_LAMMPS_DUMP)
-            out->set_lammps_dump(dem::lammpsDumpFrame(w, w.step));
+            out->set_lammps_dump(dem::lammpsDumpFrame(w, w.step, lammpsComment(out->info(), false)));
         else
             out->set_native(std::move(s.data));
         return Status::OK;
@@ -150,7 +200,12 @@ Status ShearJamService::ListStates(grpc::ServerContext* ctx, const v1::ListState
             // Every field, as GetState gives it (box side, strain, contact and engine parameters
             // live in the encoded state): a list that showed zeros there would mislead.
             dem::WorldState w = dem::decodeState(rows[k].data);
-            toProto(rows[k], &w, out->add_states());
+            v1::StateInfo* info = out->add_states();
+            toProto(rows[k], &w, info);
+            if (rows[k].job_id) {
+                auto r = m_ctx.store.read();
+                fillProvenance(*r, rows[k].job_id, info->mutable_provenance());
+            }
         }
         if (rows.size() > static_cast<std::size_t>(limit)) out->set_next_page_token(std::to_string(rows[static_cast<std::size_t>(limit) - 1].id));
         return Status::OK;

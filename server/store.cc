@@ -132,6 +132,19 @@ ALTER TABLE states ADD COLUMN relax_steps_max INTEGER NOT NULL DEFAULT 0;
 ALTER TABLE states ADD COLUMN relax_temperature REAL NOT NULL DEFAULT 0;
 ALTER TABLE states ADD COLUMN relax_force_residual REAL NOT NULL DEFAULT 0;
 )sql",
+    // 3 -> 4: provenance (docs/CLIENTS.md, "Provenance"): written when a job succeeds, by the
+    // binary that ran it. A job without a row here finished before it was recorded (or runs).
+    R"sql(
+CREATE TABLE provenance(
+  job_id INTEGER PRIMARY KEY,
+  spec_hash TEXT NOT NULL,
+  engine_version TEXT NOT NULL,     -- of the engine that ran the job
+  git_revision TEXT NOT NULL,       -- of the binary that ran it, or 'unknown'
+  seed INTEGER NOT NULL,            -- the placement seed behind it
+  canonical_spec TEXT NOT NULL,     -- the canonical spec as JSON (convert.h canonicalJson)
+  recorded_ms INTEGER NOT NULL
+);
+)sql",
 };
 
 }  // namespace

@@ -147,7 +147,7 @@ int64_t nowUnixMs();
 // The database: schema, the writer thread and the read pool.
 class Store {
 public:
-    static constexpr int kSchemaVersion = 3;
+    static constexpr int kSchemaVersion = 4;
 
     // Space kept in `<path>.reserve` (same file system) for the records a full disk must not lose.
     static constexpr uint64_t kDefaultReserveBytes = 1 << 20;

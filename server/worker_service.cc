@@ -231,6 +231,8 @@ Status WorkerService::FinishJob(grpc::ServerContext* ctx, const v1::WorkerFinish
             if (!req->final_progress().empty() && !last.ParseFromString(req->final_progress()))
                 return Status(StatusCode::INVALID_ARGUMENT, "final_progress does not parse");
             const std::string final_progress = finishedProgress(last, spec.has_oscillation());
+            // The worker ran it: its build is the provenance (an older worker's says "unknown").
+            const RunIdentity who{req->engine_version(), req->git_revision()};
             if (spec.has_oscillation()) {
                 dem::OscillationCheckpoint end = dem::decodeOscillationCheckpoint(req->final_checkpoint());
                 dem::OscillationSpec ospec = toCore(spec.oscillation());
@@ -240,7 +242,7 @@ Status WorkerService::FinishJob(grpc::ServerContext* ctx, const v1::WorkerFinish
                     .write([&](Connection& c) {
                         requireLease(c, req->job());
                         writeOscillationResult(c, id, source, ospec, end.partial, end.world, final_data, req->final_pressure(),
-                                               req->final_z(), final_progress);
+                                               req->final_z(), final_progress, who);
                     })
                     .get();
                 spdlog::info("job {}: oscillation finished on {}, G' = {:.6g}, G'' = {:.6g}", id, req->job().owner(),
@@ -249,6 +251,7 @@ Status WorkerService::FinishJob(grpc::ServerContext* ctx, const v1::WorkerFinish
                 m_store
                     .write([&](Connection& c) {
                         requireLease(c, req->job());
+                        recordProvenance(c, id, preparationSeed(row->spec), who);
                         JobQueue::endRun(c, id, JobState::Succeeded, "", &final_progress);
                     })
                     .get();

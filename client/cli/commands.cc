@@ -356,7 +356,16 @@ void printCsv(const google::protobuf::Descriptor& d, const std::vector<const goo
             case FD::CPPTYPE_UINT32: os << rf->GetUInt32(*m, f); break;
             case FD::CPPTYPE_BOOL: os << rf->GetBool(*m, f); break;
             case FD::CPPTYPE_ENUM: os << rf->GetEnum(*m, f)->name(); break;
-            default: os << '"' << rf->GetString(*m, f) << '"';
+            default: {
+                // RFC 4180: a quote inside a quoted field is doubled (a canonical spec is JSON).
+                const std::string text = rf->GetString(*m, f);
+                os << '"';
+                for (char ch : text) {
+                    os << ch;
+                    if (ch == '"') os << '"';
+                }
+                os << '"';
+            }
             }
         }
         os << '\n';
@@ -766,6 +775,16 @@ int cmdShow(Session& s, uint64_t id, bool json) {
     if (j.final_state_id()) std::cout << "  final state: " << j.final_state_id() << "\n";
     if (j.samples_stored()) std::cout << "  loop samples: " << j.samples_stored() << "\n";
     if (!j.error().empty()) std::cout << "  error:     " << j.error() << "\n";
+    if (j.has_provenance()) {
+        // What produced this job's results and states (docs/CLIENTS.md, "Provenance").
+        const auto& pv = j.provenance();
+        std::cout << "  provenance: spec hash " << pv.spec_hash() << ", engine " << pv.engine_version() << ", git "
+                  << pv.git_revision() << ", seed " << pv.seed()
+                  << (pv.recorded() ? " (recorded when it finished)"
+                                    : j.state() == pb::JOB_STATE_SUCCEEDED ? " (finished before provenance was recorded)"
+                                                                           : " (recorded when it succeeds)")
+                  << "\n  canonical spec: " << pv.canonical_spec() << "\n";
+    }
     std::cout << "  spec (JSON, defaults filled in):\n" << toJson(j.spec()) << "\n";
     return kOk;
 }

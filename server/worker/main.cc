@@ -127,7 +127,12 @@ private:
     void finish(v1::WorkerFinishRequest::Outcome outcome, v1::WorkerFinishRequest req = {}) {
         *req.mutable_job() = ref();
         req.set_outcome(outcome);
-        if (outcome == v1::WorkerFinishRequest::SUCCEEDED) req.set_final_progress(m_last_progress.SerializeAsString());
+        if (outcome == v1::WorkerFinishRequest::SUCCEEDED) {
+            req.set_final_progress(m_last_progress.SerializeAsString());
+            // This build ran the job: the result's provenance names it, not the daemon's.
+            req.set_engine_version(shearjam::engineVersion());
+            req.set_git_revision(shearjam::gitRevision());
+        }
         v1::WorkerAck ack;
         post("FinishJob", [&](grpc::ClientContext* c) { return m_stub->FinishJob(c, req, &ack); });
     }

@@ -85,6 +85,18 @@ check "show --json is JSON with the sweep's id" $PY -c "import json,sys; j=json.
 expect 0 "^job_id,sweep_id" "$CLI" "${S[@]}" results --sweep "$SWEEP" --csv
 check "results --csv has 8 rows" test "$(($(wc -l <"$WORK/out") - 1))" = 8
 OSC=$(sed -n 2p "$WORK/out" | cut -d, -f1)
+# Provenance (docs/CLIENTS.md, "Provenance"): every CSV row names its spec hash, engine, build, seed, canonical spec.
+check "results --csv: provenance columns, canonical spec is JSON, seed 7" $PY -c "
+import csv, json, sys
+rows = list(csv.DictReader(open('$WORK/out')))
+ok = all(r['provenance_seed'] == '7' and len(r['provenance_spec_hash']) == 16 and r['provenance_engine_version']
+         and r['provenance_git_revision'] and json.loads(r['provenance_canonical_spec'])['oscillation'] for r in rows)
+sys.exit(not (ok and len(rows) == 8))"
+expect 0 "provenance: spec hash [0-9a-f]{16}, engine [0-9.]+, git [0-9a-z-]+, seed 7 \(recorded when it finished\)" "$CLI" "${S[@]}" show "$OSC"
+check "show prints the canonical spec (one line of JSON)" $PY -c "
+import json, sys
+line = [l for l in open('$WORK/out') if l.startswith('  canonical spec: ')][0]
+sys.exit('oscillation' not in json.loads(line.split(': ', 1)[1]))"
 expect 0 "" "$CLI" "${S[@]}" results --sweep "$SWEEP" --json
 check "results --json has 8 rows" $PY -c "import json,sys; sys.exit(len(json.load(open('$WORK/out'))['rows'])!=8)"
 expect 0 "G''" "$CLI" "${S[@]}" results --sweep "$SWEEP" --phi 0.83: --theta 0
@@ -137,6 +149,7 @@ expect 0 "" "$CLI" "${S[@]}" state --prep "$PREP" --phi 0.82 --lammps
 # The OVITO-readable LAMMPS dump frame.
 expect 0 "^ITEM: TIMESTEP" "$CLI" "${S[@]}" state --final "$OSC" --dump
 check "state --dump: one frame with 64 atoms" bash -c "grep -A1 'ITEM: NUMBER OF ATOMS' '$WORK/out' | tail -1 | grep -qx 64"
+check "state --dump: its header line names the job and its build" grep -Eq "^ITEM: NUMBER OF ATOMS # shearjam job $OSC: spec_hash [0-9a-f]{16}, engine" "$WORK/out"
 expect 2 "excludes" "$CLI" "${S[@]}" state --final "$OSC" --dump --lammps
 
 # --spec: a JobSpec in protobuf's JSON mapping; flags override its fields.

@@ -630,6 +630,65 @@ TEST(LammpsDump, FrameHasTheLammpsLayout) {
     EXPECT_EQ(seen, std::vector<int>(16, 1));
 }
 
+// A comment for the exports' provenance: a short line, then one far longer than a LAMMPS header
+// line (the canonical spec is), with the characters JSON has.
+std::string longComment() {
+    std::string spec = "spec {";
+    for (int k = 0; spec.size() < 700; ++k) spec += "\"field_" + std::to_string(k) + "\":" + std::to_string(0.125 * k) + ",";
+    spec += "\"end\":true}";
+    return "shearjam job 12: spec_hash 0123456789abcdef, engine 0.2.0, git 0123456789ab, seed 7\n" + spec;
+}
+
+TEST(LammpsData, CommentLinesAreCutForLammpsAndSkippedOnImport) {
+    World w = shearedWorld(4, 5);
+    w.step(400);
+    const WorldState s = w.state();
+    const std::string plain = toLammpsData(s), text = toLammpsData(s, LammpsDensity::Disc, longComment());
+    std::istringstream in(text);
+    std::vector<std::string> lines;
+    for (std::string l; std::getline(in, l);) lines.push_back(l);
+    ASSERT_GT(lines.size(), 6u);
+    EXPECT_EQ(lines[1], "# shearjam job 12: spec_hash 0123456789abcdef, engine 0.2.0, git 0123456789ab, seed 7");
+    ASSERT_EQ(lines[2].rfind("# spec {", 0), 0u) << lines[2];
+    // The long line comes back whole from its "#+ " continuations, each within LAMMPS's buffer.
+    std::string joined = lines[2].substr(2);
+    std::size_t k = 3;
+    for (; lines[k].rfind("#+ ", 0) == 0; ++k) joined += lines[k].substr(3);
+    EXPECT_EQ("shearjam job 12: spec_hash 0123456789abcdef, engine 0.2.0, git 0123456789ab, seed 7\n" + joined, longComment());
+    EXPECT_GE(k, 6u);  // 700 characters in pieces of kLammpsCommentWidth
+    for (std::size_t j = 1; j < k; ++j) EXPECT_LE(lines[j].size(), kLammpsCommentWidth + 3) << lines[j];
+    EXPECT_EQ(lines[k], "");
+    // Without its comment lines the file is the uncommented one, and both import alike.
+    std::string stripped = lines[0] + "\n";
+    for (std::size_t j = k; j < lines.size(); ++j) stripped += lines[j] + "\n";
+    EXPECT_EQ(stripped, plain);
+    const WorldState a = fromLammpsData(plain, s.contact, s.engine), b = fromLammpsData(text, s.contact, s.engine);
+    ASSERT_EQ(a.particles.size(), b.particles.size());
+    for (std::size_t j = 0; j < a.particles.size(); ++j) {
+        EXPECT_EQ(bits(a.particles.x[j]), bits(b.particles.x[j]));
+        EXPECT_EQ(bits(a.particles.cx[j]), bits(b.particles.cx[j]));
+    }
+}
+
+TEST(LammpsDump, CommentGoesOnTheNumberOfAtomsLineAndMustBeOneShortLine) {
+    World w = shearedWorld(4, 9);
+    w.step(300);
+    const WorldState s = w.state();
+    const std::string plain = lammpsDumpFrame(s, 300), text = lammpsDumpFrame(s, 300, "shearjam job 3: seed 7");
+    std::istringstream in(text);
+    std::vector<std::string> lines;
+    for (std::string l; std::getline(in, l);) lines.push_back(l);
+    ASSERT_EQ(lines.size(), 9u + 16u);
+    EXPECT_EQ(lines[0], "ITEM: TIMESTEP");  // LAMMPS wants this line bare
+    EXPECT_EQ(lines[2], "ITEM: NUMBER OF ATOMS # shearjam job 3: seed 7");
+    std::string back = text;
+    back.erase(back.find(" # shearjam job 3: seed 7"), std::string(" # shearjam job 3: seed 7").size());
+    EXPECT_EQ(back, plain);
+    EXPECT_THROW(lammpsDumpFrame(s, 300, "two\nlines"), std::invalid_argument);
+    EXPECT_THROW(lammpsDumpFrame(s, 300, std::string(kLammpsDumpCommentMax + 1, 'x')), std::invalid_argument);
+    EXPECT_NO_THROW(lammpsDumpFrame(s, 300, std::string(kLammpsDumpCommentMax, 'x')));
+}
+
 }  // namespace
 }  // namespace dem
 
@@ -693,6 +752,30 @@ TEST(LammpsInterop, LammpsReadsOurDataFileAndWeReadItsWriteData) {
         EXPECT_NEAR(back.particles.cy[k], s.particles.cy[o], 1e-15) << "id " << id;
         EXPECT_NEAR(back.particles.w[k], s.particles.w[o], 1e-15) << "id " << id;
     }
+}
+
+TEST(LammpsInterop, LammpsReadsOurCommentedDataFileAndDump) {
+    World w = shearedWorld(4, 9);
+    w.step(300);
+    const WorldState s = w.state();
+    const auto dir = std::filesystem::temp_directory_path() /
+                     ("shearjam_lmpc_" + std::to_string(std::random_device{}()) + std::to_string(::getpid()));
+    std::filesystem::create_directories(dir);
+    {
+        std::ofstream(dir / "ours.data") << toLammpsData(s, LammpsDensity::Disc, longComment());
+        std::ofstream(dir / "ours.dump") << lammpsDumpFrame(s, 300, std::string(kLammpsDumpCommentMax, 'x'));
+        std::ofstream(dir / "in.lmp") << "units lj\ndimension 2\natom_style sphere\nboundary p p p\n"
+                                         "read_data ours.data\nread_dump ours.dump 300 x y vx vy box yes\n";
+    }
+    const std::string cmd = "cd '" + dir.string() +
+                            "' && OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 OMP_NUM_THREADS=1 '" +
+                            SHEARJAM_LMP + "' -in in.lmp -log none -screen lmp.out > /dev/null 2>&1";
+    const int rc = std::system(cmd.c_str());
+    const std::string out = slurp(dir / "lmp.out");
+    std::filesystem::remove_all(dir);
+    ASSERT_EQ(rc, 0) << out;
+    EXPECT_NE(out.find("16 atoms"), std::string::npos) << out;
+    EXPECT_EQ(out.find("ERROR"), std::string::npos) << out;
 }
 
 }  // namespace

@@ -6,7 +6,7 @@ target_compile_definitions(test_server_units PRIVATE SHEARJAM_SOURCE_DIR="${PROJ
 gtest_discover_tests(test_server_units DISCOVERY_TIMEOUT 60 PROPERTIES LABELS "server")
 
 add_executable(test_server_integration server_fixture.cc test_service.cc test_resume.cc test_tcp.cc
-               test_quality_service.cc test_ensemble_service.cc)
+               test_quality_service.cc test_ensemble_service.cc test_provenance.cc)
 target_link_libraries(test_server_integration PRIVATE shearjam_server GTest::gtest_main)
 gtest_discover_tests(test_server_integration DISCOVERY_TIMEOUT 60 PROPERTIES LABELS "server" TIMEOUT 300)
 

@@ -8,6 +8,9 @@ names ("SUCCEEDED", "OSCILLATION", "J"); unset `optional` fields become None; id
 
 from __future__ import annotations
 
+import csv
+import io
+import json
 import os
 import re
 import time
@@ -394,6 +397,9 @@ class Client:
                                      theta=_range(theta), mu=_range(mu), n=_range(n), omega=_range(omega),
                                      include_cycles=include_cycles, page_size=page_size)
         rows: list[dict] = []
+        # Each row's "provenance" (docs/CLIENTS.md, "Provenance"): job_id, spec_hash, engine_version,
+        # git_revision ("unknown" for a row stored before it was recorded), seed, canonical_spec
+        # (JSON of the job's spec) and recorded.
         for r in self._pages("QueryResults", req, "rows"):
             d = to_dict(r)
             # The quality of a modulus (docs/MODEL.md §8): None for results stored before it
@@ -412,7 +418,9 @@ class Client:
 
     def results_array(self, *, ensemble: bool = False, **filters) -> dict[str, np.ndarray]:
         """results() as one numpy array per column (cycles left out). The quality comes as
-        quality_<field> columns (e.g. quality_storage_below_noise, quality_noise_floor); unset
+        quality_<field> columns (e.g. quality_storage_below_noise, quality_noise_floor), the
+        provenance as provenance_<field> (provenance_spec_hash, provenance_engine_version,
+        provenance_git_revision, provenance_seed, provenance_canonical_spec, ...); unset
         numbers (tau/P at a noise-level P, a drift with one probe cycle, an old result's quality)
         are NaN, unknown flags False.
 
@@ -448,6 +456,41 @@ class Client:
             else:
                 out[f.name] = _column(f, [r[f.name] for r in rows])
         return out
+
+    def export_results(self, fmt: str = "csv", **filters) -> str:
+        """results() as text: "csv" (the columns of results_array, the CLI's `results --csv`
+        columns: quality_* and provenance_* included, unset values empty) or "json" (the rows as
+        results() gives them, cycles only with include_cycles=True). Every row carries its
+        provenance: spec hash, engine version, git revision, seed and canonical spec."""
+        if fmt == "json":
+            return json.dumps(self.results(**filters), indent=1)
+        if fmt != "csv":
+            raise ValueError(f"export_results: fmt = {fmt!r}, allowed: 'csv' or 'json'")
+        rows = self.results(**filters)
+        names: list[str] = []
+        for f in pb.ResultRow.DESCRIPTOR.fields:
+            if f.name == "cycles":
+                continue
+            if f.message_type is not None:
+                names += [f"{f.name}_{g.name}" for g in f.message_type.fields]
+            else:
+                names.append(f.name)
+        out = io.StringIO()
+        w = csv.writer(out, lineterminator="\n")
+        w.writerow(names)
+        for r in rows:
+            cells = []
+            for f in pb.ResultRow.DESCRIPTOR.fields:
+                if f.name == "cycles":
+                    continue
+                if f.message_type is not None:
+                    sub = r[f.name] or {}
+                    cells += [sub.get(g.name) for g in f.message_type.fields]
+                else:
+                    cells.append(r[f.name])
+            w.writerow(["" if v is None else int(v) if isinstance(v, bool) else repr(v) if isinstance(v, float) else v
+                        for v in cells])
+        return out.getvalue()
 
     def phase_diagram(self, sweep_id: int, *, storage_modulus_threshold: float | None = None,
                       viscosity_threshold: float | None = None, sj_gamma0_initial: float | None = None,

@@ -168,7 +168,7 @@ struct VelocityRecord {
 
 }  // namespace
 
-std::string toLammpsData(const WorldState& state, LammpsDensity density) {
+std::string toLammpsData(const WorldState& state, LammpsDensity density, std::string_view comment) {
     const LammpsFrame f = lammpsFrame(state, "toLammpsData");
     const Particles& p = state.particles;
     const uint64_t n = p.size();
@@ -177,7 +177,24 @@ std::string toLammpsData(const WorldState& state, LammpsDensity density) {
                ", step = ", state.step,
                density == LammpsDensity::Disc ? ", density = mass/(pi d^2/4) (set density/disc)"
                                               : ", density = mass/(pi d^3/6) (read_data sphere volume)",
-               ", lab velocities\n\n");
+               ", lab velocities\n");
+    // Comment lines, cut to LAMMPS's header line buffer (codec.h).
+    for (std::size_t at = 0; at < comment.size();) {
+        std::size_t end = comment.find('\n', at);
+        if (end == std::string_view::npos) end = comment.size();
+        std::string_view line = comment.substr(at, end - at);
+        bool first = true;
+        do {
+            const std::string_view piece = line.substr(0, kLammpsCommentWidth);
+            out += first ? "# " : "#+ ";
+            out.append(piece.data(), piece.size());
+            out += '\n';
+            line.remove_prefix(piece.size());
+            first = false;
+        } while (!line.empty());
+        at = end + 1;
+    }
+    out += '\n';
     appendText(out, n, " atoms\n2 atom types\n\n0 ", f.L, " xlo xhi\n0 ", f.L, " ylo yhi\n-0.5 0.5 zlo zhi\n", f.xy,
                " 0 0 xy xz yz\n\nAtoms # sphere\n\n");
     // LAMMPS ids start at 1.

@@ -208,7 +208,10 @@ def test_states_download_and_import(client, sweep):
     assert first["contact"] == native["info"]["contact"] and first["engine"] == native["info"]["engine"]
     dump = client.get_state({"job_final": rows[0]["job_id"]}, dump=True)["lammps_dump"]
     lines = dump.splitlines()
-    assert lines[0] == "ITEM: TIMESTEP" and lines[lines.index("ITEM: NUMBER OF ATOMS") + 1] == "64"
+    # The count's header line carries the provenance after " # " (docs/STATE_FORMAT.md §3).
+    natoms = next(i for i, x in enumerate(lines) if x.startswith("ITEM: NUMBER OF ATOMS"))
+    assert lines[natoms].startswith(f"ITEM: NUMBER OF ATOMS # shearjam job {rows[0]['job_id']}: spec_hash ")
+    assert lines[0] == "ITEM: TIMESTEP" and lines[natoms + 1] == "64"
     assert sum(1 for line in lines[lines.index(next(x for x in lines if x.startswith("ITEM: ATOMS"))) + 1:]) == 64
 
 

@@ -5,6 +5,7 @@
 //   so that OVITO and LAMMPS users can open our states and we can start from theirs.
 #pragma once
 
+#include <cstddef>
 #include <cstdint>
 #include <stdexcept>
 #include <string>
@@ -38,7 +39,14 @@ enum class LammpsDensity { Disc, Sphere };
 // with gdot at the half step t - dt/2 where the stored velocities live). Positions are wrapped into
 // the triclinic cell with xy = gamma L reduced into [-L/2, L/2); ids are ours + 1; type 1 = large,
 // type 2 = small disks.
-std::string toLammpsData(const WorldState& state, LammpsDensity density = LammpsDensity::Disc);
+//
+// `comment` (free text, lines separated by '\n') is written after the title line, each line as
+// "# line". LAMMPS reads header lines into a 256-byte buffer, so a line longer than
+// kLammpsCommentWidth is cut into pieces, each continued on a line that starts "#+ ". Readers
+// (LAMMPS, fromLammpsData) skip them. The codec gives it no meaning.
+inline constexpr std::size_t kLammpsCommentWidth = 200;
+std::string toLammpsData(const WorldState& state, LammpsDensity density = LammpsDensity::Disc,
+                         std::string_view comment = {});
 // Imports a LAMMPS data file (atom_style sphere, 2D: z ignored). Diameters and masses are
 // taken from the file; the tangential history starts empty; velocities are read as
 // laboratory velocities and converted to peculiar ones using `shear_rate`.
@@ -50,6 +58,12 @@ WorldState fromLammpsData(std::string_view text, const ContactParams& contact, c
 
 // One frame of a LAMMPS text dump (ITEM: TIMESTEP / NUMBER OF ATOMS / BOX BOUNDS xy xz yz / ATOMS
 // id type x y z vx vy vz radius omegaz).
-std::string lammpsDumpFrame(const WorldState& state, uint64_t timestep);
+//
+// A dump has no comment lines: a non-empty `comment` goes after "ITEM: NUMBER OF ATOMS # " on that
+// header line, the one place both LAMMPS (read_dump, rerun: the ITEM: TIMESTEP line must be bare)
+// and OVITO (which matches the line's start) accept text. One line, at most kLammpsDumpCommentMax
+// bytes (LAMMPS reads dump lines into a 1024-byte buffer); otherwise std::invalid_argument.
+inline constexpr std::size_t kLammpsDumpCommentMax = 900;
+std::string lammpsDumpFrame(const WorldState& state, uint64_t timestep, std::string_view comment = {});
 
 }  // namespace dem
