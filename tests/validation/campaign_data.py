@@ -8,7 +8,9 @@ A finished sweep of reproduce_paper.py is exported to one JSON file under the ca
     mode              the mode it belongs to (N, dphi, Nc_F, samples, thresholds, ...)
     provenance        engine version, daemon version and build revision, the sweep's job id and spec
                       as the daemon stored it (defaults filled in), export time
-    complete          every point of the sweep finished (SUCCEEDED); a partial export says False
+    complete          every point of the sweep finished: SUCCEEDED, or FAILED with a numerical failure,
+                      which the deterministic engine repeats on any machine; a partial export says False
+    failed_points     the points that stopped with a numerical failure: phi, gamma0_I, theta, message
     rows              the QueryResults rows, one per finished point (seed, N, mu, omega, dt included)
     phase_diagram     GetPhaseDiagram at the mode's thresholds
     loops             {job id: [[cycle, gamma, sigma], ...]}: the loops the figures draw
@@ -152,9 +154,27 @@ def _match(rows, phi, gamma, theta):
     return None
 
 
-def export_sweep(client, mode, w, folder: str, info: dict, complete: bool) -> str:
+def numerical_failures(client, sweep_id: int) -> list[dict] | None:
+    """The sweep's points that stopped with a numerical failure, as {job_id, phi, gamma0_initial, theta,
+    error}, once every point is terminal; None while a point is unfinished or ended otherwise (cancelled,
+    or failed for a reason that a rerun might not repeat). The engine is deterministic, so such a point
+    fails again the same way on any machine: the sweep is as complete as it will get."""
+    out = []
+    for k in client.list_jobs(parent_id=int(sweep_id), kinds=["OSCILLATION"]):
+        if k["state"] == "SUCCEEDED":
+            continue
+        if k["state"] != "FAILED" or not (k.get("error") or "").startswith("numerical failure"):
+            return None
+        o = k["spec"]["oscillation"]
+        out.append({"job_id": k["id"], "phi": o["preparation"]["phi"], "gamma0_initial": o["gamma0_initial"],
+                    "theta": o.get("theta", 0.0), "error": k["error"]})
+    return out
+
+
+def export_sweep(client, mode, w, folder: str, info: dict, complete: bool, failed: list | None = None) -> str:
     """Writes the sweep's record (module docstring) and returns its path. Written to a temporary
-    name and renamed, so an interrupted export never leaves a half file behind."""
+    name and renamed, so an interrupted export never leaves a half file behind. failed: the points
+    that stopped with a numerical failure (numerical_failures), kept with their messages."""
     rows = client.results(sweep_id=w.job["id"])
     pd = client.phase_diagram(w.job["id"], storage_modulus_threshold=mode.g_th, viscosity_threshold=mode.eta_th)
     pd = dict(pd, storage_modulus_threshold=mode.g_th, viscosity_threshold=mode.eta_th)
@@ -193,6 +213,7 @@ def export_sweep(client, mode, w, folder: str, info: dict, complete: bool) -> st
             "exported": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         },
         "complete": bool(complete),
+        "failed_points": list(failed or []),
         "rows": [{k: v for k, v in r.items() if k != "cycles"} for r in rows],
         "phase_diagram": pd,
         "loops": loops,

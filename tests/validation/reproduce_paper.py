@@ -37,7 +37,7 @@ from matplotlib.figure import Figure  # noqa: E402
 from sj_common import (REPO, close, connect, fetch_loop, fmt_pm, log, mean_std, oscillation_children,  # noqa: E402
                        add_daemon_args, theta_name, wait_jobs, wall_seconds, TERMINAL)
 from shearjam import plot  # noqa: E402
-from campaign_data import Archive, already_done, export_sweep, paper_numbers, sweep_key  # noqa: E402
+from campaign_data import Archive, already_done, export_sweep, numerical_failures, paper_numbers, sweep_key  # noqa: E402
 
 PI = math.pi
 G_TH = plot.G_TH
@@ -792,8 +792,14 @@ def run_and_export(client, mode: Mode, todo: list[Sweep], folder: str, info: dic
         jobs = wait_jobs(client, ids, f"{mode.name} sweeps", max_seconds=budget)
         for w in todo:
             key = sweep_key(w)
-            if key not in exported and jobs[w.job["id"]]["state"] == "SUCCEEDED":
-                log(f"exported {export_sweep(client, mode, w, folder, info, complete=True)}")
+            state = jobs[w.job["id"]]["state"]
+            if key in exported or state not in TERMINAL:
+                continue
+            # A sweep whose only failures are numerical ones is finished: a rerun would fail the same way.
+            failed = [] if state == "SUCCEEDED" else numerical_failures(client, w.job["id"])
+            if failed is not None:
+                log(f"exported {export_sweep(client, mode, w, folder, info, complete=True, failed=failed)}"
+                    + (f" ({len(failed)} points stopped with a numerical failure)" if failed else ""))
                 exported.add(key)
         if all(j["state"] in TERMINAL for j in jobs.values()):
             break
