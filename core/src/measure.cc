@@ -58,13 +58,15 @@ std::vector<char> markRattlers(std::size_t n, const std::vector<std::pair<uint32
 
 }  // namespace
 
+std::unique_ptr<World> World::listedCopy() const {
+    if (!m_impl->rebuild_pending) return nullptr;
+    auto copy = std::make_unique<World>(state());
+    copy->m_impl->rebuild();
+    return copy;
+}
+
 Measurements World::measure() const {
-    // A World that has not stepped yet has no list; measuring must not mutate, so build on a copy.
-    if (m_impl->rebuild_pending) {
-        World copy(state());
-        copy.m_impl->rebuild();
-        return copy.measure();
-    }
+    if (const auto copy = listedCopy()) return copy->measure();
     const Impl& m = *m_impl;
     const Particles& p = m.p;
     const std::size_t n = p.size();
@@ -118,11 +120,7 @@ Measurements World::measure() const {
 }
 
 ForceBalance World::forceBalance() const {
-    if (m_impl->rebuild_pending) {
-        World copy(state());
-        copy.m_impl->rebuild();
-        return copy.forceBalance();
-    }
+    if (const auto copy = listedCopy()) return copy->forceBalance();
     const Impl& m = *m_impl;
     const std::size_t n = m.p.size();
     // Net force and torque on every disk from the contact law at r^n, c^{n-1/2} (MODEL.md §2,
@@ -158,11 +156,7 @@ ForceBalance World::forceBalance() const {
 }
 
 std::vector<ContactForce> World::contactForces() const {
-    if (m_impl->rebuild_pending) {
-        World copy(state());
-        copy.m_impl->rebuild();
-        return copy.contactForces();
-    }
+    if (const auto copy = listedCopy()) return copy->contactForces();
     std::vector<ContactForce> out;
     const Particles& p = m_impl->p;
     forEachContact(*m_impl, [&](const NeighborPair& q, const PairGeometry& g, const ContactEval& c) {

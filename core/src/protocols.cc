@@ -612,6 +612,22 @@ OscillationRun::OscillationRun(const OscillationSpec& spec, const WorldState& pr
     if (spec.cycles_initial == 0) s.result.after_switch = s.world->measure();
 }
 
+namespace {
+
+// Where a run stands inside its current cycle: the one list of what checkpoint() saves and the
+// resuming constructor restores (OscillationRun::Impl <-> OscillationCheckpoint).
+template <class From, class To>
+void copyCyclePosition(const From& from, To& to) {
+    to.step_in_run = from.step_in_run;
+    to.acc_cos = from.acc_cos;
+    to.acc_sin = from.acc_sin;
+    to.sigma_prev = from.sigma_prev;
+    std::copy(std::begin(from.noise_sums), std::end(from.noise_sums), to.noise_sums);
+    to.next_seq = from.next_seq;
+}
+
+}  // namespace
+
 OscillationRun::OscillationRun(const OscillationSpec& spec, const OscillationCheckpoint& c, int threads)
     : m_impl(std::make_unique<Impl>()) {
     requireValid(spec);
@@ -629,12 +645,7 @@ OscillationRun::OscillationRun(const OscillationSpec& spec, const OscillationChe
     if (c.step_in_run > s.total_steps)
         throw std::invalid_argument("oscillation checkpoint is at step " + num(c.step_in_run) + " of a run of " +
                                     num(s.total_steps) + " steps");
-    s.step_in_run = c.step_in_run;
-    s.acc_cos = c.acc_cos;
-    s.acc_sin = c.acc_sin;
-    s.sigma_prev = c.sigma_prev;
-    std::copy(std::begin(c.noise_sums), std::end(c.noise_sums), s.noise_sums);
-    s.next_seq = c.next_seq;
+    copyCyclePosition(c, s);
 }
 
 OscillationRun::~OscillationRun() = default;
@@ -763,12 +774,7 @@ OscillationCheckpoint OscillationRun::checkpoint() const {
     const Impl& s = *m_impl;
     OscillationCheckpoint c;
     c.world = s.world->state();
-    c.step_in_run = s.step_in_run;
-    c.acc_cos = s.acc_cos;
-    c.acc_sin = s.acc_sin;
-    c.sigma_prev = s.sigma_prev;
-    std::copy(std::begin(s.noise_sums), std::end(s.noise_sums), c.noise_sums);
-    c.next_seq = s.next_seq;
+    copyCyclePosition(s, c);
     c.partial = s.result;
     return c;
 }

@@ -99,26 +99,25 @@ std::string clip(std::string_view s) {
     return out;
 }
 
-double parseReal(const DataLine& l, std::size_t k, const char* field) {
+// Token k, whole, as a T (a leading '+' allowed); else the line fails: "<field> = '<tok>' is not <kind>".
+template <class T>
+T parseToken(const DataLine& l, std::size_t k, const char* field, const char* kind) {
     std::string_view t = l.tok[k];
     if (!t.empty() && t[0] == '+') t.remove_prefix(1);
-    double v = 0;
+    T v = 0;
     const auto res = std::from_chars(t.data(), t.data() + t.size(), v);
     if (res.ec != std::errc() || res.ptr != t.data() + t.size())
-        dataFail(l.number, std::string(field) + " = '" + clip(l.tok[k]) + "' is not a number");
+        dataFail(l.number, std::string(field) + " = '" + clip(l.tok[k]) + "' is not " + kind);
+    return v;
+}
+
+double parseReal(const DataLine& l, std::size_t k, const char* field) {
+    const double v = parseToken<double>(l, k, field, "a number");
     if (!std::isfinite(v)) dataFail(l.number, std::string(field) + " = '" + clip(l.tok[k]) + "' is not finite");
     return v;
 }
 
-int64_t parseInt(const DataLine& l, std::size_t k, const char* field) {
-    std::string_view t = l.tok[k];
-    if (!t.empty() && t[0] == '+') t.remove_prefix(1);
-    int64_t v = 0;
-    const auto res = std::from_chars(t.data(), t.data() + t.size(), v);
-    if (res.ec != std::errc() || res.ptr != t.data() + t.size())
-        dataFail(l.number, std::string(field) + " = '" + clip(l.tok[k]) + "' is not an integer");
-    return v;
-}
+int64_t parseInt(const DataLine& l, std::size_t k, const char* field) { return parseToken<int64_t>(l, k, field, "an integer"); }
 
 bool tokensAre(const DataLine& l, std::size_t from, std::initializer_list<std::string_view> words) {
     if (l.count != from + words.size()) return false;
@@ -132,6 +131,30 @@ bool isSectionHeader(const DataLine& l) {
     if (l.count == 0) return false;
     const char c = l.tok[0][0];
     return (c >= 'A' && c <= 'Z') || (c >= 'a' && c <= 'z');
+}
+
+// The next non-blank line of the block being read (the header, or a section's body); false at
+// the end of the text or at the next section's name, which is pushed back for the outer loop.
+bool nextInBlock(DataLines& lines, DataLine& l) {
+    while (true) {
+        const std::size_t start = lines.position(), start_number = lines.lineNumber();
+        if (!lines.next(l)) return false;
+        if (l.count == 0) continue;
+        if (!isSectionHeader(l)) return true;
+        lines.unread(start, start_number);
+        return false;
+    }
+}
+
+// A line of an Atoms or Velocities section: its column count is one the style has (`expected`
+// says which), and it is not beyond the `declared` atoms (`read` lines came before it).
+void checkBodyLine(const DataLine& l, const char* section, bool columns_ok, const char* expected, std::size_t read,
+                   std::size_t declared) {
+    if (!columns_ok)
+        dataFail(l.number, std::string(section) + " (sphere) line has " + std::to_string(l.count) + " columns, expected " +
+                               expected);
+    if (read >= declared)
+        dataFail(l.number, "more " + std::string(section) + " lines than the " + std::to_string(declared) + " atoms declared");
 }
 
 std::string sectionName(const DataLine& l) {
@@ -224,18 +247,7 @@ WorldState fromLammpsData(std::string_view text, const ContactParams& contact, c
     bool have_atoms = false, have_vels = false;
 
     // Header: keyword lines up to the first section name.
-    std::size_t line_start = lines.position();
-    std::size_t line_number = lines.lineNumber();
-    while (lines.next(l)) {
-        if (l.count == 0) {
-            line_start = lines.position();
-            line_number = lines.lineNumber();
-            continue;
-        }
-        if (isSectionHeader(l)) {
-            lines.unread(line_start, line_number);
-            break;
-        }
+    while (nextInBlock(lines, l)) {
         if (tokensAre(l, 1, {"atoms"})) {
             n_atoms = parseInt(l, 0, "atoms");
             if (n_atoms < 1 || n_atoms > int64_t{std::numeric_limits<uint32_t>::max()})
@@ -271,8 +283,6 @@ WorldState fromLammpsData(std::string_view text, const ContactParams& contact, c
         } else {
             dataFail(l.number, "unsupported header line '" + clip(sectionName(l)) + "'");
         }
-        line_start = lines.position();
-        line_number = lines.lineNumber();
     }
     if (n_atoms < 0) throw CodecError("LAMMPS data: the header lacks the 'N atoms' line");
     if (!have_x || !have_y) throw CodecError("LAMMPS data: the header lacks 'xlo xhi' or 'ylo yhi'");
@@ -312,23 +322,10 @@ WorldState fromLammpsData(std::string_view text, const ContactParams& contact, c
         } else {
             dataFail(l.number, "unsupported section '" + clip(name) + "'");
         }
-        std::size_t start = lines.position(), start_no = lines.lineNumber();
-        while (lines.next(l)) {
-            if (l.count == 0) {
-                start = lines.position();
-                start_no = lines.lineNumber();
-                continue;
-            }
-            if (isSectionHeader(l)) {
-                lines.unread(start, start_no);
-                break;
-            }
+        while (nextInBlock(lines, l)) {
             if (sec == Sec::Atoms) {
-                if (l.count != 7 && l.count != 10)
-                    dataFail(l.number, "Atoms (sphere) line has " + std::to_string(l.count) +
-                                           " columns, expected 7 (id type diameter density x y z) or 10 (+ image flags)");
-                if (atoms.size() >= n_expected)
-                    dataFail(l.number, "more Atoms lines than the " + std::to_string(n_expected) + " atoms declared");
+                checkBodyLine(l, "Atoms", l.count == 7 || l.count == 10,
+                              "7 (id type diameter density x y z) or 10 (+ image flags)", atoms.size(), n_expected);
                 AtomRecord a;
                 a.line = l.number;
                 a.id = parseInt(l, 0, "atom id");
@@ -349,11 +346,7 @@ WorldState fromLammpsData(std::string_view text, const ContactParams& contact, c
                     for (std::size_t k = 7; k < 10; ++k) parseInt(l, k, "image flag");
                 atoms.push_back(a);
             } else if (sec == Sec::Velocities) {
-                if (l.count != 7)
-                    dataFail(l.number, "Velocities (sphere) line has " + std::to_string(l.count) +
-                                           " columns, expected 7 (id vx vy vz wx wy wz)");
-                if (vels.size() >= n_expected)
-                    dataFail(l.number, "more Velocities lines than the " + std::to_string(n_expected) + " atoms declared");
+                checkBodyLine(l, "Velocities", l.count == 7, "7 (id vx vy vz wx wy wz)", vels.size(), n_expected);
                 VelocityRecord v;
                 v.line = l.number;
                 v.id = parseInt(l, 0, "atom id");
@@ -365,8 +358,6 @@ WorldState fromLammpsData(std::string_view text, const ContactParams& contact, c
                 v.w = parseReal(l, 6, "wz");
                 vels.push_back(v);
             }
-            start = lines.position();
-            start_no = lines.lineNumber();
         }
         if (sec == Sec::Atoms && atoms.size() != n_expected)
             dataFail(header_line, "the Atoms section has " + std::to_string(atoms.size()) + " lines, the header declares " +

@@ -171,6 +171,10 @@ public:
     struct Impl;
 
 private:
+    // A World that has not stepped yet has no neighbour list, and measuring must not mutate: the
+    // measurements then evaluate this copy, which has built one. Null when the list is current.
+    std::unique_ptr<World> listedCopy() const;
+
     std::unique_ptr<Impl> m_impl;
 };
 
