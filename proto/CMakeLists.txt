@@ -20,6 +20,24 @@ endif()
 set(SHEARJAM_GRPC_CPP_PLUGIN $<TARGET_FILE:gRPC::grpc_cpp_plugin>)
 set(SHEARJAM_GRPC_PYTHON_PLUGIN $<TARGET_FILE:gRPC::grpc_python_plugin>)
 
+# One protoc run over `proto` into `out`: the messages (--<lang>_out) and the gRPC stubs through
+# `plugin` (protoc-gen-<grpc>), producing the list `outputs`; further COMMAND lines may follow.
+function(shearjam_protoc proto lang grpc plugin out outputs)
+  file(RELATIVE_PATH rel ${SHEARJAM_PROTO_ROOT} ${proto})
+  add_custom_command(
+    OUTPUT ${outputs}
+    COMMAND ${CMAKE_COMMAND} -E make_directory ${out}
+    COMMAND ${SHEARJAM_PROTOC}
+      --proto_path=${SHEARJAM_PROTO_ROOT}
+      --${lang}_out=${out}
+      --${grpc}_out=${out}
+      --plugin=protoc-gen-${grpc}=${plugin}
+      ${proto}
+    ${ARGN}
+    DEPENDS ${proto}
+    COMMENT "protoc (${lang}): ${rel}")
+endfunction()
+
 set(cpp_sources "")
 set(py_sources "")
 foreach(proto ${SHEARJAM_PROTO_FILES})
@@ -28,34 +46,14 @@ foreach(proto ${SHEARJAM_PROTO_FILES})
   set(outs
     ${SHEARJAM_PROTO_OUT}/${stem}.pb.cc ${SHEARJAM_PROTO_OUT}/${stem}.pb.h
     ${SHEARJAM_PROTO_OUT}/${stem}.grpc.pb.cc ${SHEARJAM_PROTO_OUT}/${stem}.grpc.pb.h)
-  add_custom_command(
-    OUTPUT ${outs}
-    COMMAND ${CMAKE_COMMAND} -E make_directory ${SHEARJAM_PROTO_OUT}
-    COMMAND ${SHEARJAM_PROTOC}
-      --proto_path=${SHEARJAM_PROTO_ROOT}
-      --cpp_out=${SHEARJAM_PROTO_OUT}
-      --grpc_out=${SHEARJAM_PROTO_OUT}
-      --plugin=protoc-gen-grpc=${SHEARJAM_GRPC_CPP_PLUGIN}
-      ${proto}
-    DEPENDS ${proto}
-    COMMENT "protoc (C++): ${rel}")
+  shearjam_protoc(${proto} cpp grpc ${SHEARJAM_GRPC_CPP_PLUGIN} ${SHEARJAM_PROTO_OUT} "${outs}")
   list(APPEND cpp_sources ${outs})
 
   set(py_outs ${SHEARJAM_PYTHON_OUT}/${stem}_pb2.py ${SHEARJAM_PYTHON_OUT}/${stem}_pb2_grpc.py)
-  add_custom_command(
-    OUTPUT ${py_outs}
-    COMMAND ${CMAKE_COMMAND} -E make_directory ${SHEARJAM_PYTHON_OUT}
-    COMMAND ${SHEARJAM_PROTOC}
-      --proto_path=${SHEARJAM_PROTO_ROOT}
-      --python_out=${SHEARJAM_PYTHON_OUT}
-      --grpc_python_out=${SHEARJAM_PYTHON_OUT}
-      --plugin=protoc-gen-grpc_python=${SHEARJAM_GRPC_PYTHON_PLUGIN}
-      ${proto}
+  shearjam_protoc(${proto} python grpc_python ${SHEARJAM_GRPC_PYTHON_PLUGIN} ${SHEARJAM_PYTHON_OUT} "${py_outs}"
     # Package markers so `import shearjam.v1.shearjam_pb2` works from <build>/python.
     COMMAND ${CMAKE_COMMAND} -E touch ${SHEARJAM_PYTHON_OUT}/shearjam/__init__.py
-    COMMAND ${CMAKE_COMMAND} -E touch ${SHEARJAM_PYTHON_OUT}/shearjam/v1/__init__.py
-    DEPENDS ${proto}
-    COMMENT "protoc (Python): ${rel}")
+    COMMAND ${CMAKE_COMMAND} -E touch ${SHEARJAM_PYTHON_OUT}/shearjam/v1/__init__.py)
   list(APPEND py_sources ${py_outs})
 endforeach()
 

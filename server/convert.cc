@@ -635,6 +635,19 @@ dem::RelaxationRecord toCore(const v1::RelaxationRecord& r) {
     return dem::RelaxationRecord{r.steps(), r.steps_total(), r.steps_max(), r.temperature(), r.force_residual()};
 }
 
+void toProto(const dem::RelaxationRecord& r, v1::WorkerStateRequest* out) {
+    out->set_relax_steps(r.steps);
+    out->set_relax_steps_total(r.steps_total);
+    out->set_relax_steps_max(r.steps_max);
+    out->set_relax_temperature(r.temperature);
+    out->set_relax_force_residual(r.force_residual);
+}
+
+dem::RelaxationRecord relaxationOf(const v1::WorkerStateRequest& req) {
+    return dem::RelaxationRecord{req.relax_steps(), req.relax_steps_total(), req.relax_steps_max(), req.relax_temperature(),
+                                 req.relax_force_residual()};
+}
+
 void toProto(const dem::EngineParams& e, v1::EngineParams* out) {
     out->set_dt(e.dt);
     out->set_skin(e.skin);
@@ -696,6 +709,18 @@ dem::CycleModuli toCore(const v1::CycleModuli& c) {
     m.pressure_mean = c.pressure_mean();
     m.pressure_spread = c.pressure_spread();
     return m;
+}
+
+dem::BisectPlan toCore(const v1::BisectRequest& req, const v1::PreparationSpec& prep) {
+    dem::BisectPlan plan;
+    plan.kind = req.transition() == v1::TRANSITION_PHI_TH ? dem::BisectKind::PhiThreshold : dem::BisectKind::GammaDst;
+    plan.lo = req.lo();
+    plan.hi = req.hi();
+    plan.resolution = req.resolution();
+    plan.phi_initial = prep.phi_initial();
+    plan.dphi = prep.dphi();
+    plan.threshold = req.storage_modulus_threshold();
+    return plan;
 }
 
 double areaFraction(const dem::WorldState& s) {

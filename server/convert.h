@@ -6,6 +6,7 @@
 #include <string>
 #include <vector>
 
+#include "dem/bisection.h"
 #include "dem/config.h"
 #include "dem/ensemble.h"
 #include "dem/protocols.h"
@@ -98,12 +99,17 @@ dem::PreparationSpec toCore(const v1::PreparationSpec& p, int threads);
 dem::OscillationSpec toCore(const v1::OscillationSpec& p);
 dem::Thresholds toCore(const v1::GetPhaseDiagramRequest& req);
 dem::CycleModuli toCore(const v1::CycleModuli& c);  // a remote worker's cycle
+// A validated bisection of the preparation `prep` (its compression grid: phi_initial + k dphi).
+dem::BisectPlan toCore(const v1::BisectRequest& req, const v1::PreparationSpec& prep);
 dem::LoopSample toCore(const v1::LoopSample& s);    // a remote worker's sample
 
 // core -> proto
 void toProto(const dem::ContactParams& c, v1::ContactParams* out);
 void toProto(const dem::RelaxationRecord& r, v1::RelaxationRecord* out);
 dem::RelaxationRecord toCore(const v1::RelaxationRecord& r);
+// The same record on the worker's wire: WorkerStateRequest's flat relax_* fields.
+void toProto(const dem::RelaxationRecord& r, v1::WorkerStateRequest* out);
+dem::RelaxationRecord relaxationOf(const v1::WorkerStateRequest& req);
 void toProto(const dem::EngineParams& e, v1::EngineParams* out);
 void toProto(const dem::Progress& p, v1::Progress* out);
 void toProto(const dem::LoopSample& s, v1::LoopSample* out);

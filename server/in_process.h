@@ -18,9 +18,8 @@ public:
     // Throws std::runtime_error when the database cannot be opened (another daemon holds it).
     InProcessDaemon(const std::string& db_path, int workers);
     // Running jobs checkpoint and go back to QUEUED; the next daemon on this file resumes them.
+    // Not copyable (it owns the server: m_server).
     ~InProcessDaemon();
-    InProcessDaemon(const InProcessDaemon&) = delete;
-    InProcessDaemon& operator=(const InProcessDaemon&) = delete;
 
     std::shared_ptr<grpc::Channel> channel();
 

@@ -46,6 +46,19 @@ Status guarded(const ServiceContext& c, const grpc::ServerContext* ctx, const ch
     }
 }
 
+// guarded() for a call whose request `validate` first canonicalizes (defaults filled in, on a
+// copy): a bad request gets INVALID_ARGUMENT naming every bad field, and the body never runs.
+template <class Req, class V, class F>
+Status guardedValid(const ServiceContext& c, const grpc::ServerContext* ctx, const char* rpc, const Req& in, V validate,
+                    F body) {
+    return guarded(c, ctx, rpc, [&]() -> Status {
+        Req req = in;
+        auto errors = validate(req);
+        if (!errors.empty()) return invalid(errors);
+        return body(req);
+    });
+}
+
 inline bool parseToken(const std::string& token, uint64_t& after, const char* field, Status& status) {
     after = 0;
     if (token.empty()) return true;

@@ -134,10 +134,8 @@ Status ShearJamService::QueryEnsemble(grpc::ServerContext* ctx, const v1::QueryE
 }
 
 Status ShearJamService::GetPhaseDiagram(grpc::ServerContext* ctx, const v1::GetPhaseDiagramRequest* req_in, v1::GetPhaseDiagramResponse* out) {
-    return guarded(m_ctx, ctx, "GetPhaseDiagram", [&]() -> Status {
-        v1::GetPhaseDiagramRequest req = *req_in;
-        auto errors = validateThresholds(req);
-        if (!errors.empty()) return invalid(errors);
+    return guardedValid(m_ctx, ctx, "GetPhaseDiagram", *req_in, validateThresholds,
+                        [&](const v1::GetPhaseDiagramRequest& req) -> Status {
         JobRow sweep;
         if (Status s = requireSweep(m_ctx.queue, req.sweep_id(), &sweep); !s.ok()) return s;
         std::vector<ResultRecord> records;
@@ -238,14 +236,7 @@ Status ShearJamService::Bisect(grpc::ServerContext* ctx, const v1::BisectRequest
         }
         if (!errors.empty()) return invalid(errors);
 
-        dem::BisectPlan plan;
-        plan.kind = phi_th ? dem::BisectKind::PhiThreshold : dem::BisectKind::GammaDst;
-        plan.lo = req.lo();
-        plan.hi = req.hi();
-        plan.resolution = req.resolution();
-        plan.phi_initial = prep.phi_initial();
-        plan.dphi = prep.dphi();
-        plan.threshold = req.storage_modulus_threshold();
+        const dem::BisectPlan plan = toCore(req, prep);
         dem::BisectPlan grid = plan;  // the compression grid, for gamma_DST's fixed phi
         grid.kind = dem::BisectKind::PhiThreshold;
         std::vector<uint64_t> extensions;

@@ -231,10 +231,7 @@ Status ShearJamService::GetForceChains(grpc::ServerContext* ctx, const v1::GetFo
 }
 
 Status ShearJamService::ImportState(grpc::ServerContext* ctx, const v1::ImportStateRequest* req_in, v1::ImportStateResponse* out) {
-    return guarded(m_ctx, ctx, "ImportState", [&]() -> Status {
-        v1::ImportStateRequest req = *req_in;
-        auto errors = validateImport(req);
-        if (!errors.empty()) return invalid(errors);
+    return guardedValid(m_ctx, ctx, "ImportState", *req_in, validateImport, [&](const v1::ImportStateRequest& req) -> Status {
         dem::WorldState w;
         try {
             w = dem::fromLammpsData(req.lammps_data(), toCore(req.contact()), toCore(req.engine(), 1), req.shear_rate());

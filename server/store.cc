@@ -279,26 +279,23 @@ int Connection::changes() const { return sqlite3_changes(m_db); }
 
 // ---------------------------------------------------------------- Transaction / Savepoint
 
-Transaction::Transaction(Connection& c) : m_c(c) { m_c.exec("BEGIN IMMEDIATE"); }
-Transaction::~Transaction() {
-    if (!m_done) sqlite3_exec(m_c.handle(), "ROLLBACK", nullptr, nullptr, nullptr);  // never throws
+WriteScope::WriteScope(Connection& c, const char* begin, const char* end_sql, const char* rollback,
+                       const char* after_rollback)
+    : m_c(c), m_end_sql(end_sql), m_rollback(rollback), m_after_rollback(after_rollback) {
+    m_c.exec(begin);
 }
-void Transaction::commit() {
-    m_c.exec("COMMIT");
+WriteScope::~WriteScope() {
+    if (m_done) return;
+    sqlite3_exec(m_c.handle(), m_rollback, nullptr, nullptr, nullptr);  // never throws
+    if (m_after_rollback) sqlite3_exec(m_c.handle(), m_after_rollback, nullptr, nullptr, nullptr);
+}
+void WriteScope::end() {
+    m_c.exec(m_end_sql);
     m_done = true;
 }
 
-Savepoint::Savepoint(Connection& c) : m_c(c) { m_c.exec("SAVEPOINT op"); }
-Savepoint::~Savepoint() {
-    if (!m_done) {
-        sqlite3_exec(m_c.handle(), "ROLLBACK TO op", nullptr, nullptr, nullptr);
-        sqlite3_exec(m_c.handle(), "RELEASE op", nullptr, nullptr, nullptr);
-    }
-}
-void Savepoint::release() {
-    m_c.exec("RELEASE op");
-    m_done = true;
-}
+Transaction::Transaction(Connection& c) : WriteScope(c, "BEGIN IMMEDIATE", "COMMIT", "ROLLBACK") {}
+Savepoint::Savepoint(Connection& c) : WriteScope(c, "SAVEPOINT op", "RELEASE op", "ROLLBACK TO op", "RELEASE op") {}
 
 // ---------------------------------------------------------------- Store
 

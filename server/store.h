@@ -118,28 +118,36 @@ private:
     std::map<std::string, std::unique_ptr<Statement>> m_cache;
 };
 
-// BEGIN IMMEDIATE ... COMMIT. The destructor rolls back an uncommitted transaction and never throws.
-class Transaction {
-public:
-    explicit Transaction(Connection& c);
-    ~Transaction();
-    void commit();
+// What Transaction and Savepoint share: a scope opened by `begin` and closed by end() with
+// `end_sql`; the destructor runs `rollback` (then `after_rollback`, if any) on a scope left open,
+// and never throws.
+class WriteScope {
+protected:
+    WriteScope(Connection& c, const char* begin, const char* end_sql, const char* rollback,
+               const char* after_rollback = nullptr);
+    ~WriteScope();
+    void end();
 
 private:
     Connection& m_c;
+    const char* m_end_sql;
+    const char* m_rollback;
+    const char* m_after_rollback;
     bool m_done = false;
 };
 
+// BEGIN IMMEDIATE ... COMMIT. The destructor rolls back an uncommitted transaction.
+class Transaction : WriteScope {
+public:
+    explicit Transaction(Connection& c);
+    void commit() { end(); }
+};
+
 // SAVEPOINT inside the writer's batch transaction: one failing operation rolls back alone.
-class Savepoint {
+class Savepoint : WriteScope {
 public:
     explicit Savepoint(Connection& c);
-    ~Savepoint();
-    void release();
-
-private:
-    Connection& m_c;
-    bool m_done = false;
+    void release() { end(); }
 };
 
 int64_t nowUnixMs();

@@ -206,8 +206,7 @@ Status WorkerService::PostState(grpc::ServerContext* ctx, const v1::WorkerStateR
         m_store
             .write([&](Connection& c) {
                 requireLease(c, req->job());
-                const dem::RelaxationRecord relax{req->relax_steps(), req->relax_steps_total(), req->relax_steps_max(),
-                                                  req->relax_temperature(), req->relax_force_residual()};
+                const dem::RelaxationRecord relax = relaxationOf(*req);
                 saveRunState(c, StateOrigin::Prepared, req->job().job_id(), req->phi(), st, req->pressure(), req->z(),
                              req->state(), &relax);
             })

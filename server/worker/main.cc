@@ -151,11 +151,7 @@ private:
             req.set_state(dem::encodeState(st));
             req.set_pressure(at.pressure);
             req.set_z(at.z);
-            req.set_relax_steps(at.relaxation.steps);
-            req.set_relax_steps_total(at.relaxation.steps_total);
-            req.set_relax_steps_max(at.relaxation.steps_max);
-            req.set_relax_temperature(at.relaxation.temperature);
-            req.set_relax_force_residual(at.relaxation.force_residual);
+            shearjam::toProto(at.relaxation, &req);
             v1::WorkerAck ack;
             m_w.post("PostState", [&](grpc::ClientContext* c) { return m_w.m_stub->PostState(c, req, &ack); });
         }
