@@ -376,6 +376,15 @@ void printCsv(const google::protobuf::Descriptor& d, const std::vector<const goo
 
 // ---------------------------------------------------------------- flags of submit / import
 
+namespace {
+// A spec flag that takes one number (parseNumber: also multiples of pi), as the text CLI11 hands
+// over, so that a bad one is a usage error naming the flag.
+template <class Set>
+void addReal(CLI::App* app, SpecFlags& f, const std::string& name, const std::string& help, Set set) {
+    f.add<std::string>(app, name, help, [=](pb::JobSpec& s, const std::string& v) { set(s, parseNumber(v, name)); });
+}
+}  // namespace
+
 void addPreparationFlags(CLI::App* app, SpecFlags& f, bool sweep) {
     using S = pb::JobSpec;
     f.add<uint64_t>(app, "--n", "number of disks (half of diameter 1, half 1/1.4)",
@@ -388,24 +397,21 @@ void addPreparationFlags(CLI::App* app, SpecFlags& f, bool sweep) {
                                for (double x : parseList(v, "--phi")) p->add_phi_targets(x);
                            });
     f.add<uint64_t>(app, "--seed", "placement seed (default 1)", [](S& s, const uint64_t& v) { prepOf(s)->set_seed(v); });
-    f.add<std::string>(app, "--phi-initial", "area fraction of the random placement (default 0.75)",
-                       [](S& s, const std::string& v) { prepOf(s)->set_phi_initial(parseNumber(v, "--phi-initial")); });
-    f.add<std::string>(app, "--dphi", "compression increment (default 1e-4)",
-                       [](S& s, const std::string& v) { prepOf(s)->set_dphi(parseNumber(v, "--dphi")); });
-    f.add<std::string>(app, "--t-th", "relaxation threshold on the kinetic temperature T_th (default 1e-8)",
-                       [](S& s, const std::string& v) { prepOf(s)->set_temperature_threshold(parseNumber(v, "--t-th")); });
+    addReal(app, f, "--phi-initial", "area fraction of the random placement (default 0.75)",
+            [](S& s, double x) { prepOf(s)->set_phi_initial(x); });
+    addReal(app, f, "--dphi", "compression increment (default 1e-4)", [](S& s, double x) { prepOf(s)->set_dphi(x); });
+    addReal(app, f, "--t-th", "relaxation threshold on the kinetic temperature T_th (default 1e-8)",
+            [](S& s, double x) { prepOf(s)->set_temperature_threshold(x); });
     f.add<uint64_t>(app, "--max-relax-steps", "per compression increment; exceeded -> job fails (default 2e7)",
                     [](S& s, const uint64_t& v) { prepOf(s)->set_max_relax_steps(v); });
     f.add<int>(app, "--check-interval", "steps between two mechanical-equilibrium tests (default 10); also every increment's shortest "
                "relaxation, which below jamming sets the compression rate and from ~2000 on raises phi_th "
                "(docs/MODEL.md §7)",
                [](S& s, const int& v) { prepOf(s)->set_check_interval(v); });
-    f.add<std::string>(app, "--force-tol",
-                       "relaxation ends when T < T_th and the largest net force/torque on a non-rattler is below this "
-                       "times the mean contact force (default 1e-4)",
-                       [](S& s, const std::string& v) {
-                           prepOf(s)->set_force_balance_tolerance(parseNumber(v, "--force-tol"));
-                       });
+    addReal(app, f, "--force-tol",
+            "relaxation ends when T < T_th and the largest net force/torque on a non-rattler is below this "
+            "times the mean contact force (default 1e-4)",
+            [](S& s, double x) { prepOf(s)->set_force_balance_tolerance(x); });
     f.add<std::string>(app, "--minimize-placement",
                        "remove the random placement's overlaps by FIRE minimisation first: true or false (default true)",
                        [](S& s, const std::string& v) {
@@ -418,20 +424,13 @@ void addPreparationFlags(CLI::App* app, SpecFlags& f, bool sweep) {
 
 void addContactEngineFlags(CLI::App* app, SpecFlags& f) {
     using S = pb::JobSpec;
-    f.add<std::string>(app, "--mu", "Coulomb friction coefficient (default 1)",
-                       [](S& s, const std::string& v) { contactOf(s)->set_mu(parseNumber(v, "--mu")); });
-    f.add<std::string>(app, "--kn", "normal stiffness (default 1)",
-                       [](S& s, const std::string& v) { contactOf(s)->set_kn(parseNumber(v, "--kn")); });
-    f.add<std::string>(app, "--kt", "tangential stiffness (default 0.2)",
-                       [](S& s, const std::string& v) { contactOf(s)->set_kt(parseNumber(v, "--kt")); });
-    f.add<std::string>(app, "--zeta-n", "normal dashpot (default 1)",
-                       [](S& s, const std::string& v) { contactOf(s)->set_zeta_n(parseNumber(v, "--zeta-n")); });
-    f.add<std::string>(app, "--zeta-t", "tangential dashpot (default 1)",
-                       [](S& s, const std::string& v) { contactOf(s)->set_zeta_t(parseNumber(v, "--zeta-t")); });
-    f.add<std::string>(app, "--dt", "time step (default 0.05)",
-                       [](S& s, const std::string& v) { engineOf(s)->set_dt(parseNumber(v, "--dt")); });
-    f.add<std::string>(app, "--skin", "Verlet skin (default 0.1)",
-                       [](S& s, const std::string& v) { engineOf(s)->set_skin(parseNumber(v, "--skin")); });
+    addReal(app, f, "--mu", "Coulomb friction coefficient (default 1)", [](S& s, double x) { contactOf(s)->set_mu(x); });
+    addReal(app, f, "--kn", "normal stiffness (default 1)", [](S& s, double x) { contactOf(s)->set_kn(x); });
+    addReal(app, f, "--kt", "tangential stiffness (default 0.2)", [](S& s, double x) { contactOf(s)->set_kt(x); });
+    addReal(app, f, "--zeta-n", "normal dashpot (default 1)", [](S& s, double x) { contactOf(s)->set_zeta_n(x); });
+    addReal(app, f, "--zeta-t", "tangential dashpot (default 1)", [](S& s, double x) { contactOf(s)->set_zeta_t(x); });
+    addReal(app, f, "--dt", "time step (default 0.05)", [](S& s, double x) { engineOf(s)->set_dt(x); });
+    addReal(app, f, "--skin", "Verlet skin (default 0.1)", [](S& s, double x) { engineOf(s)->set_skin(x); });
     f.add<std::string>(app, "--spin-damping", "implicit (default, stable at dt = 0.05) or explicit (plain leapfrog kick)",
                        [](S& s, const std::string& v) {
                            if (v != "implicit" && v != "explicit")
