@@ -44,34 +44,35 @@ struct Options {
     std::vector<bool> fixed = {false};
 };
 
-std::vector<std::string> parseWords(const std::string& flag, const std::string& v, const std::vector<std::string>& allowed) {
+// The comma-separated items of `v` ("none": no items).
+std::vector<std::string> splitCommas(const std::string& v) {
     std::vector<std::string> out;
     if (v == "none") return out;
     std::size_t pos = 0;
     while (pos <= v.size()) {
         const std::size_t comma = std::min(v.find(',', pos), v.size());
-        const std::string item = v.substr(pos, comma - pos);
-        if (std::find(allowed.begin(), allowed.end(), item) == allowed.end())
-            throw std::invalid_argument(flag + ": '" + item + "' is not one of step, stress, oscillation, none");
-        out.push_back(item);
+        out.push_back(v.substr(pos, comma - pos));
         pos = comma + 1;
     }
     return out;
 }
 
+std::vector<std::string> parseWords(const std::string& flag, const std::string& v, const std::vector<std::string>& allowed) {
+    std::vector<std::string> out = splitCommas(v);
+    for (const std::string& item : out)
+        if (std::find(allowed.begin(), allowed.end(), item) == allowed.end())
+            throw std::invalid_argument(flag + ": '" + item + "' is not one of step, stress, oscillation, none");
+    return out;
+}
+
 std::vector<std::size_t> parseList(const std::string& flag, const std::string& v) {
     std::vector<std::size_t> out;
-    if (v == "none") return out;
-    std::size_t pos = 0;
-    while (pos <= v.size()) {
-        const std::size_t comma = std::min(v.find(',', pos), v.size());
-        const std::string item = v.substr(pos, comma - pos);
+    for (const std::string& item : splitCommas(v)) {
         char* end = nullptr;
         const double x = std::strtod(item.c_str(), &end);  // accepts 1e6-style counts
         if (item.empty() || *end != '\0' || !(x >= 1) || x > 1e15 || x != static_cast<double>(static_cast<uint64_t>(x)))
             throw std::invalid_argument(flag + ": '" + item + "' is not a positive whole number");
         out.push_back(static_cast<std::size_t>(x));
-        pos = comma + 1;
     }
     return out;
 }

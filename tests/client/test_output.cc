@@ -6,6 +6,7 @@
 #include <sstream>
 
 #include "output.h"
+#include "../sweep_spec.h"
 
 using namespace shearjam::cli;
 
@@ -59,13 +60,6 @@ TEST(Format, DurationsAndSummaries) {
     EXPECT_EQ(fmtDuration(45), "45s");
     EXPECT_EQ(fmtDuration(185), "3m05s");
     EXPECT_EQ(fmtDuration(7620), "2h07m");
-    pb::JobSpec spec;
-    auto* w = spec.mutable_sweep();
-    w->mutable_preparation()->set_n(128);
-    w->add_phis(0.8);
-    w->add_phis(0.82);
-    w->add_gamma0_initials(0.1);
-    w->add_thetas(0);
-    w->add_thetas(std::numbers::pi / 2);
+    const pb::JobSpec spec = shearjam::test::sweepSpec(128, {0.8, 0.82}, {0.1}, {0, std::numbers::pi / 2});
     EXPECT_EQ(summarize(spec), "N=128 phi=[0.8,0.82] g0=0.1 th=[0,pi/2]");
 }

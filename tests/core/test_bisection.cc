@@ -21,14 +21,20 @@ std::optional<BisectProbeResult> storage(double phi, double phi_j, std::set<doub
     return r;
 }
 
-TEST(Bisection, FindsPhiThOnTheCompressionGridAndSavesPointsOverAGrid) {
+// phi_th over [lo, hi] with probes on the compression grid 0.75 + k dphi.
+BisectPlan phiThPlan(double lo, double hi, double resolution, double dphi) {
     BisectPlan plan;
     plan.kind = BisectKind::PhiThreshold;
-    plan.lo = 0.80;
-    plan.hi = 0.86;
-    plan.resolution = 1e-3;
+    plan.lo = lo;
+    plan.hi = hi;
+    plan.resolution = resolution;
     plan.phi_initial = 0.75;
-    plan.dphi = 1e-4;
+    plan.dphi = dphi;
+    return plan;
+}
+
+TEST(Bisection, FindsPhiThOnTheCompressionGridAndSavesPointsOverAGrid) {
+    const BisectPlan plan = phiThPlan(0.80, 0.86, 1e-3, 1e-4);
     std::set<double> asked;
     const double phi_j = 0.8312;
     const auto b = bisect(plan, [&](double x) { return storage(x, phi_j, &asked); });
@@ -50,12 +56,7 @@ TEST(Bisection, FindsPhiThOnTheCompressionGridAndSavesPointsOverAGrid) {
 }
 
 TEST(Bisection, AsksForMissingProbesAndResumesWhereItStopped) {
-    BisectPlan plan;
-    plan.lo = 0.80;
-    plan.hi = 0.84;
-    plan.resolution = 5e-3;
-    plan.phi_initial = 0.75;
-    plan.dphi = 1e-3;
+    const BisectPlan plan = phiThPlan(0.80, 0.84, 5e-3, 1e-3);
     std::map<double, BisectProbeResult> known;
     int steps = 0;
     BisectOutcome b;
@@ -76,12 +77,7 @@ TEST(Bisection, AsksForMissingProbesAndResumesWhereItStopped) {
 }
 
 TEST(Bisection, ABracketThatDoesNotStraddleSaysWhich) {
-    BisectPlan plan;
-    plan.lo = 0.84;
-    plan.hi = 0.86;
-    plan.resolution = 1e-3;
-    plan.phi_initial = 0.75;
-    plan.dphi = 1e-4;
+    const BisectPlan plan = phiThPlan(0.84, 0.86, 1e-3, 1e-4);
     const auto b = bisect(plan, [&](double x) { return storage(x, 0.83, nullptr); });
     EXPECT_FALSE(b.done);
     EXPECT_NE(b.not_straddled.find("lo = 0.84"), std::string::npos) << b.not_straddled;

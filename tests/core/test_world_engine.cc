@@ -5,6 +5,7 @@
 #include <cmath>
 #include <cstring>
 #include <map>
+#include <optional>
 #include <set>
 
 #include "dem/fnv1a.h"
@@ -276,20 +277,27 @@ TEST(Determinism, GoldenHashOddSizeThreeThreadsWithStress) {
     }
 }
 
+// The SimulationError that `steps` steps of `w` throw; none if they run through.
+std::optional<SimulationError> stepError(World& w, uint64_t steps) {
+    try {
+        w.step(steps);
+    } catch (const SimulationError& e) {
+        return e;
+    }
+    return std::nullopt;
+}
+
 TEST(Failure, RunawayOverlapStopsWithStepAndParticle) {
     double L;
     Particles p = randomPacking(100, 0.8, 4, &L);
     p.x[1] = p.x[0] + 0.01;  // almost on top of each other
     p.y[1] = p.y[0];
     World w(ContactParams{}, EngineParams{}, std::move(p), L);
-    try {
-        w.step();
-        FAIL() << "expected a SimulationError";
-    } catch (const SimulationError& e) {
-        EXPECT_EQ(e.kind, SimulationError::Kind::RunawayOverlap);
-        EXPECT_EQ(e.step, 0u);
-        EXPECT_NE(std::string(e.what()).find("ids"), std::string::npos) << e.what();
-    }
+    const auto e = stepError(w, 1);
+    ASSERT_TRUE(e) << "expected a SimulationError";
+    EXPECT_EQ(e->kind, SimulationError::Kind::RunawayOverlap);
+    EXPECT_EQ(e->step, 0u);
+    EXPECT_NE(std::string(e->what()).find("ids"), std::string::npos) << e->what();
 }
 
 // Three disks far apart, so that nothing but the bad one can be named.
@@ -323,15 +331,12 @@ TEST(Failure, NonFiniteValueDuringARunStopsNamingTheParticle) {
     EngineParams ep;
     ep.max_overlap_fraction = 1.0;  // let the NaN, not the overlap guard, stop the run
     World w(ContactParams{}, ep, std::move(p), L);
-    try {
-        w.step(3);
-        FAIL() << "expected a SimulationError";
-    } catch (const SimulationError& e) {
-        EXPECT_EQ(e.kind, SimulationError::Kind::NotFinite);
-        EXPECT_TRUE(e.particle_id == 1 || e.particle_id == 2) << e.particle_id;
-        EXPECT_EQ(e.step, 0u);
-        EXPECT_NE(std::string(e.what()).find("non-finite value at step 0"), std::string::npos) << e.what();
-    }
+    const auto e = stepError(w, 3);
+    ASSERT_TRUE(e) << "expected a SimulationError";
+    EXPECT_EQ(e->kind, SimulationError::Kind::NotFinite);
+    EXPECT_TRUE(e->particle_id == 1 || e->particle_id == 2) << e->particle_id;
+    EXPECT_EQ(e->step, 0u);
+    EXPECT_NE(std::string(e->what()).find("non-finite value at step 0"), std::string::npos) << e->what();
 }
 
 TEST(Failure, ParticleOutrunningTheSkinIsReported) {
@@ -339,16 +344,13 @@ TEST(Failure, ParticleOutrunningTheSkinIsReported) {
     Particles p = isolatedTrio(&L);
     p.cx[2] = 5.0;  // 0.25 per step at dt = 0.05, more than skin/2
     World w(ContactParams{}, EngineParams{}, std::move(p), L);
-    try {
-        w.step();
-        FAIL() << "expected a SimulationError";
-    } catch (const SimulationError& e) {
-        EXPECT_EQ(e.kind, SimulationError::Kind::OutranSkin);
-        EXPECT_NEAR(e.value, 0.25, 1e-12);
-        // The message says what to change (issue 11: "the error says what to change").
-        EXPECT_NE(std::string(e.what()).find("A smaller engine.dt (now 0.05) or a larger engine.skin (now 0.1)"),
-                  std::string::npos) << e.what();
-    }
+    const auto e = stepError(w, 1);
+    ASSERT_TRUE(e) << "expected a SimulationError";
+    EXPECT_EQ(e->kind, SimulationError::Kind::OutranSkin);
+    EXPECT_NEAR(e->value, 0.25, 1e-12);
+    // The message says what to change (issue 11: "the error says what to change").
+    EXPECT_NE(std::string(e->what()).find("A smaller engine.dt (now 0.05) or a larger engine.skin (now 0.1)"),
+              std::string::npos) << e->what();
 }
 
 TEST(Measurements, StressIsSymmetricForTorqueFreeFrictionlessContacts) {

@@ -58,28 +58,25 @@ class HttpDaemon:
         return self.client.wait(job["id"], timeout=300)
 
     def stop(self) -> int:
+        from shearjam.daemon import terminate
         self.client.close()
-        self.proc.terminate()
-        try:
-            rc = self.proc.wait(60)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            rc = self.proc.wait()
+        rc = terminate(self.proc, 60)
         self.log.close()
         return rc
 
 
-@pytest.fixture(scope="session")
-def open_daemon(tmp_path_factory):
-    d = HttpDaemon(tmp_path_factory.mktemp("open"), token=None)
-    d.sweep = d.small_sweep(seed=5)
+def daemon_with_sweep(tmp_path_factory, name: str, token: str | None, seed: int):
+    d = HttpDaemon(tmp_path_factory.mktemp(name), token=token)
+    d.sweep = d.small_sweep(seed=seed)
     yield d
     assert d.stop() == 0, open(d.log_path).read()[-3000:]
+
+
+@pytest.fixture(scope="session")
+def open_daemon(tmp_path_factory):
+    yield from daemon_with_sweep(tmp_path_factory, "open", None, seed=5)
 
 
 @pytest.fixture(scope="session")
 def token_daemon(tmp_path_factory):
-    d = HttpDaemon(tmp_path_factory.mktemp("token"), token=TOKEN)
-    d.sweep = d.small_sweep(seed=6)
-    yield d
-    assert d.stop() == 0, open(d.log_path).read()[-3000:]
+    yield from daemon_with_sweep(tmp_path_factory, "token", TOKEN, seed=6)

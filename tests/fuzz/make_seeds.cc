@@ -14,6 +14,7 @@
 #include "dem/protocols.h"
 #include "dem/world.h"
 #include "shearjam/v1/shearjam.pb.h"
+#include "../sweep_spec.h"
 
 namespace {
 
@@ -116,18 +117,8 @@ int main(int argc, char** argv) {
         }
         v1::JobSpec from_state;
         from_state.mutable_oscillation()->set_state_id(9);
-        v1::JobSpec sweep;
-        {
-            auto* w = sweep.mutable_sweep();
-            w->mutable_preparation()->set_n(128);
-            w->add_phis(0.82);
-            w->add_phis(0.8);
-            w->add_gamma0_initials(0.01);
-            w->add_gamma0_initials(0.1);
-            w->add_thetas(0);
-            w->add_thetas(3.14);
-            w->mutable_oscillation()->set_cycles_probe(3);
-        }
+        v1::JobSpec sweep = shearjam::test::sweepSpec(128, {0.82, 0.8}, {0.01, 0.1}, {0, 3.14});
+        sweep.mutable_sweep()->mutable_oscillation()->set_cycles_probe(3);
         const std::pair<const char*, const v1::JobSpec*> specs[] = {
             {"preparation", &prepare}, {"oscillation", &oscillate}, {"oscillation_state", &from_state}, {"sweep", &sweep}};
         for (const auto& [name, spec] : specs) {

@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "convert.h"
+#include "../sweep_spec.h"
 
 namespace {
 
@@ -90,13 +91,8 @@ TEST(ConvertRegressions, BoxTooSmallForTwoCutoffsIsRefusedAtSubmit) {
         EXPECT_NE(find(shearjam::canonicalize(fewer, shearjam::Limits{}), "spec.preparation.n"), nullptr) << n_min;
     }
     // A sweep's preparation has the same bound (its targets are the sweep's phis).
-    v1::JobSpec sweep;
-    auto* s = sweep.mutable_sweep();
-    s->mutable_preparation()->set_n(6);
-    s->mutable_preparation()->set_phi_initial(0.8);
-    s->add_phis(0.84);
-    s->add_gamma0_initials(0.1);
-    s->add_thetas(0);
+    v1::JobSpec sweep = shearjam::test::sweepSpec(6, {0.84}, {0.1}, {0});
+    sweep.mutable_sweep()->mutable_preparation()->set_phi_initial(0.8);
     EXPECT_NE(find(shearjam::canonicalize(sweep, shearjam::Limits{}), "spec.sweep.preparation.n"), nullptr);
 }
 

@@ -1,5 +1,6 @@
 #include "server_fixture.h"
 
+#include <google/protobuf/util/message_differencer.h>
 #include <spdlog/spdlog.h>
 
 #include <thread>
@@ -54,6 +55,16 @@ v1::OscillationSpec smallOscillation(uint64_t preparation_job, double phi, int c
     o.set_cycles_initial(cycles_initial);
     o.set_cycles_probe(cycles_probe);
     o.set_samples_per_cycle(samples_per_cycle);
+    return o;
+}
+
+v1::OscillationParams quickOscillationParams() {
+    v1::OscillationParams o;
+    o.set_omega(0.1);
+    o.set_gamma0_probe(1e-3);
+    o.set_cycles_initial(1);
+    o.set_cycles_probe(2);
+    o.set_samples_per_cycle(0);
     return o;
 }
 
@@ -138,36 +149,42 @@ std::size_t jobCount(v1::ShearJam::Stub& stub) {
     return static_cast<std::size_t>(resp.jobs_size());
 }
 
-void expectSameResult(const v1::ResultRow& a, const v1::ResultRow& b) {
-    EXPECT_EQ(a.storage_modulus(), b.storage_modulus());
-    EXPECT_EQ(a.loss_modulus(), b.loss_modulus());
-    EXPECT_EQ(a.viscosity(), b.viscosity());
-    EXPECT_EQ(a.stress_anisotropy(), b.stress_anisotropy());
-    EXPECT_EQ(a.fabric_anisotropy(), b.fabric_anisotropy());
-    EXPECT_EQ(a.z(), b.z());
-    EXPECT_EQ(a.z_nonrattler(), b.z_nonrattler());
-    EXPECT_EQ(a.pressure(), b.pressure());
-    EXPECT_EQ(a.shear_stress(), b.shear_stress());
-    EXPECT_EQ(a.steps(), b.steps());
-    EXPECT_EQ(a.dt(), b.dt());
-    ASSERT_EQ(a.cycles_size(), b.cycles_size());
-    for (int k = 0; k < a.cycles_size(); ++k) {
-        EXPECT_EQ(a.cycles(k).storage_modulus(), b.cycles(k).storage_modulus()) << "cycle " << k;
-        EXPECT_EQ(a.cycles(k).loss_modulus(), b.cycles(k).loss_modulus()) << "cycle " << k;
-        EXPECT_EQ(a.cycles(k).viscosity(), b.cycles(k).viscosity()) << "cycle " << k;
+namespace {
+
+// How the named fields of two messages of one type differ; "" when each is equal (doubles bit for
+// bit, as ==).
+std::string fieldDifferences(const google::protobuf::Message& a, const google::protobuf::Message& b,
+                             std::initializer_list<const char*> names) {
+    std::vector<const google::protobuf::FieldDescriptor*> fields;
+    for (const char* name : names) {
+        const auto* f = a.GetDescriptor()->FindFieldByName(name);
+        if (!f) return std::string(a.GetDescriptor()->full_name()) + " has no field " + name;
+        fields.push_back(f);
     }
+    google::protobuf::util::MessageDifferencer d;
+    d.set_float_comparison(google::protobuf::util::MessageDifferencer::EXACT);
+    std::string diff;
+    d.ReportDifferencesToString(&diff);
+    d.CompareWithFields(a, b, fields, fields);
+    return diff;
+}
+
+}  // namespace
+
+void expectSameResult(const v1::ResultRow& a, const v1::ResultRow& b) {
+    EXPECT_EQ(fieldDifferences(a, b, {"storage_modulus", "loss_modulus", "viscosity", "stress_anisotropy", "fabric_anisotropy",
+                                      "z", "z_nonrattler", "pressure", "shear_stress", "steps", "dt"}),
+              "");
+    ASSERT_EQ(a.cycles_size(), b.cycles_size());
+    for (int k = 0; k < a.cycles_size(); ++k)
+        EXPECT_EQ(fieldDifferences(a.cycles(k), b.cycles(k), {"storage_modulus", "loss_modulus", "viscosity"}), "")
+            << "cycle " << k;
 }
 
 void expectSameSamples(const std::vector<v1::LoopSample>& a, const std::vector<v1::LoopSample>& b) {
     ASSERT_EQ(a.size(), b.size());
-    for (std::size_t k = 0; k < a.size(); ++k) {
-        ASSERT_EQ(a[k].seq(), b[k].seq()) << k;
-        ASSERT_EQ(a[k].cycle(), b[k].cycle()) << k;
-        ASSERT_EQ(a[k].t(), b[k].t()) << k;
-        ASSERT_EQ(a[k].gamma(), b[k].gamma()) << k;
-        ASSERT_EQ(a[k].shear_stress(), b[k].shear_stress()) << k;
-        ASSERT_EQ(a[k].pressure(), b[k].pressure()) << k;
-    }
+    for (std::size_t k = 0; k < a.size(); ++k)
+        ASSERT_EQ(fieldDifferences(a[k], b[k], {"seq", "cycle", "t", "gamma", "shear_stress", "pressure"}), "") << k;
 }
 
 }  // namespace shearjam::test

@@ -50,6 +50,9 @@ v1::PreparationSpec smallPreparation(std::vector<double> phi_targets, uint64_t s
 // omega = 0.1 (1257 steps per cycle at dt = 0.05), gamma0_F = 1e-3.
 v1::OscillationSpec smallOscillation(uint64_t preparation_job, double phi, int cycles_initial = 2, int cycles_probe = 2,
                                      double gamma0_initial = 0.1, double theta = 0.0, int samples_per_cycle = 32);
+// The oscillation of the sweep and bisection tests: omega = 0.1, gamma0_F = 1e-3, one initial and
+// two probe cycles, no loop samples.
+v1::OscillationParams quickOscillationParams();
 
 grpc::Status submit(v1::ShearJam::Stub& stub, const v1::JobSpec& spec, v1::SubmitJobResponse* out,
                     bool force_rerun = false, int priority = 0);

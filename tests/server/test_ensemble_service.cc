@@ -17,30 +17,22 @@ struct EnsembleServiceTest : ::testing::Test {
     void SetUp() override { daemon.start(); }
     v1::ShearJam::Stub& stub() { return daemon.stub(); }
 
-    std::vector<v1::ResultRow> results(uint64_t sweep) {
+    // The answer of `rpc` to a request naming `sweep`, which must succeed.
+    template <class Req, class Resp>
+    Resp ofSweep(grpc::Status (v1::ShearJam::Stub::*rpc)(grpc::ClientContext*, const Req&, Resp*), uint64_t sweep) {
         grpc::ClientContext ctx;
-        v1::QueryResultsRequest q;
+        Req q;
         q.set_sweep_id(sweep);
-        v1::QueryResultsResponse resp;
-        EXPECT_TRUE(stub().QueryResults(&ctx, q, &resp).ok());
+        Resp resp;
+        EXPECT_TRUE((stub().*rpc)(&ctx, q, &resp).ok());
+        return resp;
+    }
+    std::vector<v1::ResultRow> results(uint64_t sweep) {
+        const auto resp = ofSweep(&v1::ShearJam::Stub::QueryResults, sweep);
         return {resp.rows().begin(), resp.rows().end()};
     }
-    v1::QueryEnsembleResponse ensemble(uint64_t sweep) {
-        grpc::ClientContext ctx;
-        v1::QueryEnsembleRequest q;
-        q.set_sweep_id(sweep);
-        v1::QueryEnsembleResponse resp;
-        EXPECT_TRUE(stub().QueryEnsemble(&ctx, q, &resp).ok());
-        return resp;
-    }
-    v1::GetPhaseDiagramResponse phase(uint64_t sweep) {
-        grpc::ClientContext ctx;
-        v1::GetPhaseDiagramRequest q;
-        q.set_sweep_id(sweep);
-        v1::GetPhaseDiagramResponse resp;
-        EXPECT_TRUE(stub().GetPhaseDiagram(&ctx, q, &resp).ok());
-        return resp;
-    }
+    v1::QueryEnsembleResponse ensemble(uint64_t sweep) { return ofSweep(&v1::ShearJam::Stub::QueryEnsemble, sweep); }
+    v1::GetPhaseDiagramResponse phase(uint64_t sweep) { return ofSweep(&v1::ShearJam::Stub::GetPhaseDiagram, sweep); }
 };
 
 // phi = 0.76 is far below jamming for 64 frictional disks, phi = 0.88 far above.
@@ -53,12 +45,7 @@ v1::JobSpec seedSweep(std::vector<uint64_t> seeds) {
     sw->add_gamma0_initials(0.01);
     sw->add_thetas(0.0);
     for (uint64_t s : seeds) sw->mutable_seeds()->add_values(s);
-    auto* o = sw->mutable_oscillation();
-    o->set_omega(0.1);
-    o->set_gamma0_probe(1e-3);
-    o->set_cycles_initial(1);
-    o->set_cycles_probe(2);
-    o->set_samples_per_cycle(0);
+    *sw->mutable_oscillation() = quickOscillationParams();
     return spec;
 }
 
@@ -187,12 +174,7 @@ v1::BisectRequest phiThRequest(uint64_t prep) {
     b.set_hi(0.88);
     b.set_resolution(0.02);
     b.set_gamma0_initial(0.01);
-    auto* o = b.mutable_oscillation();
-    o->set_omega(0.1);
-    o->set_gamma0_probe(1e-3);
-    o->set_cycles_initial(1);
-    o->set_cycles_probe(2);
-    o->set_samples_per_cycle(0);
+    *b.mutable_oscillation() = quickOscillationParams();
     return b;
 }
 

@@ -30,12 +30,7 @@ v1::JobSpec twoDensitySweep() {
     for (double phi : {0.76, 0.88}) sw->add_phis(phi);
     sw->add_gamma0_initials(0.01);
     for (double t : {0.0, M_PI / 2}) sw->add_thetas(t);
-    auto* o = sw->mutable_oscillation();
-    o->set_omega(0.1);
-    o->set_gamma0_probe(1e-3);
-    o->set_cycles_initial(1);
-    o->set_cycles_probe(2);
-    o->set_samples_per_cycle(0);
+    *sw->mutable_oscillation() = quickOscillationParams();
     return spec;
 }
 

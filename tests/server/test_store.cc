@@ -9,6 +9,20 @@
 
 using namespace shearjam;
 
+namespace {
+
+// The text of the first column of the one row `sql` selects ("" and a failure if no row).
+std::string selectText(Connection& c, const std::string& sql) {
+    auto q = c.prepare(sql);
+    if (!q->step()) {
+        ADD_FAILURE() << sql << ": no row";
+        return "";
+    }
+    return q->getText(0);
+}
+
+}  // namespace
+
 TEST(Store, CreatesSchemaAtCurrentVersionAndReopens) {
     test::TempDir dir;
     const auto path = dir.file("a.db");
@@ -66,9 +80,7 @@ TEST(Store, TransactionRollsBackInItsDestructor) {
         c.prepare("INSERT INTO t VALUES (2)")->exec();
         tx.commit();
     }
-    auto q = c.prepare("SELECT group_concat(x) FROM t");
-    ASSERT_TRUE(q->step());
-    EXPECT_EQ(q->getText(0), "2");
+    EXPECT_EQ(selectText(c, "SELECT group_concat(x) FROM t"), "2");
 }
 
 TEST(Store, AFailingOperationDoesNotUndoItsBatchNeighbours) {
@@ -87,10 +99,7 @@ TEST(Store, AFailingOperationDoesNotUndoItsBatchNeighbours) {
     EXPECT_NO_THROW(a.get());
     EXPECT_THROW(b.get(), SqliteError);
     EXPECT_EQ(d.get(), 42);
-    auto r = s.read();
-    auto q = r->prepare("SELECT group_concat(x) FROM (SELECT x FROM t ORDER BY x)");
-    ASSERT_TRUE(q->step());
-    EXPECT_EQ(q->getText(0), "1,3");
+    EXPECT_EQ(selectText(*s.read(), "SELECT group_concat(x) FROM (SELECT x FROM t ORDER BY x)"), "1,3");
 }
 
 TEST(Store, ConcurrentPostsAreAllCommittedAndVisibleToReaders) {

@@ -31,7 +31,6 @@ import dataclasses
 import os
 import re
 import shutil
-import signal
 import socket
 import subprocess
 import sys
@@ -207,13 +206,9 @@ class Session:
         self.report: list[str] = []
 
     def close(self) -> int:
+        from shearjam.daemon import terminate
         self.client.close()
-        self.daemon.send_signal(signal.SIGTERM)
-        try:
-            rc = self.daemon.wait(60)
-        except subprocess.TimeoutExpired:
-            self.daemon.kill()
-            rc = self.daemon.wait()
+        rc = terminate(self.daemon, 60)
         self.daemon_log.close()
         return rc
 
