@@ -161,12 +161,16 @@ std::string fieldDifferences(const google::protobuf::Message& a, const google::p
         if (!f) return std::string(a.GetDescriptor()->full_name()) + " has no field " + name;
         fields.push_back(f);
     }
-    google::protobuf::util::MessageDifferencer d;
-    d.set_float_comparison(google::protobuf::util::MessageDifferencer::EXACT);
     std::string diff;
-    d.ReportDifferencesToString(&diff);
-    d.CompareWithFields(a, b, fields, fields);
-    return diff;
+    bool same = false;
+    {  // the report is complete once the differencer (its writer) is gone
+        google::protobuf::util::MessageDifferencer d;
+        d.set_float_comparison(google::protobuf::util::MessageDifferencer::EXACT);
+        d.ReportDifferencesToString(&diff);
+        same = d.CompareWithFields(a, b, fields, fields);
+    }
+    if (same) return "";
+    return diff.empty() ? std::string("they differ") : diff;
 }
 
 }  // namespace
