@@ -149,10 +149,6 @@ std::size_t jobCount(v1::ShearJam::Stub& stub) {
     return static_cast<std::size_t>(resp.jobs_size());
 }
 
-namespace {
-
-// How the named fields of two messages of one type differ; "" when each is equal (doubles bit for
-// bit, as ==).
 std::string fieldDifferences(const google::protobuf::Message& a, const google::protobuf::Message& b,
                              std::initializer_list<const char*> names) {
     std::vector<const google::protobuf::FieldDescriptor*> fields;
@@ -172,8 +168,6 @@ std::string fieldDifferences(const google::protobuf::Message& a, const google::p
     if (same) return "";
     return diff.empty() ? std::string("they differ") : diff;
 }
-
-}  // namespace
 
 void expectSameResult(const v1::ResultRow& a, const v1::ResultRow& b) {
     EXPECT_EQ(fieldDifferences(a, b, {"storage_modulus", "loss_modulus", "viscosity", "stress_anisotropy", "fabric_anisotropy",

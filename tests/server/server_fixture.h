@@ -5,6 +5,7 @@
 #include <grpcpp/grpcpp.h>
 
 #include <chrono>
+#include <initializer_list>
 #include <memory>
 #include <optional>
 #include <string>
@@ -79,6 +80,10 @@ std::vector<v1::LoopSample> streamLoop(v1::ShearJam::Stub& stub, uint64_t job, u
 v1::ResultRow resultOf(v1::ShearJam::Stub& stub, uint64_t job);
 std::size_t jobCount(v1::ShearJam::Stub& stub);
 
+// How the named fields of two messages of one type differ; "" when each is equal (doubles bit for
+// bit, as ==), a message when a name is not a field.
+std::string fieldDifferences(const google::protobuf::Message& a, const google::protobuf::Message& b,
+                             std::initializer_list<const char*> names);
 // Field-by-field, bit-for-bit equality of results (== on doubles).
 void expectSameResult(const v1::ResultRow& a, const v1::ResultRow& b);
 void expectSameSamples(const std::vector<v1::LoopSample>& a, const std::vector<v1::LoopSample>& b);

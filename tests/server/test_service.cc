@@ -1,5 +1,6 @@
 // The daemon through its gRPC API on an in-process channel: submit -> run -> results, sweeps,
 // streaming, cancellation, deduplication and bad input.
+#include <cmath>
 #include <thread>
 
 #include "server_fixture.h"
@@ -22,6 +23,20 @@ struct ServiceTest : DaemonTest {
 };
 
 }  // namespace
+
+// The comparison behind expectSameResult and expectSameSamples: one ulp is a difference, fields
+// it is not asked about are not, and a misspelt field name fails rather than passes.
+TEST(Fixture, FieldDifferencesSeeOneUlpInTheNamedFieldsOnly) {
+    v1::ResultRow a;
+    a.set_job_id(1);
+    a.set_storage_modulus(0.25);
+    v1::ResultRow b = a;
+    b.set_job_id(2);
+    EXPECT_EQ(fieldDifferences(a, b, {"storage_modulus"}), "");
+    b.set_storage_modulus(std::nextafter(0.25, 1.0));
+    EXPECT_NE(fieldDifferences(a, b, {"storage_modulus"}).find("storage_modulus"), std::string::npos);
+    EXPECT_NE(fieldDifferences(a, a, {"storage_moduls"}), "");
+}
 
 TEST_F(ServiceTest, SubmitRunAndQueryResults) {
     auto prep = prepared({0.80});
