@@ -236,6 +236,48 @@ struct Dashboard::Impl {
                                  std::to_string(st.error_code()) + "}", "application/json");
     }
 
+    // The API routes: one unary call made for `req` (its token passed on), its reply as JSON.
+    template <class Req, class Reply>
+    void answer(const httplib::Request& req, httplib::Response& res,
+                grpc::Status (v1::ShearJam::Stub::*rpc)(grpc::ClientContext*, const Req&, Reply*), const Req& r) {
+        grpc::ClientContext ctx;
+        prepare(ctx, req, true);
+        Reply reply;
+        const auto st = ((*stub).*rpc)(&ctx, r, &reply);
+        json(res, st, toJson(reply));
+    }
+
+    // An API route whose path's one number is the request's id (`set_id`: job_id, sweep_id).
+    template <class Req, class Reply>
+    httplib::Server::Handler byId(grpc::Status (v1::ShearJam::Stub::*rpc)(grpc::ClientContext*, const Req&, Reply*),
+                                  void (Req::*set_id)(uint64_t)) {
+        return guarded(false, [this, rpc, set_id](const httplib::Request& req, httplib::Response& res) {
+            Req r;
+            (r.*set_id)(std::stoull(req.matches[1]));
+            answer(req, res, rpc, r);
+        });
+    }
+
+    // Every page of a paged call, its `rows` gathered into one reply (the queue page shows the whole
+    // queue); the first failing page's status answers instead.
+    template <class Req, class Reply, class Row>
+    void answerAllPages(const httplib::Request& req, httplib::Response& res,
+                        grpc::Status (v1::ShearJam::Stub::*rpc)(grpc::ClientContext*, const Req&, Reply*), Req r,
+                        google::protobuf::RepeatedPtrField<Row>* (Reply::*rows)()) {
+        Reply all;
+        grpc::Status st;
+        do {
+            grpc::ClientContext ctx;
+            prepare(ctx, req, true);
+            Reply page;
+            st = ((*stub).*rpc)(&ctx, r, &page);
+            if (!st.ok()) break;
+            for (auto& row : *(page.*rows)()) *(all.*rows)()->Add() = std::move(row);
+            r.set_page_token(page.next_page_token());
+        } while (!r.page_token().empty());
+        json(res, st, toJson(all));
+    }
+
     // Wraps a handler: the token rule first (a 401 page with the login form, or JSON for /api).
     httplib::Server::Handler guarded(bool html, httplib::Server::Handler h) {
         return [this, html, h](const httplib::Request& req, httplib::Response& res) {
@@ -356,47 +398,16 @@ void Dashboard::Impl::routes() {
     }));
 
     s.Get("/api/info", guarded(false, [this](const httplib::Request& req, httplib::Response& res) {
-        grpc::ClientContext ctx;
-        prepare(ctx, req, true);
-        v1::GetServerInfoResponse r;
-        const auto st = stub->GetServerInfo(&ctx, {}, &r);
-        json(res, st, toJson(r));
+        answer(req, res, &v1::ShearJam::Stub::GetServerInfo, v1::GetServerInfoRequest{});
     }));
     s.Get("/api/jobs", guarded(false, [this](const httplib::Request& req, httplib::Response& res) {
-        v1::ListJobsResponse all;
         v1::ListJobsRequest r;
         r.set_page_size(1000);
         if (req.has_param("parent")) r.set_parent_id(std::stoull("0" + req.get_param_value("parent")));
-        grpc::Status st;
-        do {  // every page: the queue page shows the whole queue
-            grpc::ClientContext ctx;
-            prepare(ctx, req, true);
-            v1::ListJobsResponse page;
-            st = stub->ListJobs(&ctx, r, &page);
-            if (!st.ok()) break;
-            for (auto& j : *page.mutable_jobs()) *all.add_jobs() = std::move(j);
-            r.set_page_token(page.next_page_token());
-        } while (!r.page_token().empty());
-        json(res, st, toJson(all));
+        answerAllPages(req, res, &v1::ShearJam::Stub::ListJobs, r, &v1::ListJobsResponse::mutable_jobs);
     }));
-    s.Get(R"(/api/jobs/(\d{1,19}))", guarded(false, [this](const httplib::Request& req, httplib::Response& res) {
-        grpc::ClientContext ctx;
-        prepare(ctx, req, true);
-        v1::GetJobRequest r;
-        r.set_job_id(std::stoull(req.matches[1]));
-        v1::Job job;
-        const auto st = stub->GetJob(&ctx, r, &job);
-        json(res, st, toJson(job));
-    }));
-    s.Post(R"(/api/jobs/(\d{1,19})/cancel)", guarded(false, [this](const httplib::Request& req, httplib::Response& res) {
-        grpc::ClientContext ctx;
-        prepare(ctx, req, true);
-        v1::CancelJobRequest r;
-        r.set_job_id(std::stoull(req.matches[1]));
-        v1::Job job;
-        const auto st = stub->CancelJob(&ctx, r, &job);
-        json(res, st, toJson(job));
-    }));
+    s.Get(R"(/api/jobs/(\d{1,19}))", byId(&v1::ShearJam::Stub::GetJob, &v1::GetJobRequest::set_job_id));
+    s.Post(R"(/api/jobs/(\d{1,19})/cancel)", byId(&v1::ShearJam::Stub::CancelJob, &v1::CancelJobRequest::set_job_id));
     // ?priority=P (or the same as a form field): SetPriority, whose own checks (range, state) answer.
     s.Post(R"(/api/jobs/(\d{1,19})/priority)", guarded(false, [this](const httplib::Request& req, httplib::Response& res) {
         const std::string text = req.get_param_value("priority");
@@ -406,50 +417,19 @@ void Dashboard::Impl::routes() {
             return json(res, grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
                                           "priority = '" + text + "' is not a whole number: allowed " +
                                               describeRange(apiLimit("SubmitJobRequest.priority"))), "");
-        grpc::ClientContext ctx;
-        prepare(ctx, req, true);
         v1::SetPriorityRequest r;
         r.set_job_id(std::stoull(req.matches[1]));
         r.set_priority(priority);
-        v1::Job job;
-        const auto st = stub->SetPriority(&ctx, r, &job);
-        json(res, st, toJson(job));
+        answer(req, res, &v1::ShearJam::Stub::SetPriority, r);
     }));
     s.Get("/api/results", guarded(false, [this](const httplib::Request& req, httplib::Response& res) {
         v1::QueryResultsRequest r;
         if (req.has_param("sweep")) r.set_sweep_id(std::stoull("0" + req.get_param_value("sweep")));
         r.set_include_cycles(req.get_param_value("cycles") == "1");
-        v1::QueryResultsResponse all;
-        grpc::Status st;
-        do {
-            grpc::ClientContext ctx;
-            prepare(ctx, req, true);
-            v1::QueryResultsResponse page;
-            st = stub->QueryResults(&ctx, r, &page);
-            if (!st.ok()) break;
-            for (auto& row : *page.mutable_rows()) *all.add_rows() = std::move(row);
-            r.set_page_token(page.next_page_token());
-        } while (!r.page_token().empty());
-        json(res, st, toJson(all));
+        answerAllPages(req, res, &v1::ShearJam::Stub::QueryResults, r, &v1::QueryResultsResponse::mutable_rows);
     }));
-    s.Get(R"(/api/phase/(\d{1,19}))", guarded(false, [this](const httplib::Request& req, httplib::Response& res) {
-        grpc::ClientContext ctx;
-        prepare(ctx, req, true);
-        v1::GetPhaseDiagramRequest r;
-        r.set_sweep_id(std::stoull(req.matches[1]));
-        v1::GetPhaseDiagramResponse d;
-        const auto st = stub->GetPhaseDiagram(&ctx, r, &d);
-        json(res, st, toJson(d));
-    }));
-    s.Get(R"(/api/ensemble/(\d{1,19}))", guarded(false, [this](const httplib::Request& req, httplib::Response& res) {
-        grpc::ClientContext ctx;
-        prepare(ctx, req, true);
-        v1::QueryEnsembleRequest r;
-        r.set_sweep_id(std::stoull(req.matches[1]));
-        v1::QueryEnsembleResponse e;
-        const auto st = stub->QueryEnsemble(&ctx, r, &e);
-        json(res, st, toJson(e));
-    }));
+    s.Get(R"(/api/phase/(\d{1,19}))", byId(&v1::ShearJam::Stub::GetPhaseDiagram, &v1::GetPhaseDiagramRequest::set_sweep_id));
+    s.Get(R"(/api/ensemble/(\d{1,19}))", byId(&v1::ShearJam::Stub::QueryEnsemble, &v1::QueryEnsembleRequest::set_sweep_id));
     s.Get(R"(/state/(\d{1,19}))", guarded(true, [this](const httplib::Request& req, httplib::Response& res) {
         grpc::ClientContext ctx;
         prepare(ctx, req, true);
@@ -468,13 +448,9 @@ void Dashboard::Impl::routes() {
                                                           "' is not a state id: allowed a whole number, e.g. /state/3"));
     }));
     s.Get(R"(/api/forces/(\d{1,19}))", guarded(false, [this](const httplib::Request& req, httplib::Response& res) {
-        grpc::ClientContext ctx;
-        prepare(ctx, req, true);
         v1::GetForceChainsRequest r;
         r.mutable_state()->set_state_id(std::stoull(req.matches[1]));
-        v1::GetForceChainsResponse fc;
-        const auto st = stub->GetForceChains(&ctx, r, &fc);
-        json(res, st, toJson(fc));
+        answer(req, res, &v1::ShearJam::Stub::GetForceChains, r);
     }));
     // Downloads: the LAMMPS data file and the dump frame, as `shearjam state ID --lammps|--dump` writes them.
     s.Get(R"(/api/states/(\d{1,19})/(lammps|dump))", guarded(false, [this](const httplib::Request& req, httplib::Response& res) {

@@ -57,6 +57,16 @@ class HttpDaemon:
                                        seed=seed)
         return self.client.wait(job["id"], timeout=300)
 
+    def running_and_waiting(self, seed: int):
+        """A long oscillation (1000 initial cycles: it runs until cancelled; cancel it when done) and a
+        job queued behind it (depends_on), which stays QUEUED while a test looks at it."""
+        prep = self.client.submit_preparation(64, [0.80], seed=seed, dphi=1e-2)
+        running = self.client.submit_oscillation(preparation=(prep["id"], 0.80), gamma0_initial=0.1, omega=0.01,
+                                                 cycles_initial=1000, cycles_probe=1)
+        waiting = self.client.submit_oscillation(preparation=(prep["id"], 0.80), gamma0_initial=0.2, omega=0.01,
+                                                 cycles_initial=1, cycles_probe=1, depends_on=[running["id"]])
+        return running, waiting
+
     def stop(self) -> int:
         from shearjam.daemon import terminate
         self.client.close()

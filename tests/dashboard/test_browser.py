@@ -95,11 +95,7 @@ def test_login_page_for_a_missing_token_and_a_page_for_a_bad_job(token_daemon, o
 
 def test_queue_page_has_a_priority_control_and_a_post_changes_the_priority(open_daemon, tmp_path):
     c = open_daemon.client
-    prep = c.submit_preparation(64, [0.80], seed=81, dphi=1e-2)
-    running = c.submit_oscillation(preparation=(prep["id"], 0.80), gamma0_initial=0.1, omega=0.01,
-                                   cycles_initial=1000, cycles_probe=1)
-    waiting = c.submit_oscillation(preparation=(prep["id"], 0.80), gamma0_initial=0.2, omega=0.01,
-                                   cycles_initial=1, cycles_probe=1, depends_on=[running["id"]])
+    running, waiting = open_daemon.running_and_waiting(seed=81)
     try:
         dom = browse(open_daemon.base + "/", tmp_path, "queue_priority")
         assert error_text(dom) == "", error_text(dom)

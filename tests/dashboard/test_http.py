@@ -236,11 +236,7 @@ def test_priority_through_the_dashboard(token_daemon):
     takes the new priority; a bad value, a running job and a wrong token are refused, and nothing
     changes."""
     c = token_daemon.client
-    prep = c.submit_preparation(64, [0.80], seed=71, dphi=1e-2)
-    running = c.submit_oscillation(preparation=(prep["id"], 0.80), gamma0_initial=0.1, omega=0.01,
-                                   cycles_initial=1000, cycles_probe=1)
-    waiting = c.submit_oscillation(preparation=(prep["id"], 0.80), gamma0_initial=0.2, omega=0.01,
-                                   cycles_initial=1, cycles_probe=1, depends_on=[running["id"]])
+    running, waiting = token_daemon.running_and_waiting(seed=71)
     url = token_daemon.base + f"/api/jobs/{waiting['id']}/priority"
     try:
         status, _, body = get(url + "?priority=12", bearer("not-the-token"), data=b"", method="POST")
@@ -273,11 +269,7 @@ def test_idle_live_streams_send_keepalive_comments(tmp_path):
     d = HttpDaemon(tmp_path, token=None, extra_args=("--http-keepalive", "0.05"))
     try:
         c = d.client
-        prep = c.submit_preparation(64, [0.80], seed=91, dphi=1e-2)
-        running = c.submit_oscillation(preparation=(prep["id"], 0.80), gamma0_initial=0.1, omega=0.01,
-                                       cycles_initial=1000, cycles_probe=1)
-        waiting = c.submit_oscillation(preparation=(prep["id"], 0.80), gamma0_initial=0.2, omega=0.01,
-                                       cycles_initial=1, cycles_probe=1, depends_on=[running["id"]])
+        running, waiting = d.running_and_waiting(seed=91)
         lines = []
         with urllib.request.urlopen(d.base + f"/events/job/{waiting['id']}", timeout=60) as r:
             for raw in r:

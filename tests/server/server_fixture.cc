@@ -70,13 +70,11 @@ v1::OscillationParams quickOscillationParams() {
 
 grpc::Status submit(v1::ShearJam::Stub& stub, const v1::JobSpec& spec, v1::SubmitJobResponse* out, bool force_rerun,
                     int priority) {
-    grpc::ClientContext ctx;
-    ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(30));
     v1::SubmitJobRequest req;
     *req.mutable_spec() = spec;
     req.set_force_rerun(force_rerun);
     req.set_priority(priority);
-    return stub.SubmitJob(&ctx, req, out);
+    return callWithDeadline(stub, &v1::ShearJam::Stub::SubmitJob, req, out);
 }
 
 v1::Job submitOk(v1::ShearJam::Stub& stub, const v1::JobSpec& spec, bool force_rerun) {

@@ -55,6 +55,17 @@ v1::OscillationSpec smallOscillation(uint64_t preparation_job, double phi, int c
 // two probe cycles, no loop samples.
 v1::OscillationParams quickOscillationParams();
 
+// A unary call that gives up after 30 s, so that a daemon that never answers fails the test
+// instead of hanging it.
+template <class Req, class Resp>
+grpc::Status callWithDeadline(v1::ShearJam::Stub& stub,
+                              grpc::Status (v1::ShearJam::Stub::*rpc)(grpc::ClientContext*, const Req&, Resp*),
+                              const Req& req, Resp* out) {
+    grpc::ClientContext ctx;
+    ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(30));
+    return (stub.*rpc)(&ctx, req, out);
+}
+
 grpc::Status submit(v1::ShearJam::Stub& stub, const v1::JobSpec& spec, v1::SubmitJobResponse* out,
                     bool force_rerun = false, int priority = 0);
 v1::Job submitOk(v1::ShearJam::Stub& stub, const v1::JobSpec& spec, bool force_rerun = false);

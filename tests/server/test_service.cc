@@ -359,12 +359,10 @@ TEST_F(ServiceTest, WatchReportsStateChangesAndEndsWhenTheJobEnds) {
 namespace {
 
 grpc::Status setPriority(v1::ShearJam::Stub& stub, uint64_t id, int priority, v1::Job* out) {
-    grpc::ClientContext ctx;
-    ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(30));
     v1::SetPriorityRequest req;
     req.set_job_id(id);
     req.set_priority(priority);
-    return stub.SetPriority(&ctx, req, out);
+    return callWithDeadline(stub, &v1::ShearJam::Stub::SetPriority, req, out);
 }
 
 // One worker, so that the queue's order is the order in which jobs run.
