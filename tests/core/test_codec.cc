@@ -10,6 +10,7 @@
 #include <filesystem>
 #include <fstream>
 #include <limits>
+#include <map>
 #include <numbers>
 #include <random>
 #include <sstream>
@@ -707,31 +708,49 @@ std::string slurp(const std::filesystem::path& p) {
     return s.str();
 }
 
+struct LammpsRun {
+    int status = -1;
+    std::string screen;  // what LAMMPS printed (-screen)
+    std::string errors;  // its stdout and stderr (MPI's complaints land there)
+    std::string result;  // the file the script wrote, if one was asked for
+};
+
+// LAMMPS (one rank) on the script `in_lmp`, in a fresh temporary directory holding `files`, which is
+// removed afterwards.
+LammpsRun runLammps(const std::string& tag, const std::map<std::string, std::string>& files, const std::string& in_lmp,
+                    const std::string& result = "") {
+    const auto dir = std::filesystem::temp_directory_path() /
+                     ("shearjam_" + tag + "_" + std::to_string(std::random_device{}()) + std::to_string(::getpid()));
+    std::filesystem::create_directories(dir);
+    for (const auto& [name, text] : files) std::ofstream(dir / name) << text;
+    std::ofstream(dir / "in.lmp") << in_lmp;
+    const std::string cmd = "cd '" + dir.string() +
+                            "' && OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 OMP_NUM_THREADS=1 '" +
+                            SHEARJAM_LMP + "' -in in.lmp -log none -screen lmp.out > lmp.err 2>&1";
+    LammpsRun r;
+    r.status = std::system(cmd.c_str());
+    r.screen = slurp(dir / "lmp.out");
+    r.errors = slurp(dir / "lmp.err");
+    if (!result.empty()) r.result = slurp(dir / result);
+    std::filesystem::remove_all(dir);
+    return r;
+}
+
 TEST(LammpsInterop, LammpsReadsOurDataFileAndWeReadItsWriteData) {
     World w = shearedWorld(6, 21);
     w.step(900);  // gamma ~ 0.19: a tilted cell
     const WorldState s = w.state();
     const double gamma = s.shear.strain(s.time);
     const double rate = s.shear.rate(s.time - 0.5 * s.engine.dt);
-    const auto dir = std::filesystem::temp_directory_path() /
-                     ("shearjam_lmp_" + std::to_string(std::random_device{}()) + std::to_string(::getpid()));
-    std::filesystem::create_directories(dir);
-    {
-        std::ofstream(dir / "ours.data") << toLammpsData(s);
-        // read_data converts the density column with a sphere's volume; density/disc restores
-        // the areal convention of our file (docs/STATE_FORMAT.md §2).
-        std::ofstream(dir / "in.lmp") << "units lj\ndimension 2\natom_style sphere\nboundary p p p\n"
-                                         "read_data ours.data\nvariable rho equal 4.0/PI\n"
-                                         "set type * density/disc ${rho}\nwrite_data theirs.data\n";
-    }
-    const std::string cmd = "cd '" + dir.string() +
-                            "' && OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 OMP_NUM_THREADS=1 '" +
-                            SHEARJAM_LMP + "' -in in.lmp -log none -screen none > lmp.out 2>&1";
-    const int rc = std::system(cmd.c_str());
-    const std::string theirs = slurp(dir / "theirs.data");
-    const std::string lmp_out = slurp(dir / "lmp.out");
-    std::filesystem::remove_all(dir);
-    ASSERT_EQ(rc, 0) << lmp_out;
+    // read_data converts the density column with a sphere's volume; density/disc restores the
+    // areal convention of our file (docs/STATE_FORMAT.md §2).
+    const LammpsRun run = runLammps("lmp", {{"ours.data", toLammpsData(s)}},
+                                    "units lj\ndimension 2\natom_style sphere\nboundary p p p\n"
+                                    "read_data ours.data\nvariable rho equal 4.0/PI\n"
+                                    "set type * density/disc ${rho}\nwrite_data theirs.data\n",
+                                    "theirs.data");
+    const std::string& theirs = run.result;
+    ASSERT_EQ(run.status, 0) << run.screen << run.errors;
     ASSERT_FALSE(theirs.empty());
     // LAMMPS's write_data uses the sphere-volume density.
     const WorldState back = fromLammpsData(theirs, s.contact, s.engine, rate, LammpsDensity::Sphere);
@@ -758,22 +777,13 @@ TEST(LammpsInterop, LammpsReadsOurCommentedDataFileAndDump) {
     World w = shearedWorld(4, 9);
     w.step(300);
     const WorldState s = w.state();
-    const auto dir = std::filesystem::temp_directory_path() /
-                     ("shearjam_lmpc_" + std::to_string(std::random_device{}()) + std::to_string(::getpid()));
-    std::filesystem::create_directories(dir);
-    {
-        std::ofstream(dir / "ours.data") << toLammpsData(s, LammpsDensity::Disc, longComment());
-        std::ofstream(dir / "ours.dump") << lammpsDumpFrame(s, 300, std::string(kLammpsDumpCommentMax, 'x'));
-        std::ofstream(dir / "in.lmp") << "units lj\ndimension 2\natom_style sphere\nboundary p p p\n"
-                                         "read_data ours.data\nread_dump ours.dump 300 x y vx vy box yes\n";
-    }
-    const std::string cmd = "cd '" + dir.string() +
-                            "' && OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 OMP_NUM_THREADS=1 '" +
-                            SHEARJAM_LMP + "' -in in.lmp -log none -screen lmp.out > /dev/null 2>&1";
-    const int rc = std::system(cmd.c_str());
-    const std::string out = slurp(dir / "lmp.out");
-    std::filesystem::remove_all(dir);
-    ASSERT_EQ(rc, 0) << out;
+    const LammpsRun run = runLammps("lmpc",
+                                    {{"ours.data", toLammpsData(s, LammpsDensity::Disc, longComment())},
+                                     {"ours.dump", lammpsDumpFrame(s, 300, std::string(kLammpsDumpCommentMax, 'x'))}},
+                                    "units lj\ndimension 2\natom_style sphere\nboundary p p p\n"
+                                    "read_data ours.data\nread_dump ours.dump 300 x y vx vy box yes\n");
+    const std::string& out = run.screen;
+    ASSERT_EQ(run.status, 0) << out << run.errors;
     EXPECT_NE(out.find("16 atoms"), std::string::npos) << out;
     EXPECT_EQ(out.find("ERROR"), std::string::npos) << out;
 }
