@@ -293,6 +293,13 @@ def paper_numbers(numbers: dict, mode: dict) -> dict:
         # phi_SJ comes from the large amplitudes, run at their own (lower) omega.
         put("phi_sj", iso["phi_sj"], seeds, PAPER["phi_sj"], phis, gamma0_initial=iso["gamma_large"], theta=0.0,
             omega=mode.get("large_omega") or mode["omega"])
+        # The same crossings read at the middle of their grid intervals (reproduce_paper.bracket_midpoint).
+        for key in ("phi_iso", "phi_sj"):
+            if f"{key}_mid" in iso and key in out:
+                m, e, _, vals = iso[f"{key}_mid"]
+                out[key]["bracket_midpoint"] = {"value": m if np.isfinite(m) else None,
+                                                "stderr": e if np.isfinite(e) else None,
+                                                "per_seed": [v for v in vals if v is not None]}
     for mu, v in numbers.get("mu", {}).items():
         mu_seeds = list(numbers.get("mu_seeds", {}).get(mu, []))
         for key in ("phi_iso", "phi_sj"):

@@ -522,7 +522,7 @@ def figures(src, mode: Mode, sweeps: list[Sweep], out: str) -> dict:
                 es.append(e if np.isfinite(e) else 0)
                 numbers["phi_th"][f"{theta_name(th)}@{g:g}"] = [m, e, c]
             ax.errorbar(all_gammas, ms, yerr=es, fmt="o-", color=color, ms=4, capsize=2, label=f"θ = {theta_name(th)}")
-        iso = phi_iso_sj(pds, seeds, all_gammas)
+        iso = phi_iso_sj(pds, seeds, all_gammas, mode.phis)
         if np.isfinite(iso["phi_iso"][0]):
             ax.axhline(iso["phi_iso"][0], color="0.3", lw=0.8, label=f"φ_iso = {iso['phi_iso'][0]:.4f}")
         ax.set(xscale="log", xlabel="γ0_I", ylabel="φ_th", title=f"Fig. 9: φ_th against γ0_I ({tag})")
@@ -638,16 +638,34 @@ def gamma_min(rows, phi, thetas, g_th=G_TH):
     return best
 
 
-def phi_iso_sj(pds, seeds, gammas) -> dict:
+def bracket_midpoint(grid, value):
+    """The middle of the grid interval that holds a crossing (None for none). Where G' jumps from the
+    noise to a solid value across one interval, the linear interpolation of the crossing of G_th sits
+    at the interval's liquid end; with nothing known inside the interval its middle is the unbiased
+    reading (docs/VALIDATION.md, "The verdicts")."""
+    g = sorted(grid or ())
+    if value is None or not np.isfinite(value):
+        return None
+    for a, b in zip(g, g[1:]):
+        if a <= value <= b:
+            return 0.5 * (a + b)
+    return None
+
+
+def phi_iso_sj(pds, seeds, gammas, grid=None) -> dict:
     g_small, g_large = min(gammas), max(gammas)
-    iso = []
+    iso, iso_mid = [], []
     for s in seeds:
         v = [thresholds(pds[s], g_small, t["theta"]) for t in pds[s]["thresholds"] if close(t["gamma0_initial"], g_small)]
         v = [x for x in v if x is not None]
         iso.append(float(np.mean(v)) if v else None)
+        mids = [bracket_midpoint(grid, x) for x in v]
+        iso_mid.append(float(np.mean(mids)) if mids and None not in mids else None)
     sj = [thresholds(pds[s], g_large, 0.0) for s in seeds]
+    sj_mid = [bracket_midpoint(grid, x) for x in sj]
     return {"phi_iso": mean_std(iso) + (iso,), "phi_sj": mean_std(sj) + (sj,), "gamma_small": g_small,
-            "gamma_large": g_large}
+            "gamma_large": g_large, "phi_iso_mid": mean_std(iso_mid) + (iso_mid,),
+            "phi_sj_mid": mean_std(sj_mid) + (sj_mid,)}
 
 
 def merge_large(pd: dict, pd_large: dict, rows_large: list, g_th: float = G_TH, eta_th: float = ETA_TH) -> dict:
