@@ -3,6 +3,7 @@
 #include <spdlog/spdlog.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cmath>
 #include <thread>
@@ -108,6 +109,32 @@ void saveRunState(Connection& c, StateOrigin origin, uint64_t job_id, double phi
     s.data = data;
     if (relaxation) s.relaxation = *relaxation;
     records::saveState(c, s);
+}
+
+std::optional<double> startFromStoredState(Connection& c, uint64_t job_id, const v1::PreparationSpec& spec,
+                                           const std::vector<uint64_t>& sources) {
+    const dem::PreparationSpec core = toCore(spec, 1);
+    const double first = *std::min_element(core.phi_targets.begin(), core.phi_targets.end());
+    // The sources' states below the first target, latest first (a state stored before relaxation
+    // records existed cannot continue them: skipped).
+    std::vector<StateRecord> below;
+    for (uint64_t src : sources)
+        for (StateRecord& s : records::preparedStates(c, src))
+            if (s.phi < first && s.relaxation.steps > 0) below.push_back(std::move(s));
+    std::sort(below.begin(), below.end(), [](const StateRecord& a, const StateRecord& b) { return a.phi > b.phi; });
+    for (const StateRecord& s : below) {
+        auto full = records::preparedState(c, s.job_id, s.phi, true);
+        if (!full) continue;
+        try {
+            const dem::PreparationCheckpoint ck = dem::checkpointAfterTarget(core, s.phi, dem::decodeState(full->data), s.relaxation);
+            records::saveCheckpoint(c, job_id, dem::encodeCheckpoint(ck), 0);
+        } catch (const std::invalid_argument&) {
+            continue;  // on the first target's own increment: an earlier state will do
+        }
+        spdlog::info("job {}: continues preparation job {} from its state at phi = {}", job_id, s.job_id, s.phi);
+        return s.phi;
+    }
+    return std::nullopt;
 }
 
 RunIdentity thisBinary() { return {engineVersion(), gitRevision()}; }

@@ -73,6 +73,14 @@ std::optional<std::string> loadCheckpoint(Store& store, uint64_t job_id);
 // `relaxation`: how a prepared state was relaxed (null for final states).
 void saveRunState(Connection& c, StateOrigin origin, uint64_t job_id, double phi, const dem::WorldState& st,
                   double pressure, double z, const std::string& data, const dem::RelaxationRecord* relaxation = nullptr);
+// A new preparation job whose spec is a stored preparation's but for its targets (MODEL.md §7,
+// "Extending a preparation"): its first checkpoint, written in the transaction that inserts it,
+// is the compression right after emitting the latest state of `sources` whose increment comes
+// before `spec`'s first target, so that it continues from there rather than from the placement
+// (the same bits). Returns the phi it starts from, or nothing (no usable state: it starts afresh).
+std::optional<double> startFromStoredState(Connection& c, uint64_t job_id, const v1::PreparationSpec& spec,
+                                           const std::vector<uint64_t>& sources);
+
 // Which binary ran a job: its provenance (records.h ProvenanceRecord).
 struct RunIdentity {
     std::string engine_version, git_revision;

@@ -99,6 +99,7 @@ SubmitOutcome JobQueue::submit(const SubmitPlan& plan) {
                 o.deduplicated.push_back(false);
                 if (nj.kind != JobKind::Sweep) ++inserted_runnable;
                 for (uint64_t d : deps) records::addDependency(c, id, d);
+                if (nj.on_insert) nj.on_insert(c, id);
                 // A dependency that already failed or was cancelled can never succeed: the job
                 // fails at once, naming it (setTerminal does the same for dependencies that end later).
                 std::optional<std::pair<uint64_t, JobState>> dead;

@@ -32,6 +32,9 @@ struct NewJob {
     // Builds the canonical spec bytes once the ids of earlier plan entries are known (a sweep's
     // points reference their preparation's id).
     std::function<std::string(const std::vector<uint64_t>& ids)> spec;
+    // Runs in the submission's transaction right after the job is inserted (not when it is
+    // deduplicated), before any executor can lease it: e.g. its first checkpoint.
+    std::function<void(Connection& c, uint64_t id)> on_insert;
 };
 
 struct SubmitPlan {

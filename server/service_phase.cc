@@ -243,6 +243,10 @@ Status ShearJamService::Bisect(grpc::ServerContext* ctx, const v1::BisectRequest
 
         // The preparation that has a state at phi: the job itself when phi is one of its targets,
         // else the same preparation asked for that phi (the same compression history, MODEL.md §7).
+        // A new one continues from the latest stored state below phi of this preparation or of
+        // the extensions made before it ("Extending a preparation", MODEL.md §7, §11): its first
+        // checkpoint is written with it, and its states are those of a compression from the
+        // placement, bit for bit, at the cost of the increments beyond that state only.
         auto preparationAt = [&](double phi) -> uint64_t {
             for (double t : prep.phi_targets())
                 if (std::abs(t - phi) <= 1e-12) return prep_row->id;
@@ -257,6 +261,10 @@ Status ShearJamService::Bisect(grpc::ServerContext* ctx, const v1::BisectRequest
             job.kind = JobKind::Preparation;
             const std::string bytes = canonicalBytes(ext);
             job.spec = [bytes](const std::vector<uint64_t>&) { return bytes; };
+            std::vector<uint64_t> sources{prep_row->id};
+            sources.insert(sources.end(), extensions.begin(), extensions.end());
+            const v1::PreparationSpec ext_prep = ext.preparation();
+            job.on_insert = [sources, ext_prep](Connection& c, uint64_t id) { startFromStoredState(c, id, ext_prep, sources); };
             sp.jobs.push_back(job);
             const uint64_t id = m_ctx.queue.submit(sp).ids[0];
             if (std::find(extensions.begin(), extensions.end(), id) == extensions.end()) extensions.push_back(id);

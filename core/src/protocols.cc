@@ -140,6 +140,35 @@ std::size_t incrementsToReach(const PreparationSpec& s, double phi) {
 
 }  // namespace
 
+PreparationCheckpoint checkpointAfterTarget(const PreparationSpec& spec, double phi, const WorldState& state,
+                                            const RelaxationRecord& relaxation) {
+    if (auto errors = validate(spec); !errors.empty())
+        throw std::invalid_argument("invalid preparation spec: " + describe(errors));
+    const double first = *std::min_element(spec.phi_targets.begin(), spec.phi_targets.end());
+    const std::size_t k = incrementsToReach(spec, phi);
+    // A target on phi's own increment would be emitted at once, without its increment's record:
+    // the state itself is the answer there, no compression is needed.
+    if (k >= incrementsToReach(spec, first))
+        throw std::invalid_argument("checkpointAfterTarget: phi = " + num(phi) + " is not reached before the spec's first target " +
+                                    num(first) + " (an earlier increment of dphi)");
+    if (state.particles.size() != spec.n)
+        throw std::invalid_argument("checkpointAfterTarget: the state has " + num(state.particles.size()) +
+                                    " disks, the spec n = " + num(spec.n));
+    if (relaxation.steps == 0 || relaxation.steps_total < relaxation.steps)
+        throw std::invalid_argument("checkpointAfterTarget: the state has no relaxation record");
+    // What prepare()'s emission saves (on_checkpoint): the relaxed increment k, its relaxation's
+    // steps, the totals through it; the new spec's targets all lie at or after it.
+    PreparationCheckpoint c;
+    c.world = state;
+    c.increments_done = k;
+    c.targets_emitted = 0;
+    c.relaxed = true;
+    c.relax_steps_done = relaxation.steps;
+    c.relax_steps_total = relaxation.steps_total;
+    c.relax_steps_max = relaxation.steps_max;
+    return c;
+}
+
 RunStatus prepare(const PreparationSpec& spec, const PreparationCallbacks& cb, PreparationCheckpoint* checkpoint) {
     if (auto errors = validate(spec); !errors.empty())
         throw std::invalid_argument("invalid preparation spec: " + describe(errors));

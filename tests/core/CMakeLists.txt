@@ -11,7 +11,7 @@ shearjam_add_test(test_classify test_classify.cc)
 shearjam_add_test(test_ensemble test_ensemble.cc)
 shearjam_add_test(test_bisection test_bisection.cc)
 shearjam_add_test(test_protocols test_protocols.cc)
-target_link_libraries(test_protocols PRIVATE dem_internals)  # fourierModuli (core/src/protocols_testing.h)
+target_link_libraries(test_protocols PRIVATE dem_internals dem_codec)  # fourierModuli (core/src/protocols_testing.h)
 shearjam_add_test(test_mirror test_mirror.cc)
 
 # State codec (native blobs, LAMMPS data/dump).

@@ -10,6 +10,7 @@
 #include <string>
 #include <vector>
 
+#include "dem/codec.h"
 #include "dem/protocols.h"
 #include "fixtures.h"
 #include "protocols_testing.h"
@@ -295,6 +296,60 @@ TEST(Preparation, ResumedRecordsEqualTheUninterruptedOnes) {
         EXPECT_EQ(whole[k].steps_max, split[k].steps_max) << k;
         EXPECT_TRUE(sameBits(whole[k].force_residual, split[k].force_residual)) << k;
     }
+}
+
+// MODEL.md §7, "Extending a preparation": a compression continued from its stored state at one
+// target (checkpointAfterTarget) gives the state at a further target bit for bit as a compression
+// from the placement asked for that target, with the same relaxation record, and runs only the
+// steps beyond the stored state.
+TEST(Preparation, ExtendedFromAStoredTargetEqualsAFreshCompressionBitForBit) {
+    PreparationSpec base = smallPreparation(64, 1.0, {0.80}, 5e-3);
+    struct Run {
+        std::map<double, WorldState> states;
+        std::map<double, RelaxationRecord> records;
+        uint64_t first_step = 0;
+    };
+    auto run = [](const PreparationSpec& spec, PreparationCheckpoint* from) {
+        Run r;
+        RelaxationRecord last;
+        PreparationCallbacks cb;
+        cb.on_increment = [&](const CompressionIncrement& c) { last = c.relaxation; };
+        cb.on_prepared = [&](double phi, const WorldState& s) {
+            r.states[phi] = s;
+            r.records[phi] = last;
+        };
+        r.first_step = from ? from->world.step : 0;
+        EXPECT_EQ(prepare(spec, cb, from), RunStatus::Finished);
+        return r;
+    };
+    const Run stored = run(base, nullptr);  // the preparation the bisection has: a state at 0.80
+    for (double target : {0.8325, 0.805}) {  // a later increment; the next one
+        PreparationSpec wanted = base;
+        wanted.phi_targets = {target};
+        const Run fresh = run(wanted, nullptr);
+        PreparationCheckpoint ck = checkpointAfterTarget(wanted, 0.80, stored.states.at(0.80), stored.records.at(0.80));
+        const Run extended = run(wanted, &ck);
+        ASSERT_EQ(extended.states.size(), 1u);
+        EXPECT_EQ(encodeState(extended.states.at(target)), encodeState(fresh.states.at(target))) << "phi " << target;
+        const RelaxationRecord &a = extended.records.at(target), &b = fresh.records.at(target);
+        EXPECT_EQ(a.steps, b.steps);
+        EXPECT_EQ(a.steps_total, b.steps_total);
+        EXPECT_EQ(a.steps_max, b.steps_max);
+        EXPECT_TRUE(sameBits(a.force_residual, b.force_residual));
+        // The extension runs only what lies beyond 0.80: the stored state's steps are saved.
+        EXPECT_EQ(extended.first_step, stored.states.at(0.80).step);
+        EXPECT_GT(extended.first_step, 0u);
+    }
+    // A state at or past the wanted target's increment, or without its record, cannot continue.
+    for (double target : {0.79, 0.799, 0.80}) {  // 0.799 and 0.80: the same increment (0.795 < phi <= 0.80)
+        PreparationSpec lower = base;
+        lower.phi_targets = {target};
+        EXPECT_THROW(checkpointAfterTarget(lower, 0.80, stored.states.at(0.80), stored.records.at(0.80)), std::invalid_argument)
+            << target;
+    }
+    PreparationSpec higher = base;
+    higher.phi_targets = {0.82};
+    EXPECT_THROW(checkpointAfterTarget(higher, 0.80, stored.states.at(0.80), RelaxationRecord{}), std::invalid_argument);
 }
 
 // ---------- Force balance (MODEL.md §7) ----------

@@ -1,6 +1,6 @@
 # Server tests: unit tests of the store, queue and sample log (no engine runs), and integration
 # tests against an in-process shearjamd with a temporary database (small, fast jobs).
-add_executable(test_server_units test_store.cc test_queue.cc test_sample_log.cc test_convert.cc)
+add_executable(test_server_units test_store.cc test_queue.cc test_sample_log.cc test_convert.cc test_extension.cc)
 target_link_libraries(test_server_units PRIVATE shearjam_server GTest::gtest_main)
 target_compile_definitions(test_server_units PRIVATE SHEARJAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 gtest_discover_tests(test_server_units DISCOVERY_TIMEOUT 60 PROPERTIES LABELS "server")

@@ -225,6 +225,26 @@ TEST_F(EnsembleServiceTest, BisectionLocatesPhiThWithFewerPointsThanAGridAndReus
     EXPECT_TRUE(again.done());
     EXPECT_EQ(again.value(), resp.value());
     EXPECT_EQ(jobCount(stub()), jobs);
+    // Each continued the compression from a stored state below its phi (MODEL.md §7, "Extending
+    // a preparation"); its state is the one a compression from the placement gives, bit for bit.
+    for (uint64_t ext : resp.preparations()) {
+        const v1::Job e = getJob(stub(), ext);
+        ASSERT_EQ(e.prepared_size(), 1);
+        v1::JobSpec fresh_spec = e.spec();
+        const auto fresh = waitTerminal(stub(), submitOk(stub(), fresh_spec, /*force_rerun=*/true).id());
+        ASSERT_EQ(fresh.state(), v1::JOB_STATE_SUCCEEDED) << fresh.error();
+        ASSERT_EQ(fresh.prepared_size(), 1);
+        auto native = [&](uint64_t state_id) {
+            grpc::ClientContext c;
+            v1::GetStateRequest g;
+            g.mutable_state()->set_state_id(state_id);
+            v1::GetStateResponse r;
+            EXPECT_TRUE(stub().GetState(&c, g, &r).ok());
+            return r.native();
+        };
+        EXPECT_EQ(native(e.prepared(0).state_id()), native(fresh.prepared(0).state_id())) << "phi " << e.prepared(0).phi();
+        EXPECT_EQ(e.prepared(0).relaxation().steps_total(), fresh.prepared(0).relaxation().steps_total());
+    }
 
     // A bracket both of whose ends are solid: an error naming lo and hi (after its probes ran).
     v1::BisectRequest solid = req;

@@ -97,6 +97,19 @@ enum class RunStatus { Finished, Stopped };
 // iterations used. Deterministic: the same input gives the same output, bit for bit.
 std::size_t removeOverlaps(Particles& p, double L, std::size_t max_iterations = 1'000'000);
 
+// The checkpoint a compression under `spec` saves right after it emits its state at target
+// `phi` (MODEL.md §7, "Extending a preparation"): `state` and `relaxation` as that emission gave
+// them (the prepared state and its record), no target of `spec` emitted yet. The compression's
+// path does not depend on its targets (only where it stops does), so prepare(spec, ...) from
+// this checkpoint emits every target of `spec` (all beyond `phi`'s increment) bit for bit as a
+// compression from the placement would. The caller vouches that `state` came from a compression
+// with the same parameters as `spec` but phi_targets (same n, seed, phi_initial, dphi, contact,
+// engine, relaxation criterion). Throws std::invalid_argument when phi's increment is not before
+// that of spec's first target, the state's size differs from spec.n, or `relaxation` is empty (a state
+// stored before relaxation records existed cannot continue the records).
+PreparationCheckpoint checkpointAfterTarget(const PreparationSpec& spec, double phi, const WorldState& state,
+                                            const RelaxationRecord& relaxation);
+
 // Runs (or resumes) a compression. Returns Stopped when stop() turned true; `checkpoint`
 // then holds where to resume. Throws SimulationError on numerical failure and
 // std::runtime_error when a relaxation exceeds max_relax_steps.
