@@ -91,7 +91,11 @@ with tempfile.TemporaryDirectory() as tmp:
     fresh = stub.SubmitJob(pb.SubmitJobRequest(spec=osc, force_rerun=True)).job
     fresh = wait(stub, fresh.id, done)
     a, b = result(stub, running.id), result(stub, fresh.id)
+    # The job ids differ by construction, also inside the provenance; everything else (spec hash,
+    # engine, git revision, seed, canonical spec, every modulus) must be the same bits.
     a.job_id = b.job_id = 0
+    a.provenance.job_id = b.provenance.job_id = 0
+    check(a.provenance.spec_hash and a.provenance.recorded, "the resumed result carries its provenance")
     check(a.SerializeToString() == b.SerializeToString(), "results equal an uninterrupted run bit for bit")
     la = [s.SerializeToString() for s in stub.StreamLoop(pb.StreamLoopRequest(job_id=running.id, replay_only=True))]
     lb = [s.SerializeToString() for s in stub.StreamLoop(pb.StreamLoopRequest(job_id=fresh.id, replay_only=True))]
