@@ -186,10 +186,10 @@ def parse_args(argv=None):
     p.add_argument("--wait-minutes", type=float, default=0,
                    help="stop waiting after this long and plot what has finished (0: wait for everything); "
                         "the rest keeps running in the daemon, and a rerun plots it")
-    p.add_argument("--rate", type=float, default=1.8e7,
+    p.add_argument("--rate", type=float, default=3.9e7,
                    help="particle-steps per second per core, for --estimate (default: the dense jammed "
-                        "scene's oscillation with stress every step, 54 ns of CPU per particle-step, "
-                        "docs/BENCHMARKS.md; the light scene's plain steps run at ~4e7)")
+                        "scene's OscillationRun with stress every step on one core, 3.97e7 at main 84489ea, "
+                        "docs/BENCHMARKS.md)")
     return p.parse_args(argv)
 
 
