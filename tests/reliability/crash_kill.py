@@ -50,6 +50,12 @@ def results(stub, sweep_id):
     for r in rows:
         job = r.job_id
         r.job_id = r.sweep_id = 0
+        # The provenance names the job and, through the spec, the preparation job it read: ids that
+        # differ between this database and the reference's by construction. What the binary and the
+        # seed say must still be the same bits.
+        assert r.provenance.recorded and r.provenance.engine_version and r.provenance.seed, r.provenance
+        r.provenance.job_id = 0
+        r.provenance.spec_hash = r.provenance.canonical_spec = ""
         out[job] = ((r.phi, r.gamma0_initial, r.theta), r.SerializeToString())
     return out
 
