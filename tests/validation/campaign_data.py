@@ -251,15 +251,22 @@ def already_done(folder: str, w, mode, engine_version: str | None) -> bool:
 PAPER = {"phi_iso": 0.821, "phi_sj": 0.795}
 
 
-def grid_step(grid, value) -> float | None:
-    """The spacing of the grid interval that holds value (None outside the grid or for nan)."""
-    g = sorted(grid)
+def grid_interval(grid, value) -> tuple[float, float] | None:
+    """The grid interval (a, b) that holds value, the first one on a shared end (None outside the
+    grid or for nan)."""
+    g = sorted(grid or ())
     if value is None or not np.isfinite(value):
         return None
     for a, b in zip(g, g[1:]):
         if a <= value <= b:
-            return round(float(b - a), 12)
+            return a, b
     return None
+
+
+def grid_step(grid, value) -> float | None:
+    """The spacing of the grid interval that holds value (None outside the grid or for nan)."""
+    ab = grid_interval(grid, value)
+    return round(float(ab[1] - ab[0]), 12) if ab else None
 
 
 def paper_numbers(numbers: dict, mode: dict) -> dict:

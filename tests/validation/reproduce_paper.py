@@ -37,7 +37,8 @@ from matplotlib.figure import Figure  # noqa: E402
 from sj_common import (REPO, close, connect, fetch_loop, fmt_pm, log, mean_std, oscillation_children,  # noqa: E402
                        add_daemon_args, theta_name, wait_jobs, wall_seconds, TERMINAL)
 from shearjam import plot  # noqa: E402
-from campaign_data import Archive, already_done, export_sweep, numerical_failures, paper_numbers, sweep_key  # noqa: E402
+from campaign_data import (Archive, already_done, export_sweep, grid_interval, numerical_failures,  # noqa: E402
+                           paper_numbers, sweep_key)
 
 PI = math.pi
 G_TH = plot.G_TH
@@ -343,7 +344,7 @@ def shade_fragile(ax, pds, phi, gammas):
 
 def seed_curves(ax, rows_by_seed, phi, theta, key, color, label, floor=None, usable=None):
     """Mean ± SE over seeds of rows[key] against gamma0_I, each seed's value as a faint dot. Rows for
-    which usable(row) is false are left out of both (returns how many were left out)."""
+    which usable(row) is false are left out of both, and the legend says how many."""
     gs = sorted({r["gamma0_initial"] for rows in rows_by_seed.values() for r in pick(rows, phi=phi, theta=theta)})
     means, errs, shown_gs, left_out = [], [], [], 0
     for g in gs:
@@ -364,7 +365,6 @@ def seed_curves(ax, rows_by_seed, phi, theta, key, color, label, floor=None, usa
     if left_out:
         label = f"{label} ({left_out} points left out)"
     ax.errorbar(shown_gs, shown, yerr=errs, fmt="o-", color=color, ms=4, capsize=2, label=label)
-    return left_out
 
 
 def pressure_resolved(row) -> bool:
@@ -643,13 +643,8 @@ def bracket_midpoint(grid, value):
     noise to a solid value across one interval, the linear interpolation of the crossing of G_th sits
     at the interval's liquid end; with nothing known inside the interval its middle is the unbiased
     reading (docs/VALIDATION.md, "The verdicts")."""
-    g = sorted(grid or ())
-    if value is None or not np.isfinite(value):
-        return None
-    for a, b in zip(g, g[1:]):
-        if a <= value <= b:
-            return 0.5 * (a + b)
-    return None
+    ab = grid_interval(grid, value)
+    return 0.5 * (ab[0] + ab[1]) if ab else None
 
 
 def phi_iso_sj(pds, seeds, gammas, grid=None) -> dict:
