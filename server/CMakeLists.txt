@@ -9,6 +9,7 @@ add_library(shearjam_server
   convert.cc
   convert_records.cc
   convert_results.cc
+  convert_runtime.cc
   run_driver.cc
   records_jobs.cc
   records_results.cc

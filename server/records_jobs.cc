@@ -14,24 +14,9 @@ int code(JobKind k) { return static_cast<int>(k); }
 
 JobRow readJob(Statement& s) {
     JobRow r;
-    r.id = static_cast<uint64_t>(s.getInt(0));
-    r.kind = static_cast<JobKind>(s.getInt(1));
-    r.state = static_cast<JobState>(s.getInt(2));
-    r.spec = s.getBlob(3);
-    r.spec_hash = s.getText(4);
-    r.engine_version = s.getText(5);
-    r.priority = static_cast<int>(s.getInt(6));
-    r.parent_id = static_cast<uint64_t>(s.getInt(7));
-    r.attempts = static_cast<int>(s.getInt(8));
-    r.error = s.getText(9);
-    r.created_ms = s.getInt(10);
-    r.started_ms = s.getInt(11);
-    r.finished_ms = s.getInt(12);
-    r.progress = s.getBlob(13);
-    r.lease_owner = s.getText(14);
-    r.lease_heartbeat_ms = s.getInt(15);
-    r.lease_expires_ms = s.getInt(16);
-    r.cancel_requested = s.getInt(17) != 0;
+    s.getColumns(0, r.id, r.kind, r.state, r.spec, r.spec_hash, r.engine_version, r.priority, r.parent_id, r.attempts,
+                 r.error, r.created_ms, r.started_ms, r.finished_ms, r.progress, r.lease_owner, r.lease_heartbeat_ms,
+                 r.lease_expires_ms, r.cancel_requested);
     return r;
 }
 

@@ -25,16 +25,9 @@ std::string stateSelect(bool with_data) {
 
 StateRecord readState(Statement& q, bool with_data) {
     StateRecord s;
-    s.id = static_cast<uint64_t>(q.getInt(0));
-    s.origin = static_cast<StateOrigin>(q.getInt(1));
-    s.job_id = static_cast<uint64_t>(q.getInt(2));
-    s.n = static_cast<uint64_t>(q.getInt(3));
-    s.phi = q.getDouble(4);
-    s.name = q.getText(5);
-    s.pressure = q.getDouble(6);
-    s.z = q.getDouble(7);
-    s.relaxation = dem::RelaxationRecord{static_cast<uint64_t>(q.getInt(8)), static_cast<uint64_t>(q.getInt(9)),
-                                         static_cast<uint64_t>(q.getInt(10)), q.getDouble(11), q.getDouble(12)};
+    dem::RelaxationRecord& x = s.relaxation;
+    q.getColumns(0, s.id, s.origin, s.job_id, s.n, s.phi, s.name, s.pressure, s.z, x.steps, x.steps_total, x.steps_max,
+                 x.temperature, x.force_residual);
     if (with_data) s.data = q.getBlob(13);
     return s;
 }
@@ -149,12 +142,7 @@ std::vector<dem::LoopSample> samples(Connection& c, uint64_t job_id, uint64_t fr
     std::vector<dem::LoopSample> out;
     while (q->step()) {
         dem::LoopSample s;
-        s.seq = static_cast<uint64_t>(q->getInt(0));
-        s.cycle = static_cast<int>(q->getInt(1));
-        s.t = q->getDouble(2);
-        s.gamma = q->getDouble(3);
-        s.shear_stress = q->getDouble(4);
-        s.pressure = q->getDouble(5);
+        q->getColumns(0, s.seq, s.cycle, s.t, s.gamma, s.shear_stress, s.pressure);
         out.push_back(s);
     }
     return out;
@@ -189,12 +177,7 @@ std::vector<CycleRecord> cycles(Connection& c, uint64_t job_id) {
     while (q->step()) {
         CycleRecord r;
         dem::CycleModuli& m = r.moduli;
-        m.cycle = static_cast<int>(q->getInt(0));
-        m.probe = q->getInt(1) != 0;
-        m.gamma0 = q->getDouble(2);
-        m.storage_modulus = q->getDouble(3);
-        m.loss_modulus = q->getDouble(4);
-        m.viscosity = q->getDouble(5);
+        q->getColumns(0, m.cycle, m.probe, m.gamma0, m.storage_modulus, m.loss_modulus, m.viscosity);
         if ((r.has_noise = !q->isNull(6))) m.noise = q->getDouble(6);
         if ((r.has_pressure_mean = !q->isNull(7))) m.pressure_mean = q->getDouble(7);
         if ((r.has_pressure_spread = !q->isNull(8))) m.pressure_spread = q->getDouble(8);
@@ -264,31 +247,12 @@ std::vector<ResultRecord> results(Connection& c, const ResultFilter& f) {
     std::vector<ResultRecord> out;
     while (q->step()) {
         ResultRecord r;
-        r.job_id = static_cast<uint64_t>(q->getInt(0));
-        r.sweep_id = static_cast<uint64_t>(q->getInt(1));
-        r.n = static_cast<uint64_t>(q->getInt(2));
-        r.seed = static_cast<uint64_t>(q->getInt(3));
-        r.mu = q->getDouble(4);
-        r.phi = q->getDouble(5);
-        r.gamma0_initial = q->getDouble(6);
-        r.gamma0_probe = q->getDouble(7);
-        r.theta = q->getDouble(8);
-        r.omega = q->getDouble(9);
-        r.storage_modulus = q->getDouble(10);
-        r.loss_modulus = q->getDouble(11);
-        r.viscosity = q->getDouble(12);
-        r.stress_anisotropy = q->getDouble(13);
-        r.fabric_anisotropy = q->getDouble(14);
-        r.z = q->getDouble(15);
-        r.z_nonrattler = q->getDouble(16);
-        r.pressure = q->getDouble(17);
-        r.shear_stress = q->getDouble(18);
-        r.steps = static_cast<uint64_t>(q->getInt(19));
-        r.dt = q->getDouble(20);
+        q->getColumns(0, r.job_id, r.sweep_id, r.n, r.seed, r.mu, r.phi, r.gamma0_initial, r.gamma0_probe, r.theta,
+                      r.omega, r.storage_modulus, r.loss_modulus, r.viscosity, r.stress_anisotropy, r.fabric_anisotropy,
+                      r.z, r.z_nonrattler, r.pressure, r.shear_stress, r.steps, r.dt);
         if (!q->isNull(21)) {  // NULL: a result stored before quality was measured
             dem::ModulusQuality qual;
-            qual.noise_floor = q->getDouble(21);
-            qual.pressure_noise_floor = q->getDouble(22);
+            q->getColumns(21, qual.noise_floor, qual.pressure_noise_floor);
             if (!q->isNull(23)) qual.drift_storage = q->getDouble(23);
             if (!q->isNull(24)) qual.drift_loss = q->getDouble(24);
             const int64_t flags = q->getInt(25);
@@ -311,11 +275,7 @@ std::vector<dem::ModulusPoint> sweepModuli(Connection& c, uint64_t sweep_id) {
     std::vector<dem::ModulusPoint> points;
     while (q->step()) {
         dem::ModulusPoint p;
-        p.phi = q->getDouble(0);
-        p.gamma0_initial = q->getDouble(1);
-        p.theta = q->getDouble(2);
-        p.storage_modulus = q->getDouble(3);
-        p.viscosity = q->getDouble(4);
+        q->getColumns(0, p.phi, p.gamma0_initial, p.theta, p.storage_modulus, p.viscosity);
         // Quality flags (MODEL.md §8): a below-noise G' counts as below G_th. NULL: unknown.
         const int64_t flags = q->isNull(5) ? 0 : q->getInt(5);
         p.storage_below_noise = flags & kStorageBelowNoise;

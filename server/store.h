@@ -22,6 +22,7 @@
 #include <string>
 #include <string_view>
 #include <thread>
+#include <type_traits>
 #include <vector>
 
 namespace shearjam {
@@ -78,7 +79,24 @@ public:
     std::string getBlob(int column) const;
     bool isNull(int column) const;
 
+    // Reads the row's columns first, first + 1, ... into the fields, each by its C++ type
+    // (strings, doubles, bools, enums and other integers), so that a row reader is one list of
+    // fields in the order of its SELECT.
+    template <class... Fields>
+    void getColumns(int first, Fields&... fields) const {
+        int column = first;
+        (getColumn(column++, fields), ...);
+    }
+
 private:
+    template <class T>
+    void getColumn(int column, T& out) const {
+        if constexpr (std::is_same_v<T, std::string>) out = getBlob(column);
+        else if constexpr (std::is_same_v<T, bool>) out = getInt(column) != 0;
+        else if constexpr (std::is_floating_point_v<T>) out = static_cast<T>(getDouble(column));
+        else out = static_cast<T>(getInt(column));  // integers and enums
+    }
+
     sqlite3* m_db;
     sqlite3_stmt* m_stmt = nullptr;
     std::string m_sql;
