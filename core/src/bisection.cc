@@ -1,6 +1,8 @@
 // Locating a transition by bisection (docs/MODEL.md §11).
 #include "dem/bisection.h"
 
+#include "dem/num.h"
+
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -16,12 +18,6 @@ double clean(double v) {
     char buf[32];
     std::snprintf(buf, sizeof buf, "%.12g", v);
     return std::strtod(buf, nullptr);
-}
-
-std::string num(double v) {
-    char buf[32];
-    std::snprintf(buf, sizeof buf, "%.6g", v);
-    return buf;
 }
 
 // The bracket's size in the bisection's own variable.
