@@ -16,6 +16,10 @@ A finished sweep of reproduce_paper.py is exported to one JSON file under the ca
     loops             {job id: [[cycle, gamma, sigma], ...]}: the loops the figures draw
     force_chains      {job id: {...}}: the snapshots of Fig. 3
 
+Bisections of a crossing (bisect_phi_th.py) go to <folder>/bisections/<group>_g<gamma0>_s<seed>.json,
+one per seed: the preparation and oscillation specs, the engine version and per theta the grid's
+bracket, every probe and the result (BISECTION_FORMAT; `bisection_numbers` reads them).
+
 `LiveSource` (a daemon) and `Archive` (a campaign folder) answer the same four questions, so the
 figures are drawn by one piece of code from either; reproduce_paper.py draws them from the
 archive it has just written, which keeps the committed data the single source of every figure.
@@ -32,9 +36,10 @@ from dataclasses import asdict
 
 import numpy as np
 
-from sj_common import fetch_loop
+from sj_common import fetch_loop, mean_std
 
 FORMAT = 1
+BISECTION_FORMAT = 1
 
 
 def sweep_key(w) -> str:
@@ -326,4 +331,65 @@ def paper_numbers(numbers: dict, mode: dict) -> dict:
         nc_seeds = list(numbers.get("nc_seeds", {}).get(nc, []))
         for phi, v in per_phi.items():
             put(f"gamma0_min_nc{nc}_phi{phi}", v, nc_seeds or seeds, None, nc_initial=int(nc), phi=float(phi))
+    return out
+
+
+# ---------------------------------------------------------------- bisections
+
+
+
+def bisected_name(group: str, gamma0: float, mode: dict) -> str:
+    """The paper_numbers.json name of a bisected crossing: phi_iso_bisected at the main sweep's
+    smallest amplitude, phi_sj_bisected at the large sweep's largest (the definitions of the grid's
+    phi_iso and phi_SJ), phi_th_g<gamma0>_bisected otherwise."""
+    if group in ("iso", "main") and np.isclose(gamma0, min(mode.get("gammas") or [np.nan])):
+        return "phi_iso_bisected"
+    if group in ("sj", "large") and np.isclose(gamma0, max(mode.get("large_gammas") or [np.nan])):
+        return "phi_sj_bisected"
+    return f"phi_th_g{gamma0:g}_bisected"
+
+
+def bisection_path(folder: str, group: str, gamma0: float, seed: int) -> str:
+    return os.path.join(folder, "bisections", f"{group}_g{gamma0:g}_s{seed}.json")
+
+
+def bisection_numbers(folder: str, mode: dict) -> dict:
+    """paper_numbers.json entries from the bisections in <folder>/bisections: per group, e.g.
+    phi_iso_bisected, each seed's value the mean over its thetas of G' interpolated to G_th in the
+    last bracket (MODEL.md §11), its standard error over seeds; and the same from the last brackets'
+    middles. The resolution adds in quadrature as a uniform error over one bracket, as for the grid."""
+    recs: dict[tuple, list] = {}
+    for path in sorted(glob.glob(os.path.join(folder, "bisections", "*.json"))):
+        with open(path) as f:
+            rec = json.load(f)
+        if rec.get("format") != BISECTION_FORMAT:
+            raise ValueError(f"{path}: format {rec.get('format')!r}, this reader knows {BISECTION_FORMAT}")
+        recs.setdefault((rec["group"], rec["gamma0_initial"]), []).append(rec)
+    out = {}
+    for (group, gamma0), rs in sorted(recs.items()):
+        rs.sort(key=lambda r: r["seed"])
+        done = [(r, [t for t in r["thetas"] if t.get("value") is not None]) for r in rs]
+        done = [(r, ts) for r, ts in done if ts]
+        if not done:
+            continue
+        per_seed = [float(np.mean([t["value"] for t in ts])) for _, ts in done]
+        mids = [float(np.mean([t["midpoint"] for t in ts])) for _, ts in done]
+        m, e, _ = mean_std(per_seed)
+        mm, me, _ = mean_std(mids)
+        r0 = done[0][0]
+        res = max(t["hi"] - t["lo"] for _, ts in done for t in ts)
+        name = bisected_name(group, gamma0, mode)
+        out[name] = {
+            "n": r0["n"], "omega": r0["oscillation"]["omega"], "dphi": r0["preparation"]["dphi"],
+            "cycles_initial": r0["oscillation"]["cycles_initial"],
+            "value": m, "stderr": e if np.isfinite(e) else None,
+            "seeds": [r["seed"] for r, _ in done], "per_seed": per_seed,
+            "paper": PAPER.get(name.removesuffix("_bisected")),
+            "gamma0_initial": gamma0, "thetas": sorted({t["theta"] for _, ts in done for t in ts}),
+            "resolution": res,
+            "uncertainty": float(np.hypot(e if np.isfinite(e) else 0.0, res / np.sqrt(12))),
+            "probes": sum(len(t.get("probes", [])) for _, ts in done for t in ts),
+            "bracket_midpoint": {"value": mm, "stderr": me if np.isfinite(me) else None, "per_seed": mids},
+            "engine_versions": sorted({r["engine_version"] for r, _ in done}),
+        }
     return out

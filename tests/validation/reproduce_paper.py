@@ -34,11 +34,11 @@ import numpy as np  # noqa: E402
 from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
-from sj_common import (REPO, close, connect, fetch_loop, fmt_pm, log, mean_std, oscillation_children,  # noqa: E402
+from sj_common import (REPO, close, connect, fmt_pm, log, mean_std, oscillation_children,  # noqa: E402
                        add_daemon_args, theta_name, wait_jobs, wall_seconds, TERMINAL)
 from shearjam import plot  # noqa: E402
-from campaign_data import (Archive, already_done, export_sweep, grid_interval, numerical_failures,  # noqa: E402
-                           paper_numbers, sweep_key)
+from campaign_data import (Archive, already_done, bisection_numbers, export_sweep, grid_interval,  # noqa: E402
+                           numerical_failures, paper_numbers, sweep_key)
 
 PI = math.pi
 G_TH = plot.G_TH
@@ -890,6 +890,7 @@ def draw(folder: str, mode: Mode, sweeps: list[Sweep], out: str) -> dict:
     headline = paper_numbers(numbers, asdict(mode))
     for v in headline.values():
         v["engine_versions"] = numbers["engine_versions"]
+    headline.update(bisection_numbers(folder, asdict(mode)))  # they carry their own engine versions
     with open(os.path.join(out, "paper_numbers.json"), "w") as f:
         json.dump(headline, f, indent=1, default=float)
         f.write("\n")

@@ -18,6 +18,7 @@ import pytest
 HERE = os.path.dirname(os.path.abspath(__file__))
 REPRODUCE = os.path.join(HERE, "reproduce_paper.py")
 FIGURES = os.path.join(HERE, "figures.py")
+BISECT = os.path.join(HERE, "bisect_phi_th.py")
 HEADLINE_FIELDS = {"value", "stderr", "seeds", "n", "omega", "dphi", "cycles_initial", "paper"}
 
 
@@ -82,6 +83,38 @@ def test_figures_from_the_data_alone_match_the_run(first):
     drawn = sorted(os.path.basename(p) for p in numbers["figures"])
     assert len(drawn) >= 12  # Figs. 3-14: force chains, loops, moduli, phase diagrams, thresholds
     assert sorted(os.path.basename(p) for p in glob.glob(str(tmp / "replot" / "*.png"))) == drawn
+
+
+def test_bisection_narrows_the_grid_crossing_and_reaches_the_numbers(first):
+    tmp, _ = first
+    args = (BISECT, "--data", str(tmp / "data"), "--group", "main", "--gamma0", "1e-3", "--resolution", "2e-3",
+            "--db", str(tmp / "a.db"))
+    run(*args, cwd=tmp)
+    for seed in (1, 2):
+        with open(tmp / "data" / "bisections" / f"main_g0.001_s{seed}.json") as f:
+            rec = json.load(f)
+        assert rec["engine_version"] and rec["preparation_job_id"] and rec["oscillation"]["omega"] == 0.1
+        assert len(rec["thetas"]) == 2
+        for t in rec["thetas"]:
+            lo, hi = t["grid_bracket"]
+            assert lo <= t["lo"] <= t["value"] <= t["hi"] <= hi
+            assert t["hi"] - t["lo"] <= 2e-3 + 1e-12
+            # The bisection's invariant: every probe below the final bracket is liquid, every one
+            # from its top up is solid; and it needed fewer points than a grid of the same step.
+            assert t["probes"] and all(pr["above"] == (pr["x"] >= t["hi"] - 1e-12) for pr in t["probes"])
+            assert len(t["probes"]) < t["grid_points"]
+            assert t["preparations"]  # probes between the stored targets continued the preparation
+    # A second run finds every seed done for this engine version and runs nothing.
+    again = run(*args, cwd=tmp)
+    assert "not run again" in again.stderr and "wrote" not in again.stderr
+    run(FIGURES, "--data", str(tmp / "data"), "--out", str(tmp / "bisected"), cwd=tmp)
+    with open(tmp / "bisected" / "paper_numbers.json") as f:
+        headline = json.load(f)
+    b = headline["phi_iso_bisected"]
+    assert HEADLINE_FIELDS <= set(b) and b["seeds"] == [1, 2] and b["paper"] == 0.821
+    assert b["resolution"] <= 2e-3 + 1e-12 and b["uncertainty"] >= b["resolution"] / 12 ** 0.5
+    # The grid's interpolation and the bisection read the same crossing: within the grid's step.
+    assert abs(b["value"] - headline["phi_iso"]["value"]) < 0.04
 
 
 def test_a_rerun_elsewhere_runs_only_what_the_data_lack(first):

@@ -1,0 +1,151 @@
+#!/usr/bin/python3
+"""Refine a campaign's phi_th by bisection (issue 14 item 3: phi_iso bisected on G'0).
+
+    SHEARJAMD=build/server/shearjamd SHEARJAM_PROTO_PATH=build/python /usr/bin/python3 \\
+        tests/validation/bisect_phi_th.py --data docs/data/campaign/campaign --group iso \\
+        --gamma0 1e-3 --resolution 5e-4 --db campaign.db
+
+For every seed of the group's exported sweeps (reproduce_paper.py's JSON files in --data), and
+for each theta of the sweep: the grid interval in which G' first exceeds G_th going up in phi
+(at gamma0_I = --gamma0) is bisected through the daemon's Bisect call (docs/MODEL.md §11) down to
+--resolution. The probes are ordinary oscillation jobs with the sweep's own oscillation spec,
+started from the sweep's own preparation (resubmitted, so deduplicated to the stored one; a probe
+at a phi that preparation lacks continues it from its nearest stored state below). So the grid's
+points are reused and every probe is a point the sweep could have had.
+
+Each seed's result goes to <data>/bisections/<group>_g<gamma0>_s<seed>.json: the specs, the
+engine version, the bracket, every probe (phi, job, G', above, below noise) and the value
+(G' interpolated to G_th in the last bracket, and the last bracket's middle). figures.py reads
+them into paper_numbers.json (campaign_data.bisection_numbers). A seed whose file exists for the
+same engine version is not run again.
+"""
+
+from __future__ import annotations
+
+import argparse
+import concurrent.futures
+import json
+import os
+import sys
+import time
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+
+from campaign_data import BISECTION_FORMAT, bisection_path  # noqa: E402
+from sj_common import add_daemon_args, close, connect, log  # noqa: E402
+
+
+def first_crossing(rows, gamma0: float, theta: float, g_th: float) -> tuple[float, float] | None:
+    """The grid interval (lo, hi) where G' first exceeds G_th going up in phi (a G' below its noise
+    floor counts as below G_th, MODEL.md §8), as the grid's phase diagram reads phi_th."""
+    pts = sorted((r["phi"], r) for r in rows if close(r["gamma0_initial"], gamma0) and close(r["theta"], theta))
+    prev = None
+    for phi, r in pts:
+        solid = r["storage_modulus"] > g_th and not (r.get("quality") or {}).get("storage_below_noise", False)
+        if solid:
+            return (prev, phi) if prev is not None else None
+        prev = phi
+    return None
+
+
+def preparation_spec(sweep_spec: dict) -> dict:
+    """The preparation a sweep made (the daemon's sweepPreparation): its preparation with the sweep's
+    phis as targets; resubmitted, it deduplicates to the stored job."""
+    s = sweep_spec["sweep"]
+    prep = dict(s["preparation"])
+    prep["phi_targets"] = sorted(s["phis"])
+    return prep
+
+
+def bisect_seed(client, rec: dict, args, engine_version: str) -> dict:
+    spec = rec["provenance"]["sweep_spec"]
+    prep = preparation_spec(spec)
+    job = client.submit({"preparation": prep}, priority=args.priority)
+    if not job["deduplicated"]:
+        log(f"seed {rec['sweep']['seed']}: the sweep's preparation was not found stored; it is running again "
+            f"(job {job['id']})")
+    prep_job = client.wait(job["id"])
+    osc = {k: v for k, v in spec["sweep"]["oscillation"].items() if v is not None}
+    g_th = rec["mode"]["g_th"]
+    out = {"format": BISECTION_FORMAT, "group": rec["sweep"]["group"], "seed": rec["sweep"]["seed"],
+           "n": prep["n"], "gamma0_initial": args.gamma0, "resolution": args.resolution,
+           "storage_modulus_threshold": g_th, "sweep_key": rec["key"],
+           "preparation": prep, "preparation_job_id": prep_job["id"], "oscillation": osc,
+           "engine_version": engine_version, "thetas": []}
+    for theta in rec["sweep"]["thetas"]:
+        bracket = first_crossing(rec["rows"], args.gamma0, theta, g_th)
+        entry = {"theta": theta, "grid_bracket": bracket}
+        if bracket is None:
+            entry["error"] = "no crossing inside the sweep's grid"
+            out["thetas"].append(entry)
+            continue
+        t0 = time.monotonic()
+        r = client.bisect(prep_job["id"], "PHI_TH", bracket[0], bracket[1], gamma0_initial=args.gamma0, theta=theta,
+                          resolution=args.resolution, storage_modulus_threshold=g_th, priority=args.priority, **osc)
+        entry.update(value=r.get("value"), error=r.get("error"), lo=r["lo"], hi=r["hi"], midpoint=(r["lo"] + r["hi"]) / 2,
+                     probes=r.get("probes", []), probes_needed=r.get("probes_needed"),
+                     grid_points=r.get("grid_points"), preparations=r.get("preparations", []),
+                     wall_seconds=round(time.monotonic() - t0, 1))
+        log(f"seed {out['seed']}, theta {theta:.4g}: phi_th = {entry['value']:.5f} in ({r['lo']:.5f}, {r['hi']:.5f}), "
+            f"{entry['probes_needed']} probes, {len(entry['preparations'])} preparations extended")
+        out["thetas"].append(entry)
+    out["exported"] = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+    return out
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
+    add_daemon_args(p)
+    p.add_argument("--data", required=True, help="the campaign folder with the group's exported sweeps")
+    p.add_argument("--group", default="iso", help="which sweeps: iso (phi_iso), sj (phi_SJ), ...")
+    p.add_argument("--gamma0", type=float, default=1e-3, help="gamma0_I of the crossing (default 1e-3: phi_iso)")
+    p.add_argument("--resolution", type=float, default=5e-4, help="final bracket width in phi (>= the preparation's dphi)")
+    p.add_argument("--seeds", help="comma-separated seeds (default: every exported sweep of the group)")
+    p.add_argument("--priority", type=int, default=40, help="queue priority of the probes")
+    args = p.parse_args(argv)
+
+    recs = []
+    for name in sorted(os.listdir(args.data)):
+        if not name.endswith(".json"):
+            continue
+        with open(os.path.join(args.data, name)) as f:
+            rec = json.load(f)
+        if rec["sweep"]["group"] == args.group and rec.get("complete"):
+            recs.append(rec)
+    if args.seeds:
+        wanted = {int(s) for s in args.seeds.split(",")}
+        recs = [r for r in recs if r["sweep"]["seed"] in wanted]
+    if not recs:
+        print(f"bisect_phi_th.py: no complete '{args.group}' sweeps in {args.data}", file=sys.stderr)
+        return 2
+    client, daemon = connect(args)
+    try:
+        engine = client.server_info()["engine_version"]
+        todo = []
+        for rec in recs:
+            path = bisection_path(args.data, args.group, args.gamma0, rec["sweep"]["seed"])
+            if os.path.exists(path):
+                with open(path) as f:
+                    if json.load(f).get("engine_version") == engine:
+                        log(f"seed {rec['sweep']['seed']}: {path} exists (engine {engine}): not run again")
+                        continue
+            todo.append((rec, path))
+        # One thread per seed: each waits on its own probes, and the daemon's workers run them.
+        with concurrent.futures.ThreadPoolExecutor(max_workers=max(1, len(todo))) as pool:
+            futures = {pool.submit(bisect_seed, client, rec, args, engine): path for rec, path in todo}
+            for fut in concurrent.futures.as_completed(futures):
+                path = futures[fut]
+                res = fut.result()
+                os.makedirs(os.path.dirname(path), exist_ok=True)
+                with open(path, "w") as f:
+                    json.dump(res, f, indent=1)
+                log(f"wrote {path}")
+    finally:
+        if daemon:
+            daemon.stop()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
