@@ -312,6 +312,21 @@ def paper_numbers(numbers: dict, mode: dict) -> dict:
                 out[key]["bracket_midpoint"] = {"value": m if np.isfinite(m) else None,
                                                 "stderr": e if np.isfinite(e) else None,
                                                 "per_seed": [v for v in vals if v is not None]}
+    # phi_th at every amplitude and theta of the main and large sweeps (Fig. 9; issue 14 item 4 asks
+    # for gamma0_I = 1, 2, 4 at theta = 0 and pi/2), each from the seeds that reached a crossing.
+    large = set(mode.get("large_gammas") or ())
+    for key, v in sorted(numbers.get("phi_th", {}).items()):
+        if len(v) < 4 or not v[2]:
+            continue  # written before per-seed values were kept, or no seed crossed
+        theta, gamma = key.split("@")
+        th = {"0": 0.0, "π/2": np.pi / 2}.get(theta)
+        if th is None:
+            continue
+        g = float(gamma)
+        put(f"phi_th_g{g:g}_theta{'0' if th == 0 else 'pi2'}", (v[0], v[1], v[2], v[3]), seeds,
+            PAPER["phi_sj"] if g in large and g == max(large) and th == 0.0 else None, phis,
+            gamma0_initial=g, theta=th,
+            **({"omega": mode.get("large_omega") or mode["omega"]} if g in large else {}))
     for mu, v in numbers.get("mu", {}).items():
         mu_seeds = list(numbers.get("mu_seeds", {}).get(mu, []))
         for key in ("phi_iso", "phi_sj"):

@@ -517,10 +517,11 @@ def figures(src, mode: Mode, sweeps: list[Sweep], out: str) -> dict:
         for th, color in ((0.0, "k"), (PI / 2, "tab:red")):
             ms, es = [], []
             for g in all_gammas:
-                m, e, c = mean_std(thresholds(pds[s], g, th) for s in seeds)
+                per_seed = [thresholds(pds[s], g, th) for s in seeds]
+                m, e, c = mean_std(per_seed)
                 ms.append(m)
                 es.append(e if np.isfinite(e) else 0)
-                numbers["phi_th"][f"{theta_name(th)}@{g:g}"] = [m, e, c]
+                numbers["phi_th"][f"{theta_name(th)}@{g:g}"] = [m, e, c, per_seed]
             ax.errorbar(all_gammas, ms, yerr=es, fmt="o-", color=color, ms=4, capsize=2, label=f"θ = {theta_name(th)}")
         iso = phi_iso_sj(pds, seeds, all_gammas, mode.phis)
         if np.isfinite(iso["phi_iso"][0]):
