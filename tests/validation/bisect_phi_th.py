@@ -33,6 +33,7 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 from campaign_data import BISECTION_FORMAT, bisection_path  # noqa: E402
 from sj_common import add_daemon_args, close, connect, log  # noqa: E402
+from shearjam import InvalidArgument  # noqa: E402  (sj_common puts the client on the path)
 
 
 def first_crossing(rows, gamma0: float, theta: float, g_th: float) -> tuple[float, float] | None:
@@ -66,12 +67,14 @@ def bisect_seed(client, rec: dict, args, engine_version: str) -> dict:
             f"(job {job['id']})")
     prep_job = client.wait(job["id"])
     osc = {k: v for k, v in spec["sweep"]["oscillation"].items() if v is not None}
+    if args.omega:
+        osc["omega"] = args.omega  # a rate check: new probes, the grid's bracket as the start
     g_th = rec["mode"]["g_th"]
     out = {"format": BISECTION_FORMAT, "group": rec["sweep"]["group"], "seed": rec["sweep"]["seed"],
            "n": prep["n"], "gamma0_initial": args.gamma0, "resolution": args.resolution,
            "storage_modulus_threshold": g_th, "sweep_key": rec["key"],
            "preparation": prep, "preparation_job_id": prep_job["id"], "oscillation": osc,
-           "engine_version": engine_version, "thetas": []}
+           "omega_override": args.omega, "engine_version": engine_version, "thetas": []}
     for theta in rec["sweep"]["thetas"]:
         bracket = first_crossing(rec["rows"], args.gamma0, theta, g_th)
         entry = {"theta": theta, "grid_bracket": bracket}
@@ -80,8 +83,15 @@ def bisect_seed(client, rec: dict, args, engine_version: str) -> dict:
             out["thetas"].append(entry)
             continue
         t0 = time.monotonic()
-        r = client.bisect(prep_job["id"], "PHI_TH", bracket[0], bracket[1], gamma0_initial=args.gamma0, theta=theta,
-                          resolution=args.resolution, storage_modulus_threshold=g_th, priority=args.priority, **osc)
+        try:
+            r = client.bisect(prep_job["id"], "PHI_TH", bracket[0], bracket[1], gamma0_initial=args.gamma0,
+                              theta=theta, resolution=args.resolution, storage_modulus_threshold=g_th,
+                              priority=args.priority, **osc)
+        except InvalidArgument as e:  # at another omega the grid's bracket may not straddle
+            entry["error"] = str(e)
+            log(f"seed {out['seed']}, theta {theta:.4g}: {e}")
+            out["thetas"].append(entry)
+            continue
         entry.update(value=r.get("value"), error=r.get("error"), lo=r["lo"], hi=r["hi"], midpoint=(r["lo"] + r["hi"]) / 2,
                      probes=r.get("probes", []), probes_needed=r.get("probes_needed"),
                      grid_points=r.get("grid_points"), preparations=r.get("preparations", []),
@@ -103,6 +113,8 @@ def main(argv=None) -> int:
     p.add_argument("--resolution", type=float, default=5e-4, help="final bracket width in phi (>= the preparation's dphi)")
     p.add_argument("--seeds", help="comma-separated seeds (default: every exported sweep of the group)")
     p.add_argument("--priority", type=int, default=40, help="queue priority of the probes")
+    p.add_argument("--omega", type=float, help="probe at this omega instead of the sweep's (a rate check; the "
+                                               "grid's bracket is the start and must still straddle)")
     args = p.parse_args(argv)
 
     recs = []
@@ -124,7 +136,7 @@ def main(argv=None) -> int:
         engine = client.server_info()["engine_version"]
         todo = []
         for rec in recs:
-            path = bisection_path(args.data, args.group, args.gamma0, rec["sweep"]["seed"])
+            path = bisection_path(args.data, args.group, args.gamma0, rec["sweep"]["seed"], args.omega)
             if os.path.exists(path):
                 with open(path) as f:
                     if json.load(f).get("engine_version") == engine:

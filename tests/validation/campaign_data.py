@@ -364,8 +364,10 @@ def bisected_name(group: str, gamma0: float, mode: dict) -> str:
     return f"phi_th_g{gamma0:g}_bisected"
 
 
-def bisection_path(folder: str, group: str, gamma0: float, seed: int) -> str:
-    return os.path.join(folder, "bisections", f"{group}_g{gamma0:g}_s{seed}.json")
+def bisection_path(folder: str, group: str, gamma0: float, seed: int, omega: float | None = None) -> str:
+    """omega: probes at another rate than the sweep's (a rate check), kept apart by name."""
+    w = f"_w{omega:g}" if omega else ""
+    return os.path.join(folder, "bisections", f"{group}_g{gamma0:g}{w}_s{seed}.json")
 
 
 def bisection_numbers(folder: str, mode: dict) -> dict:
@@ -379,9 +381,9 @@ def bisection_numbers(folder: str, mode: dict) -> dict:
             rec = json.load(f)
         if rec.get("format") != BISECTION_FORMAT:
             raise ValueError(f"{path}: format {rec.get('format')!r}, this reader knows {BISECTION_FORMAT}")
-        recs.setdefault((rec["group"], rec["gamma0_initial"]), []).append(rec)
+        recs.setdefault((rec["group"], rec["gamma0_initial"], rec.get("omega_override") or 0.0), []).append(rec)
     out = {}
-    for (group, gamma0), rs in sorted(recs.items()):
+    for (group, gamma0, omega), rs in sorted(recs.items()):
         rs.sort(key=lambda r: r["seed"])
         done = [(r, [t for t in r["thetas"] if t.get("value") is not None]) for r in rs]
         done = [(r, ts) for r, ts in done if ts]
@@ -393,13 +395,13 @@ def bisection_numbers(folder: str, mode: dict) -> dict:
         mm, me, _ = mean_std(mids)
         r0 = done[0][0]
         res = max(t["hi"] - t["lo"] for _, ts in done for t in ts)
-        name = bisected_name(group, gamma0, mode)
+        name = bisected_name(group, gamma0, mode) + (f"_w{omega:g}" if omega else "")
         out[name] = {
             "n": r0["n"], "omega": r0["oscillation"]["omega"], "dphi": r0["preparation"]["dphi"],
             "cycles_initial": r0["oscillation"]["cycles_initial"],
             "value": m, "stderr": e if np.isfinite(e) else None,
             "seeds": [r["seed"] for r, _ in done], "per_seed": per_seed,
-            "paper": PAPER.get(name.removesuffix("_bisected")),
+            "paper": PAPER.get(bisected_name(group, gamma0, mode).removesuffix("_bisected")),
             "gamma0_initial": gamma0, "thetas": sorted({t["theta"] for _, ts in done for t in ts}),
             "resolution": res,
             "uncertainty": float(np.hypot(e if np.isfinite(e) else 0.0, res / np.sqrt(12))),
