@@ -107,6 +107,14 @@ def test_bisection_narrows_the_grid_crossing_and_reaches_the_numbers(first):
     # A second run finds every seed done for this engine version and runs nothing.
     again = run(*args, cwd=tmp)
     assert "not run again" in again.stderr and "wrote" not in again.stderr
+    # A rate check: the same crossing probed at half the sweep's omega, kept apart by name.
+    run(*args, "--omega", "0.05", cwd=tmp)
+    bis = tmp / "data" / "bisections"
+    with open(bis / "main_g0.001_w0.05_s1.json") as f, open(bis / "main_g0.001_s1.json") as g:
+        half, full = json.load(f), json.load(g)
+    assert half["oscillation"]["omega"] == 0.05 and half["omega_override"] == 0.05
+    full_jobs = {p["job_id"] for t in full["thetas"] for p in t["probes"]}
+    assert not full_jobs & {p["job_id"] for t in half["thetas"] for p in t["probes"]}  # new probes, none reused
     run(FIGURES, "--data", str(tmp / "data"), "--out", str(tmp / "bisected"), cwd=tmp)
     with open(tmp / "bisected" / "paper_numbers.json") as f:
         headline = json.load(f)
@@ -115,6 +123,7 @@ def test_bisection_narrows_the_grid_crossing_and_reaches_the_numbers(first):
     assert b["resolution"] <= 2e-3 + 1e-12 and b["uncertainty"] >= b["resolution"] / 12 ** 0.5
     # The grid's interpolation and the bisection read the same crossing: within the grid's step.
     assert abs(b["value"] - headline["phi_iso"]["value"]) < 0.04
+    assert headline["phi_iso_bisected_w0.05"]["omega"] == 0.05
 
 
 def test_a_rerun_elsewhere_runs_only_what_the_data_lack(first):
