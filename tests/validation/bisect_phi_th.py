@@ -79,19 +79,33 @@ def bisect_seed(client, rec: dict, args, engine_version: str) -> dict:
         bracket = first_crossing(rec["rows"], args.gamma0, theta, g_th)
         entry = {"theta": theta, "grid_bracket": bracket}
         if bracket is None:
-            entry["error"] = "no crossing inside the sweep's grid"
+            entry["failure"] = "no crossing inside the sweep's grid"
             out["thetas"].append(entry)
             continue
         t0 = time.monotonic()
-        try:
-            r = client.bisect(prep_job["id"], "PHI_TH", bracket[0], bracket[1], gamma0_initial=args.gamma0,
-                              theta=theta, resolution=args.resolution, storage_modulus_threshold=g_th,
-                              priority=args.priority, **osc)
-        except InvalidArgument as e:  # at another omega the grid's bracket may not straddle
-            entry["error"] = str(e)
-            log(f"seed {out['seed']}, theta {theta:.4g}: {e}")
+        grid = sorted(rec["sweep"]["phis"])
+        lo, hi = bracket
+        for widening in range(args.widen + 1):
+            try:
+                r = client.bisect(prep_job["id"], "PHI_TH", lo, hi, gamma0_initial=args.gamma0,
+                                  theta=theta, resolution=args.resolution, storage_modulus_threshold=g_th,
+                                  priority=args.priority, **osc)
+                break
+            except InvalidArgument as e:  # at another omega the grid's bracket may not straddle
+                r = None
+                log(f"seed {out['seed']}, theta {theta:.4g}: ({lo:g}, {hi:g}) does not straddle: {e}")
+                entry["failure"] = str(e)
+                # One grid interval wider on each side; the end probes already run are stored and reused.
+                i = min(range(len(grid)), key=lambda k: abs(grid[k] - lo))
+                j = min(range(len(grid)), key=lambda k: abs(grid[k] - hi))
+                if i == 0 and j == len(grid) - 1:
+                    break
+                lo, hi = grid[max(i - 1, 0)], grid[min(j + 1, len(grid) - 1)]
+        if r is None:
             out["thetas"].append(entry)
             continue
+        entry.pop("failure", None)
+        entry["start_bracket"] = [lo, hi]
         entry.update(value=r.get("value"), error=r.get("error"), lo=r["lo"], hi=r["hi"], midpoint=(r["lo"] + r["hi"]) / 2,
                      probes=r.get("probes", []), probes_needed=r.get("probes_needed"),
                      grid_points=r.get("grid_points"), preparations=r.get("preparations", []),
@@ -113,6 +127,8 @@ def main(argv=None) -> int:
     p.add_argument("--resolution", type=float, default=5e-4, help="final bracket width in phi (>= the preparation's dphi)")
     p.add_argument("--seeds", help="comma-separated seeds (default: every exported sweep of the group)")
     p.add_argument("--priority", type=int, default=40, help="queue priority of the probes")
+    p.add_argument("--widen", type=int, default=2,
+                   help="times a bracket that does not straddle is widened by one grid interval on each side")
     p.add_argument("--omega", type=float, help="probe at this omega instead of the sweep's (a rate check; the "
                                                "grid's bracket is the start and must still straddle)")
     args = p.parse_args(argv)
@@ -139,9 +155,10 @@ def main(argv=None) -> int:
             path = bisection_path(args.data, args.group, args.gamma0, rec["sweep"]["seed"], args.omega)
             if os.path.exists(path):
                 with open(path) as f:
-                    if json.load(f).get("engine_version") == engine:
-                        log(f"seed {rec['sweep']['seed']}: {path} exists (engine {engine}): not run again")
-                        continue
+                    old = json.load(f)
+                if old.get("engine_version") == engine and all(t.get("value") is not None for t in old["thetas"]):
+                    log(f"seed {rec['sweep']['seed']}: {path} exists (engine {engine}): not run again")
+                    continue
             todo.append((rec, path))
         # One thread per seed: each waits on its own probes, and the daemon's workers run them.
         with concurrent.futures.ThreadPoolExecutor(max_workers=max(1, len(todo))) as pool:

@@ -96,7 +96,7 @@ def test_bisection_narrows_the_grid_crossing_and_reaches_the_numbers(first):
         assert rec["engine_version"] and rec["preparation_job_id"] and rec["oscillation"]["omega"] == 0.1
         assert len(rec["thetas"]) == 2
         for t in rec["thetas"]:
-            lo, hi = t["grid_bracket"]
+            lo, hi = t["start_bracket"]  # the grid's bracket, widened where it did not straddle
             assert lo <= t["lo"] <= t["value"] <= t["hi"] <= hi
             assert t["hi"] - t["lo"] <= 2e-3 + 1e-12
             # The bisection's invariant: every probe below the final bracket is liquid, every one
@@ -124,6 +124,29 @@ def test_bisection_narrows_the_grid_crossing_and_reaches_the_numbers(first):
     # The grid's interpolation and the bisection read the same crossing: within the grid's step.
     assert abs(b["value"] - headline["phi_iso"]["value"]) < 0.04
     assert headline["phi_iso_bisected_w0.05"]["omega"] == 0.05
+
+
+def test_bisection_widens_a_bracket_that_does_not_straddle(first):
+    tmp, _ = first
+    # A sweep file whose rows put the crossing one grid interval too high (G' at 0.82 read as 0):
+    # the daemon's probes at (0.82, 0.86) are both solid, so the bracket widens to (0.78, 0.86).
+    folder = tmp / "widen"
+    folder.mkdir()
+    rec = json.loads((tmp / "data" / "main_s1_k0_w0.1_nc1_mu1.json").read_text())
+    for r in rec["rows"]:
+        if abs(r["phi"] - 0.82) < 1e-9:
+            r["storage_modulus"] = 0.0
+    (folder / "main_s1_k0_w0.1_nc1_mu1.json").write_text(json.dumps(rec))
+    p = run(BISECT, "--data", str(folder), "--group", "main", "--gamma0", "1e-3", "--resolution", "2e-3",
+            "--db", str(tmp / "a.db"), cwd=tmp)
+    assert "does not straddle" in p.stderr
+    with open(folder / "bisections" / "main_g0.001_s1.json") as f:
+        out = json.load(f)
+    with open(tmp / "data" / "bisections" / "main_g0.001_s1.json") as f:
+        right = json.load(f)
+    for t, u in zip(out["thetas"], right["thetas"]):
+        assert t["grid_bracket"] == [0.82, 0.86] and t["start_bracket"] == [0.78, 0.86] and "failure" not in t
+        assert t["lo"] <= u["value"] <= t["hi"]  # the same crossing as from the right bracket
 
 
 def test_a_rerun_elsewhere_runs_only_what_the_data_lack(first):
