@@ -70,8 +70,10 @@ def bisect_seed(client, rec: dict, args, engine_version: str) -> dict:
     if args.omega:
         osc["omega"] = args.omega  # a rate check: new probes, the grid's bracket as the start
     g_th = rec["mode"]["g_th"]
+    # No state lies between two compression steps: the bracket cannot get narrower than dphi.
+    resolution = max(args.resolution, prep["dphi"])
     out = {"format": BISECTION_FORMAT, "group": rec["sweep"]["group"], "seed": rec["sweep"]["seed"],
-           "n": prep["n"], "gamma0_initial": args.gamma0, "resolution": args.resolution,
+           "n": prep["n"], "gamma0_initial": args.gamma0, "resolution": resolution,
            "storage_modulus_threshold": g_th, "sweep_key": rec["key"],
            "preparation": prep, "preparation_job_id": prep_job["id"], "oscillation": osc,
            "omega_override": args.omega, "engine_version": engine_version, "thetas": []}
@@ -88,11 +90,16 @@ def bisect_seed(client, rec: dict, args, engine_version: str) -> dict:
         for widening in range(args.widen + 1):
             try:
                 r = client.bisect(prep_job["id"], "PHI_TH", lo, hi, gamma0_initial=args.gamma0,
-                                  theta=theta, resolution=args.resolution, storage_modulus_threshold=g_th,
+                                  theta=theta, resolution=resolution, storage_modulus_threshold=g_th,
                                   priority=args.priority, **osc)
                 break
-            except InvalidArgument as e:  # at another omega the grid's bracket may not straddle
+            except InvalidArgument as e:
                 r = None
+                if "lo, hi" not in str(e):  # refused for another field than the bracket: widening won't help
+                    entry["failure"] = str(e)
+                    log(f"seed {out['seed']}, theta {theta:.4g}: {e}")
+                    break
+                # At another omega the grid's bracket may not straddle the crossing any more.
                 log(f"seed {out['seed']}, theta {theta:.4g}: ({lo:g}, {hi:g}) does not straddle: {e}")
                 entry["failure"] = str(e)
                 # One grid interval wider on each side; the end probes already run are stored and reused.
