@@ -78,7 +78,7 @@ def bisect_seed(client, rec: dict, args, engine_version: str) -> dict:
            "preparation": prep, "preparation_job_id": prep_job["id"], "oscillation": osc,
            "omega_override": args.omega, "engine_version": engine_version, "thetas": []}
     for theta in rec["sweep"]["thetas"]:
-        bracket = first_crossing(rec["rows"], args.gamma0, theta, g_th)
+        bracket = tuple(args.bracket) if args.bracket else first_crossing(rec["rows"], args.gamma0, theta, g_th)
         entry = {"theta": theta, "grid_bracket": bracket}
         if bracket is None:
             entry["failure"] = "no crossing inside the sweep's grid"
@@ -136,6 +136,9 @@ def main(argv=None) -> int:
     p.add_argument("--priority", type=int, default=40, help="queue priority of the probes")
     p.add_argument("--widen", type=int, default=2,
                    help="times a bracket that does not straddle is widened by one grid interval on each side")
+    p.add_argument("--bracket", type=float, nargs=2, metavar=("LO", "HI"),
+                   help="start every seed from this bracket of grid points instead of its grid crossing "
+                        "(e.g. where a rate check at a nearby omega found it)")
     p.add_argument("--omega", type=float, help="probe at this omega instead of the sweep's (a rate check; the "
                                                "grid's bracket is the start and must still straddle)")
     args = p.parse_args(argv)
