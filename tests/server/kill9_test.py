@@ -51,6 +51,9 @@ def result(stub, job_id):
     return next(r for r in rows if r.job_id == job_id)
 
 
+CYCLES_INITIAL = 200
+
+
 def check(cond, what):
     if not cond:
         raise SystemExit("FAILED: " + what)
@@ -66,8 +69,11 @@ with tempfile.TemporaryDirectory() as tmp:
     wait(stub, prep.id, done)
     osc = pb.JobSpec(oscillation=pb.OscillationSpec(
         preparation=pb.FromPreparation(job_id=prep.id, phi=0.8), gamma0_initial=0.1, gamma0_probe=1e-3,
-        omega=0.05, theta=0.2, cycles_initial=20, cycles_probe=20, samples_per_cycle=16))
+        omega=0.05, theta=0.2, cycles_initial=CYCLES_INITIAL, cycles_probe=20, samples_per_cycle=16))
     running = stub.SubmitJob(pb.SubmitJobRequest(spec=osc)).job
+    # Killed after 6 of its cycles: the other 214 must outlast the five submissions below on a
+    # loaded machine (with 40 cycles the job sometimes finished before the kill under ctest -j2
+    # beside a busy core, and the test then found it SUCCEEDED instead of RUNNING).
     wait(stub, running.id, lambda j: j.samples_stored >= 16 * 6 or done(j))
     # Acknowledged just before the kill: must be there afterwards.
     acked = [stub.SubmitJob(pb.SubmitJobRequest(spec=pb.JobSpec(preparation=pb.PreparationSpec(
@@ -99,7 +105,7 @@ with tempfile.TemporaryDirectory() as tmp:
     check(a.SerializeToString() == b.SerializeToString(), "results equal an uninterrupted run bit for bit")
     la = [s.SerializeToString() for s in stub.StreamLoop(pb.StreamLoopRequest(job_id=running.id, replay_only=True))]
     lb = [s.SerializeToString() for s in stub.StreamLoop(pb.StreamLoopRequest(job_id=fresh.id, replay_only=True))]
-    check(len(la) == 40 * 16 and la == lb, f"loop samples equal ({len(la)})")
+    check(len(la) == (CYCLES_INITIAL + 20) * 16 and la == lb, f"loop samples equal ({len(la)})")
     for i in acked:
         stub.CancelJob(pb.CancelJobRequest(job_id=i))
     p.send_signal(signal.SIGTERM)
