@@ -16,7 +16,7 @@ target_compile_options(relaxation_scan PRIVATE -O2)
 add_test(NAME validation_campaign_pipeline
   COMMAND /usr/bin/python3 -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/test_campaign_pipeline.py)
 # A hang detector sized for a loaded 2-core machine, not a speed criterion.
-set_tests_properties(validation_campaign_pipeline PROPERTIES TIMEOUT 600 LABELS validation
+set_tests_properties(validation_campaign_pipeline PROPERTIES TIMEOUT 900 LABELS validation
   ENVIRONMENT "SHEARJAMD=$<TARGET_FILE:shearjamd>;SHEARJAM_PROTO_PATH=${SHEARJAM_PYTHON_PROTO_DIR};PYTHONPATH=${CMAKE_SOURCE_DIR}/client/python")
 
 add_executable(spin_damping_pair spin_damping_pair.cc)
