@@ -87,7 +87,7 @@ def bisect_seed(client, rec: dict, args, engine_version: str) -> dict:
         t0 = time.monotonic()
         grid = sorted(rec["sweep"]["phis"])
         lo, hi = bracket
-        for widening in range(args.widen + 1):
+        for _ in range(args.widen + 1):
             try:
                 r = client.bisect(prep_job["id"], "PHI_TH", lo, hi, gamma0_initial=args.gamma0,
                                   theta=theta, resolution=resolution, storage_modulus_threshold=g_th,
