@@ -31,22 +31,10 @@ import time
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
-from campaign_data import BISECTION_FORMAT, bisection_path  # noqa: E402
-from sj_common import add_daemon_args, close, connect, log  # noqa: E402
+from campaign_data import BISECTION_FORMAT, bisection_path, grid_interval  # noqa: E402
+from reproduce_paper import thresholds  # noqa: E402
+from sj_common import add_daemon_args, connect, log  # noqa: E402
 from shearjam import InvalidArgument  # noqa: E402  (sj_common puts the client on the path)
-
-
-def first_crossing(rows, gamma0: float, theta: float, g_th: float) -> tuple[float, float] | None:
-    """The grid interval (lo, hi) where G' first exceeds G_th going up in phi (a G' below its noise
-    floor counts as below G_th, MODEL.md §8), as the grid's phase diagram reads phi_th."""
-    pts = sorted((r["phi"], r) for r in rows if close(r["gamma0_initial"], gamma0) and close(r["theta"], theta))
-    prev = None
-    for phi, r in pts:
-        solid = r["storage_modulus"] > g_th and not (r.get("quality") or {}).get("storage_below_noise", False)
-        if solid:
-            return (prev, phi) if prev is not None else None
-        prev = phi
-    return None
 
 
 def preparation_spec(sweep_spec: dict) -> dict:
@@ -78,7 +66,10 @@ def bisect_seed(client, rec: dict, args, engine_version: str) -> dict:
            "preparation": prep, "preparation_job_id": prep_job["id"], "oscillation": osc,
            "omega_override": args.omega, "engine_version": engine_version, "thetas": []}
     for theta in rec["sweep"]["thetas"]:
-        bracket = tuple(args.bracket) if args.bracket else first_crossing(rec["rows"], args.gamma0, theta, g_th)
+        # The grid interval that holds the daemon's own phi_th (GetPhaseDiagram at G_th, exported with
+        # the sweep): where G' first exceeds G_th going up in phi, below-noise G' counting as below.
+        bracket = (tuple(args.bracket) if args.bracket
+                   else grid_interval(rec["sweep"]["phis"], thresholds(rec["phase_diagram"], args.gamma0, theta)))
         entry = {"theta": theta, "grid_bracket": bracket}
         if bracket is None:
             entry["failure"] = "no crossing inside the sweep's grid"

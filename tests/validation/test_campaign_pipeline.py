@@ -128,14 +128,15 @@ def test_bisection_narrows_the_grid_crossing_and_reaches_the_numbers(first):
 
 def test_bisection_widens_a_bracket_that_does_not_straddle(first):
     tmp, _ = first
-    # A sweep file whose rows put the crossing one grid interval too high (G' at 0.82 read as 0):
-    # the daemon's probes at (0.82, 0.86) are both solid, so the bracket widens to (0.78, 0.86).
+    # A sweep file whose phase diagram puts the crossing one grid interval too high (phi_th in
+    # (0.82, 0.86)): the daemon's probes at 0.82 and 0.86 are both solid, so the bracket widens to
+    # (0.78, 0.86).
     folder = tmp / "widen"
     folder.mkdir()
     rec = json.loads((tmp / "data" / "main_s1_k0_w0.1_nc1_mu1.json").read_text())
-    for r in rec["rows"]:
-        if abs(r["phi"] - 0.82) < 1e-9:
-            r["storage_modulus"] = 0.0
+    for t in rec["phase_diagram"]["thresholds"]:
+        if abs(t["gamma0_initial"] - 1e-3) < 1e-12:
+            t["phi_th"] = 0.83
     (folder / "main_s1_k0_w0.1_nc1_mu1.json").write_text(json.dumps(rec))
     p = run(BISECT, "--data", str(folder), "--group", "main", "--gamma0", "1e-3", "--resolution", "2e-3",
             "--db", str(tmp / "a.db"), cwd=tmp)
