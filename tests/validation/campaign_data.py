@@ -323,7 +323,7 @@ def paper_numbers(numbers: dict, mode: dict) -> dict:
         if th is None:
             continue
         g = float(gamma)
-        put(f"phi_th_g{g:g}_theta{'0' if th == 0 else 'pi2'}", (v[0], v[1], v[2], v[3]), seeds,
+        put(f"phi_th_g{g:g}_theta{'0' if th == 0 else 'pi2'}", v, seeds,
             PAPER["phi_sj"] if g in large and g == max(large) and th == 0.0 else None, phis,
             gamma0_initial=g, theta=th,
             **({"omega": mode.get("large_omega") or mode["omega"]} if g in large else {}))
@@ -350,8 +350,6 @@ def paper_numbers(numbers: dict, mode: dict) -> dict:
 
 
 # ---------------------------------------------------------------- bisections
-
-
 
 def bisected_name(group: str, gamma0: float, mode: dict) -> str:
     """The paper_numbers.json name of a bisected crossing: phi_iso_bisected at the main sweep's
@@ -395,13 +393,14 @@ def bisection_numbers(folder: str, mode: dict) -> dict:
         mm, me, _ = mean_std(mids)
         r0 = done[0][0]
         res = max(t["hi"] - t["lo"] for _, ts in done for t in ts)
-        name = bisected_name(group, gamma0, mode) + (f"_w{omega:g}" if omega else "")
+        base = bisected_name(group, gamma0, mode)
+        name = base + (f"_w{omega:g}" if omega else "")
         out[name] = {
             "n": r0["n"], "omega": r0["oscillation"]["omega"], "dphi": r0["preparation"]["dphi"],
             "cycles_initial": r0["oscillation"]["cycles_initial"],
             "value": m, "stderr": e if np.isfinite(e) else None,
             "seeds": [r["seed"] for r, _ in done], "per_seed": per_seed,
-            "paper": PAPER.get(bisected_name(group, gamma0, mode).removesuffix("_bisected")),
+            "paper": PAPER.get(base.removesuffix("_bisected")),
             "gamma0_initial": gamma0, "thetas": sorted({t["theta"] for _, ts in done for t in ts}),
             "resolution": res,
             "uncertainty": float(np.hypot(e if np.isfinite(e) else 0.0, res / np.sqrt(12))),
