@@ -500,7 +500,42 @@ def figures(src, mode: Mode, sweeps: list[Sweep], out: str) -> dict:
             _shrink(p)
             written.append(p)
 
-        # Fig. 8: phase diagram with gamma_DST lines, per seed (the daemon's classification).
+        # The measured noise floor of G' (MODEL.md §8) against the paper's G_th (issue 14 item 5):
+        # where the floor is above G_th, the classification rests on the quality flags.
+        floors = {}
+        for s in seeds:
+            for r in rows[s]:
+                f = (r.get("quality") or {}).get("noise_floor")
+                if f is not None:
+                    floors.setdefault(r["phi"], []).append((f, r["storage_modulus"] > G_TH,
+                                                            bool(r["quality"].get("storage_below_noise"))))
+        if floors:
+            fig = new_fig()
+            ax = fig.add_subplot(1, 1, 1)
+            ph = sorted(floors)
+            med = [float(np.median([f for f, _, _ in floors[p]])) for p in ph]
+            lo = [float(np.min([f for f, _, _ in floors[p]])) for p in ph]
+            hi = [float(np.max([f for f, _, _ in floors[p]])) for p in ph]
+            ax.fill_between(ph, lo, hi, color="0.85", label="noise floor: range over points")
+            ax.plot(ph, med, "o-", color="k", ms=4, label="noise floor: median")
+            ax.axhline(G_TH, ls="--", color="tab:red", lw=1, label=f"G_th = {G_TH:g}")
+            ax.set(yscale="log", xlabel="φ", ylabel="noise floor of G′ [k_n]",
+                   title=f"G′ noise floor over γ0_I, θ and seeds ({tag})")
+            ax.legend(fontsize="small")
+            written.append(save(fig, out, "fig08_noise_floor.png"))
+            # Per phi: median floor, largest floor, points above G_th, of those flagged below noise.
+            numbers["noise_floor"] = {f"{p:g}": [m, h, sum(a for _, a, _ in floors[p]),
+                                                 sum(a and b for _, a, b in floors[p]), len(floors[p])]
+                                      for p, m, h in zip(ph, med, hi)}
+
+        # Fig. 8: the phase fractions over the seeds in each cell (issue 14 item 5), with the
+        # seeds' mean gamma_DST lines; then each seed's own diagram (the daemon's classification).
+        labelled = {s: pds[s]["labels"] for s in seeds if pds[s]["labels"]}
+        if labelled:
+            p = plot.plot_phase_fractions(plot.phase_cells(labelled), os.path.join(out, "fig08_phase_fractions.png"),
+                                          dst=[d for s in labelled for d in pds[s]["dst"]], n=n)
+            _shrink(p)
+            written.append(p)
         for s in seeds:
             if not pds[s]["labels"]:
                 log(f"fig08 seed {s}: no finished points yet")

@@ -421,6 +421,99 @@ def plot_phase_diagram(labels: Iterable[Any], path: str | os.PathLike, *, dst: I
     return _save(fig, path)
 
 
+PHASE_COUNT_FIELDS = {"J": "jammed", "SJ": "shear_jammed", "F": "fragile", "UJ": "unjammed"}
+
+
+def phase_cells(labels_by_seed: Mapping[Any, Iterable[Any]]) -> list[dict]:
+    """Counts per-seed phase labels into cells shaped like the daemon's ensemble PhaseCell
+    (phi, gamma0_initial, jammed, shear_jammed, fragile, unjammed, seeds, unconverged), so that
+    separate sweeps per seed and one ensemble sweep plot alike with plot_phase_fractions."""
+    cells: dict[tuple[float, float], dict] = {}
+    for labels in labels_by_seed.values():
+        for r in labels:
+            key = (float(_field(r, "phi")), float(_field(r, "gamma0_initial")))
+            c = cells.setdefault(key, {"phi": key[0], "gamma0_initial": key[1], "seeds": 0, "unconverged": 0,
+                                       **{f: 0 for f in PHASE_COUNT_FIELDS.values()}})
+            phase = str(_field(r, "phase"))
+            if phase not in PHASE_COUNT_FIELDS:
+                raise ValueError(f"phase_cells: unknown phase label {phase!r}; allowed {list(PHASE_COUNT_FIELDS)}")
+            c[PHASE_COUNT_FIELDS[phase]] += 1
+            c["seeds"] += 1
+            c["unconverged"] += bool(_field(r, "unconverged", False))
+    return [cells[k] for k in sorted(cells)]
+
+
+def plot_phase_fractions(cells: Iterable[Any], path: str | os.PathLike, *, dst: Iterable[Any] = (),
+                         n: int | None = None) -> str:
+    """The phase diagram over an ensemble of seeds (paper Fig. 8): one cell per (phi, gamma0_I),
+    split into bars whose heights are the fractions of seeds in J, SJ, F and UJ.
+
+    `cells`: dicts with phi, gamma0_initial and the counts jammed, shear_jammed, fragile,
+    unjammed (the daemon's PhaseCell, or phase_cells() of per-seed labels); a cell with fewer
+    seeds than the fullest one is labelled k/n. `dst`: dicts with phi, theta, gamma_dst, one per
+    seed or already averaged; drawn as the geometric mean over the seeds with a finite value.
+    The axes are the grid's own indices (an irregular grid gets equal cells), labelled with the
+    grid values; the gamma_DST lines are interpolated in log gamma0_I between grid rows."""
+    cells = list(cells)
+    if not cells:
+        raise ValueError("plot_phase_fractions: no cells to plot")
+    phis = sorted({float(_field(c, "phi")) for c in cells})
+    gammas = sorted({float(_field(c, "gamma0_initial")) for c in cells})
+    if min(gammas) <= 0:
+        raise ValueError(f"plot_phase_fractions: gamma0_initial must be > 0 for the log axis, got {min(gammas)}")
+    full = max(int(_field(c, "seeds", 0)) for c in cells)
+    fig = _new_figure(max(6.0, 0.55 * len(phis) + 2.5), max(4.0, 0.45 * len(gammas) + 2.0))
+    ax = fig.add_subplot(1, 1, 1)
+    width = 0.9
+    for c in cells:
+        x, y = phis.index(float(_field(c, "phi"))), gammas.index(float(_field(c, "gamma0_initial")))
+        total = int(_field(c, "seeds", 0)) or sum(int(_field(c, f, 0)) for f in PHASE_COUNT_FIELDS.values())
+        if total == 0:
+            continue
+        left = x - width / 2
+        for phase, f in PHASE_COUNT_FIELDS.items():
+            share = int(_field(c, f, 0)) / total
+            if share > 0:
+                ax.add_patch(_rectangle(left, y - width / 2, share * width, width, PHASE_COLORS[phase]))
+                left += share * width
+        if total < full:
+            ax.text(x, y, f"{total}/{full}", ha="center", va="center", fontsize=6, color="black")
+        if _field(c, "unconverged", 0):
+            ax.plot(x + 0.35, y + 0.35, ".", color="black", ms=3)
+    log_g = np.log10(gammas)
+    dst_by_theta = _group(dst, lambda r: float(_field(r, "theta", 0.0)))
+    thetas = list(dst_by_theta)
+    for th, rs in dst_by_theta.items():
+        per_phi = _group(rs, lambda r: float(_field(r, "phi")))
+        pts = []
+        for phi, vals in per_phi.items():
+            g = [float(v) for v in (_field(r, "gamma_dst") for r in vals) if v is not None]
+            g = [v for v in g if np.isfinite(v) and v > 0]
+            if g and phis[0] <= phi <= phis[-1]:
+                pts.append((np.interp(phi, phis, range(len(phis))),
+                            np.interp(np.mean(np.log10(g)), log_g, range(len(gammas)))))
+        if pts:
+            px, py = zip(*pts)
+            ax.plot(px, py, "-", label=f"γ_DST, θ = {theta_label(th)}", zorder=3, **_dst_style(th, thetas))
+    for phase in PHASE_COUNT_FIELDS:
+        ax.add_patch(_rectangle(0, 0, 0, 0, PHASE_COLORS[phase], label=PHASE_NAMES[phase]))
+    ax.set_xlim(-0.6, len(phis) - 0.4)
+    ax.set_ylim(-0.6, len(gammas) - 0.4)
+    ax.set_xticks(range(len(phis)), [f"{p:g}" for p in phis], rotation=60, fontsize="small")
+    ax.set_yticks(range(len(gammas)), [f"{g:g}" for g in gammas], fontsize="small")
+    ax.set_xlabel("area fraction φ")
+    ax.set_ylabel("initial strain amplitude γ0_I")
+    ax.set_title(_title(f"phase fractions over {full} seeds", n))
+    ax.legend(fontsize="x-small", loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def _rectangle(x: float, y: float, w: float, h: float, color: str, **kw):
+    from matplotlib.patches import Rectangle
+    return Rectangle((x, y), w, h, facecolor=color, edgecolor="none", **kw)
+
+
 # ---------------------------------------------------------------- force chains
 
 def min_image(dx: np.ndarray, dy: np.ndarray, box: float, gamma: float = 0.0) -> tuple[np.ndarray, np.ndarray]:

@@ -105,6 +105,30 @@ def test_phase_diagram_markers_and_dst_lines(tmp_path):
         plot.plot_phase_diagram([{"phi": 0.8, "gamma0_initial": 0.1, "phase": "XX"}], tmp_path / "bad.png")
 
 
+def test_phase_fractions_count_the_seeds_of_each_cell(tmp_path):
+    # Three seeds that agree except at (0.82, 0.1), where one seed is fragile and two are jammed,
+    # and one seed that lacks the densest cell.
+    labels = {}
+    for s in (1, 2, 3):
+        labels[s] = [{"phi": phi, "gamma0_initial": g0,
+                      "phase": "J" if phi > 0.821 or (phi == 0.82 and g0 == 0.1 and s != 3)
+                      else ("F" if phi == 0.82 and g0 == 0.1 else "UJ")}
+                     for phi in (0.80, 0.82, 0.84) for g0 in (0.01, 0.1) if not (s == 3 and phi == 0.84)]
+    cells = plot.phase_cells(labels)
+    by_key = {(c["phi"], c["gamma0_initial"]): c for c in cells}
+    assert len(cells) == 6
+    assert (by_key[(0.82, 0.1)]["jammed"], by_key[(0.82, 0.1)]["fragile"], by_key[(0.82, 0.1)]["seeds"]) == (2, 1, 3)
+    assert by_key[(0.84, 0.01)]["seeds"] == 2 and by_key[(0.80, 0.01)]["unjammed"] == 3
+    dst = [{"phi": phi, "theta": 0.0, "gamma_dst": 0.05 * s} for phi in (0.80, 0.82) for s in (1, 2, 3)]
+    img = _assert_png(plot.plot_phase_fractions(cells, tmp_path / "fractions.png", dst=dst, n=1000), min_bytes=4000)
+    rgb = (img[..., :3] * 255).astype(int).reshape(-1, 3)
+    for name in ("tab:blue", "tab:orange", "tab:gray"):  # J, F and UJ cells are all drawn
+        want = (np.array(plot.colors.to_rgb(name)) * 255).astype(int)
+        assert (np.abs(rgb - want).max(axis=1) <= 2).sum() > 100, name
+    with pytest.raises(ValueError, match="unknown phase"):
+        plot.phase_cells({1: [{"phi": 0.8, "gamma0_initial": 0.1, "phase": "XX"}]})
+
+
 def test_force_chains_contacts_follow_overlaps(tmp_path):
     rng = np.random.default_rng(3)
     n, box = 200, 14.0
