@@ -56,6 +56,9 @@ def test_ensemble_plots_have_error_bars(client, ensemble_sweep, tmp_path):
     _assert_png(out)
     d = client.phase_diagram(ensemble_sweep["id"])
     _assert_png(plot.plot_phase_diagram(d["cells"], tmp_path / "phase.png"))
+    # The daemon's cells carry the counts that plot_phase_fractions splits each cell by.
+    assert all(c["jammed"] + c["shear_jammed"] + c["fragile"] + c["unjammed"] == c["seeds"] == 3 for c in d["cells"])
+    _assert_png(plot.plot_phase_fractions(d["cells"], tmp_path / "fractions.png"), min_bytes=4000)
 
 
 def test_error_bars_are_drawn_from_standard_errors(tmp_path):
