@@ -351,15 +351,27 @@ def paper_numbers(numbers: dict, mode: dict) -> dict:
 
 # ---------------------------------------------------------------- bisections
 
-def bisected_name(group: str, gamma0: float, mode: dict) -> str:
+def theta_tag(theta: float) -> str:
+    """The names' theta: "0" or "pi2" (the two phases of the main and large sweeps)."""
+    return "0" if np.isclose(theta, 0.0) else ("pi2" if np.isclose(theta, np.pi / 2) else f"{theta:.4g}")
+
+
+def bisected_name(group: str, gamma0: float, mode: dict, theta: float | None = None) -> str:
     """The paper_numbers.json name of a bisected crossing: phi_iso_bisected at the main sweep's
-    smallest amplitude, phi_sj_bisected at the large sweep's largest (the definitions of the grid's
-    phi_iso and phi_SJ), phi_th_g<gamma0>_bisected otherwise."""
-    if group in ("iso", "main") and np.isclose(gamma0, min(mode.get("gammas") or [np.nan])):
+    smallest amplitude over every theta (phi_iso is theta-free by definition); phi_sj_bisected at
+    the large sweep's largest amplitude and theta = 0 (the paper's App. B); otherwise
+    phi_th_g<gamma0>_theta<0|pi2>_bisected, beside the grid's phi_th_g<gamma0>_theta<0|pi2>.
+    theta None: the iso case, or any theta."""
+    if is_iso_crossing(group, gamma0, mode):
         return "phi_iso_bisected"
-    if group in ("sj", "large") and np.isclose(gamma0, max(mode.get("large_gammas") or [np.nan])):
+    if (group in ("sj", "large") and np.isclose(gamma0, max(mode.get("large_gammas") or [np.nan]))
+            and theta is not None and np.isclose(theta, 0.0)):
         return "phi_sj_bisected"
-    return f"phi_th_g{gamma0:g}_bisected"
+    return f"phi_th_g{gamma0:g}" + (f"_theta{theta_tag(theta)}" if theta is not None else "") + "_bisected"
+
+
+def is_iso_crossing(group: str, gamma0: float, mode: dict) -> bool:
+    return group in ("iso", "main") and bool(np.isclose(gamma0, min(mode.get("gammas") or [np.nan])))
 
 
 def bisection_path(folder: str, group: str, gamma0: float, seed: int, omega: float | None = None) -> str:
@@ -369,8 +381,9 @@ def bisection_path(folder: str, group: str, gamma0: float, seed: int, omega: flo
 
 
 def bisection_numbers(folder: str, mode: dict) -> dict:
-    """paper_numbers.json entries from the bisections in <folder>/bisections: per group, e.g.
-    phi_iso_bisected, each seed's value the mean over its thetas of G' interpolated to G_th in the
+    """paper_numbers.json entries from the bisections in <folder>/bisections: per group and
+    amplitude (and theta, but for phi_iso: bisected_name), e.g. phi_iso_bisected, each seed's value
+    the mean over its thetas of G' interpolated to G_th in the
     last bracket (MODEL.md §11), its standard error over seeds; and the same from the last brackets'
     middles. The resolution adds in quadrature as a uniform error over one bracket, as for the grid."""
     recs: dict[tuple, list] = {}
@@ -383,29 +396,44 @@ def bisection_numbers(folder: str, mode: dict) -> dict:
     out = {}
     for (group, gamma0, omega), rs in sorted(recs.items()):
         rs.sort(key=lambda r: r["seed"])
-        done = [(r, [t for t in r["thetas"] if t.get("value") is not None]) for r in rs]
-        done = [(r, ts) for r, ts in done if ts]
-        if not done:
-            continue
-        per_seed = [float(np.mean([t["value"] for t in ts])) for _, ts in done]
-        mids = [float(np.mean([t["midpoint"] for t in ts])) for _, ts in done]
-        m, e, _ = mean_std(per_seed)
-        mm, me, _ = mean_std(mids)
-        r0 = done[0][0]
-        res = max(t["hi"] - t["lo"] for _, ts in done for t in ts)
-        base = bisected_name(group, gamma0, mode)
-        name = base + (f"_w{omega:g}" if omega else "")
-        out[name] = {
-            "n": r0["n"], "omega": r0["oscillation"]["omega"], "dphi": r0["preparation"]["dphi"],
-            "cycles_initial": r0["oscillation"]["cycles_initial"],
-            "value": m, "stderr": e if np.isfinite(e) else None,
-            "seeds": [r["seed"] for r, _ in done], "per_seed": per_seed,
-            "paper": PAPER.get(base.removesuffix("_bisected")),
-            "gamma0_initial": gamma0, "thetas": sorted({t["theta"] for _, ts in done for t in ts}),
-            "resolution": res,
-            "uncertainty": float(np.hypot(e if np.isfinite(e) else 0.0, res / np.sqrt(12))),
-            "probes": sum(len(t.get("probes", [])) for _, ts in done for t in ts),
-            "bracket_midpoint": {"value": mm, "stderr": me if np.isfinite(me) else None, "per_seed": mids},
-            "engine_versions": sorted({r["engine_version"] for r, _ in done}),
-        }
+        # phi_iso averages a seed's thetas; at a larger amplitude each theta is a crossing of its own.
+        thetas = [None] if is_iso_crossing(group, gamma0, mode) else \
+            sorted({t["theta"] for r in rs for t in r["thetas"]})
+        for theta in thetas:
+            base = bisected_name(group, gamma0, mode, theta)
+            name = base + (f"_w{omega:g}" if omega else "")
+            entry = _bisected_entry(rs, theta, base)
+            # The sj group is the large sweep's (4, 0) alone, so both give phi_sj_bisected from the
+            # same deduplicated probes: keep the one with more seeds.
+            if entry and (name not in out or len(entry["seeds"]) > len(out[name]["seeds"])):
+                out[name] = entry
     return out
+
+
+def _bisected_entry(rs: list, theta: float | None, base: str) -> dict | None:
+    """One paper_numbers.json entry from a group's per-seed bisection records, at one theta (None:
+    each seed's mean over its thetas); None if no seed reached a value."""
+    done = [(r, [t for t in r["thetas"] if t.get("value") is not None
+                 and (theta is None or np.isclose(t["theta"], theta))]) for r in rs]
+    done = [(r, ts) for r, ts in done if ts]
+    if not done:
+        return None
+    per_seed = [float(np.mean([t["value"] for t in ts])) for _, ts in done]
+    mids = [float(np.mean([t["midpoint"] for t in ts])) for _, ts in done]
+    m, e, _ = mean_std(per_seed)
+    mm, me, _ = mean_std(mids)
+    r0 = done[0][0]
+    res = max(t["hi"] - t["lo"] for _, ts in done for t in ts)
+    return {
+        "n": r0["n"], "omega": r0["oscillation"]["omega"], "dphi": r0["preparation"]["dphi"],
+        "cycles_initial": r0["oscillation"]["cycles_initial"],
+        "value": m, "stderr": e if np.isfinite(e) else None,
+        "seeds": [r["seed"] for r, _ in done], "per_seed": per_seed,
+        "paper": PAPER.get(base.removesuffix("_bisected")),
+        "gamma0_initial": r0["gamma0_initial"], "thetas": sorted({t["theta"] for _, ts in done for t in ts}),
+        "resolution": res,
+        "uncertainty": float(np.hypot(e if np.isfinite(e) else 0.0, res / np.sqrt(12))),
+        "probes": sum(len(t.get("probes", [])) for _, ts in done for t in ts),
+        "bracket_midpoint": {"value": mm, "stderr": me if np.isfinite(me) else None, "per_seed": mids},
+        "engine_versions": sorted({r["engine_version"] for r, _ in done}),
+    }

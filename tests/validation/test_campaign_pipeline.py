@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import glob
 import json
+import math
 import os
 import subprocess
 import sys
@@ -194,3 +195,35 @@ def test_committed_campaign_data_redraw(folder, tmp_path):
     if os.path.basename(os.path.normpath(folder)) == "campaign" and os.path.exists(committed):
         with open(committed) as f:
             assert got == json.load(f)
+
+
+def test_bisected_crossings_keep_theta_apart_except_for_phi_iso(tmp_path):
+    """phi_iso is theta-free (each seed's thetas averaged); at a larger amplitude each theta is its
+    own crossing, and phi_SJ is the largest amplitude at theta = 0 only (the paper's App. B), from
+    the sj or the large group alike (the same deduplicated probes)."""
+    sys.path.insert(0, HERE)
+    import campaign_data as cd
+    mode = {"gammas": [1e-3, 0.1, 1.0], "large_gammas": [2.0, 4.0]}
+    (tmp_path / "bisections").mkdir()
+
+    def record(group, gamma0, seed, values):
+        rec = {"format": cd.BISECTION_FORMAT, "group": group, "gamma0_initial": gamma0, "seed": seed, "n": 64,
+               "engine_version": "test", "oscillation": {"omega": 0.1, "cycles_initial": 1},
+               "preparation": {"dphi": 1e-3},
+               "thetas": [{"theta": th, "value": v, "midpoint": v, "lo": v - 1e-3, "hi": v + 1e-3, "probes": []}
+                          for th, v in values.items()]}
+        with open(cd.bisection_path(str(tmp_path), group, gamma0, seed), "w") as f:
+            json.dump(rec, f)
+
+    for s in (1, 2):
+        record("main", 1e-3, s, {0.0: 0.82 + s * 1e-3, math.pi / 2: 0.84 + s * 1e-3})
+        record("large", 4.0, s, {0.0: 0.79, math.pi / 2: 0.80})
+        record("main", 1.0, s, {0.0: 0.785, math.pi / 2: 0.795})
+    record("sj", 4.0, 1, {0.0: 0.79})  # one seed only: the large group's two seeds win
+    got = cd.bisection_numbers(str(tmp_path), mode)
+    assert set(got) == {"phi_iso_bisected", "phi_sj_bisected", "phi_th_g4_thetapi2_bisected",
+                        "phi_th_g1_theta0_bisected", "phi_th_g1_thetapi2_bisected"}
+    assert got["phi_iso_bisected"]["value"] == pytest.approx(0.8315) and got["phi_iso_bisected"]["seeds"] == [1, 2]
+    assert got["phi_sj_bisected"]["value"] == pytest.approx(0.79) and got["phi_sj_bisected"]["seeds"] == [1, 2]
+    assert got["phi_sj_bisected"]["paper"] == 0.795 and got["phi_th_g4_thetapi2_bisected"]["value"] == pytest.approx(0.80)
+    assert got["phi_th_g1_thetapi2_bisected"]["thetas"] == [math.pi / 2]
