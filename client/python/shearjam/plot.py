@@ -22,6 +22,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import EllipseCollection, LineCollection
 from matplotlib.figure import Figure
+from matplotlib.patches import Rectangle
 from matplotlib import colormaps, colors
 
 # The paper's thresholds (SPEC §1): solid/liquid on G', DST on eta.
@@ -509,8 +510,7 @@ def plot_phase_fractions(cells: Iterable[Any], path: str | os.PathLike, *, dst: 
     return _save(fig, path)
 
 
-def _rectangle(x: float, y: float, w: float, h: float, color: str, **kw):
-    from matplotlib.patches import Rectangle
+def _rectangle(x: float, y: float, w: float, h: float, color: str, **kw) -> Rectangle:
     return Rectangle((x, y), w, h, facecolor=color, edgecolor="none", **kw)
 
 
