@@ -274,6 +274,11 @@ def grid_step(grid, value) -> float | None:
     return round(float(ab[1] - ab[0]), 12) if ab else None
 
 
+def theta_tag(theta: float) -> str:
+    """The names' theta: "0" or "pi2" (the two phases of the main and large sweeps)."""
+    return "0" if np.isclose(theta, 0.0) else ("pi2" if np.isclose(theta, np.pi / 2) else f"{theta:.4g}")
+
+
 def paper_numbers(numbers: dict, mode: dict) -> dict:
     """The headline numbers in the layout of docs/data/paper_numbers.json: for each, value, stderr,
     seeds (those that gave a value), n, omega, dphi, cycles_initial and the paper's value (None where
@@ -323,7 +328,7 @@ def paper_numbers(numbers: dict, mode: dict) -> dict:
         if th is None:
             continue
         g = float(gamma)
-        put(f"phi_th_g{g:g}_theta{'0' if th == 0 else 'pi2'}", v, seeds,
+        put(f"phi_th_g{g:g}_theta{theta_tag(th)}", v, seeds,
             PAPER["phi_sj"] if g in large and g == max(large) and th == 0.0 else None, phis,
             gamma0_initial=g, theta=th,
             **({"omega": mode.get("large_omega") or mode["omega"]} if g in large else {}))
@@ -350,11 +355,6 @@ def paper_numbers(numbers: dict, mode: dict) -> dict:
 
 
 # ---------------------------------------------------------------- bisections
-
-def theta_tag(theta: float) -> str:
-    """The names' theta: "0" or "pi2" (the two phases of the main and large sweeps)."""
-    return "0" if np.isclose(theta, 0.0) else ("pi2" if np.isclose(theta, np.pi / 2) else f"{theta:.4g}")
-
 
 def bisected_name(group: str, gamma0: float, mode: dict, theta: float | None = None) -> str:
     """The paper_numbers.json name of a bisected crossing: phi_iso_bisected at the main sweep's
