@@ -381,6 +381,8 @@ def figures(src, mode: Mode, sweeps: list[Sweep], out: str) -> dict:
     n = mode.n
     phi_f, G_TH, ETA_TH = mode.phi_f, mode.g_th, mode.eta_th  # noqa: N806
     tag = f"N = {n}, ω = {mode.omega:g}, Nc = {mode.nc_i}+{mode.nc_f}"
+    # Figures over every amplitude: the large ones ran at their own, slower rate.
+    tag_all = tag + (f"; γ0_I ≥ {min(mode.large_gammas):g} at ω = {mode.large_omega:g}" if mode.large_gammas else "")
     numbers: dict = {"mode": asdict(mode), "figures": []}
     # The main sweep of each seed, or where it has not finished, its smallest-amplitude part ("iso").
     main = {w.seed: w for w in sweeps if w.group == "iso" and src.results(w)}
@@ -520,7 +522,7 @@ def figures(src, mode: Mode, sweeps: list[Sweep], out: str) -> dict:
             ax.plot(ph, med, "o-", color="k", ms=4, label="noise floor: median")
             ax.axhline(G_TH, ls="--", color="tab:red", lw=1, label=f"G_th = {G_TH:g}")
             ax.set(yscale="log", xlabel="φ", ylabel="noise floor of G′ [k_n]",
-                   title=f"G′ noise floor over γ0_I, θ and seeds ({tag})")
+                   title=f"G′ noise floor over γ0_I, θ and seeds ({tag_all})")
             ax.legend(fontsize="small")
             written.append(save(fig, out, "fig08_noise_floor.png"))
             # Per phi: median floor, largest floor, points above G_th, of those flagged below noise.
@@ -561,7 +563,7 @@ def figures(src, mode: Mode, sweeps: list[Sweep], out: str) -> dict:
         iso = phi_iso_sj(pds, seeds, all_gammas, mode.phis)
         if np.isfinite(iso["phi_iso"][0]):
             ax.axhline(iso["phi_iso"][0], color="0.3", lw=0.8, label=f"φ_iso = {iso['phi_iso'][0]:.4f}")
-        ax.set(xscale="log", xlabel="γ0_I", ylabel="φ_th", title=f"Fig. 9: φ_th against γ0_I ({tag})")
+        ax.set(xscale="log", xlabel="γ0_I", ylabel="φ_th", title=f"Fig. 9: φ_th against γ0_I ({tag_all})")
         ax.legend(fontsize="small")
         written.append(save(fig, out, "fig09_phi_th.png"))
         numbers["main_phi_iso_sj"] = iso
