@@ -34,24 +34,35 @@ void forEachContact(const World::Impl& m, F&& visit) {
 
 // Rattlers (MODEL.md §6): a disk with fewer than d+1 = 3 contacts (frictionless) or 2
 // (frictional) cannot be mechanically stable; removing it can destabilize its partners, so
-// remove repeatedly until nothing changes.
+// removal repeats until nothing changes. What is left is the graph's k-core (k = min_contacts),
+// which is unique, so the order of removal does not matter: peeling one disk at a time from a
+// queue gives the same set in O(n + links), where removing whole rounds costs a pass over all
+// links per round (and a chain of rattlers peels one disk per round). The preparation asks for
+// it every check_interval steps (MODEL.md §7), so its cost is part of the relaxation's.
 std::vector<char> markRattlers(std::size_t n, const std::vector<std::pair<uint32_t, uint32_t>>& links,
                                int min_contacts) {
-    std::vector<int> contacts_of(n, 0);
-    for (auto [i, j] : links) ++contacts_of[i], ++contacts_of[j];
+    std::vector<uint32_t> first(n + 1, 0);  // the links of disk k: partner[first[k] .. first[k+1])
+    for (auto [i, j] : links) ++first[i + 1], ++first[j + 1];
+    for (std::size_t k = 0; k < n; ++k) first[k + 1] += first[k];
+    std::vector<uint32_t> partner(2 * links.size());
+    std::vector<uint32_t> fill(first.begin(), first.end() - 1);
+    for (auto [i, j] : links) partner[fill[i]++] = j, partner[fill[j]++] = i;
+
+    std::vector<int> contacts_left(n);
     std::vector<char> rattler(n, 0);
-    bool changed = true;
-    while (changed) {
-        changed = false;
-        for (std::size_t k = 0; k < n; ++k)
-            if (!rattler[k] && contacts_of[k] < min_contacts) {
-                rattler[k] = 1;
-                changed = true;
-            }
-        if (!changed) break;
-        std::fill(contacts_of.begin(), contacts_of.end(), 0);
-        for (auto [i, j] : links)
-            if (!rattler[i] && !rattler[j]) ++contacts_of[i], ++contacts_of[j];
+    std::vector<uint32_t> peel;  // removed disks whose partners have not yet lost them
+    peel.reserve(n);
+    for (std::size_t k = 0; k < n; ++k) {
+        contacts_left[k] = static_cast<int>(first[k + 1] - first[k]);
+        if (contacts_left[k] < min_contacts) rattler[k] = 1, peel.push_back(static_cast<uint32_t>(k));
+    }
+    while (!peel.empty()) {
+        const uint32_t k = peel.back();
+        peel.pop_back();
+        for (uint32_t e = first[k]; e < first[k + 1]; ++e) {
+            const uint32_t j = partner[e];
+            if (!rattler[j] && --contacts_left[j] < min_contacts) rattler[j] = 1, peel.push_back(j);
+        }
     }
     return rattler;
 }
@@ -127,6 +138,7 @@ ForceBalance World::forceBalance() const {
     // §7): the forces the next kick would apply, dashpots included.
     std::vector<double> net(3 * n, 0.0);  // per disk: F_x, F_y, sum F_t (torque -(d/2) sum F_t)
     std::vector<std::pair<uint32_t, uint32_t>> links;
+    links.reserve(m.pairs.size());
     double sum_fn = 0.0;
     forEachContact(m, [&](const NeighborPair& q, const PairGeometry&, const ContactEval& c) {
         const double x = c.fn * c.nx - c.ft * c.ny;
@@ -146,7 +158,13 @@ ForceBalance World::forceBalance() const {
     for (std::size_t k = 0; k < n; ++k) {
         if (rattler[k]) continue;
         ++out.non_rattlers;
-        worst_f = std::max(worst_f, std::hypot(net[3 * k], net[3 * k + 1]));
+        // hypot only where the squared norm could beat the running maximum: a square below
+        // worst_f^2 (1 - 1e-14) has a hypot below worst_f whatever the two roundings, so skipping
+        // it leaves the maximum, and the residual, the same to the bit (NaN and inf still reach
+        // hypot, as before).
+        const double fx = net[3 * k], fy = net[3 * k + 1];
+        if (!(fx * fx + fy * fy < worst_f * worst_f * (1.0 - 1e-14)))
+            worst_f = std::max(worst_f, std::hypot(fx, fy));
         worst_t = std::max(worst_t, std::fabs(net[3 * k + 2]));  // |torque| / (d/2): a force
     }
     if (out.non_rattlers == 0 || !(out.mean_contact_force > 0.0)) return out;

@@ -9,9 +9,11 @@
 #include <cmath>
 #include <cstdint>
 #include <cstring>
+#include <string_view>
 #include <utility>
 #include <vector>
 
+#include "dem/fnv1a.h"
 #include "dem/protocols.h"
 #include "dem/world.h"
 
@@ -27,6 +29,21 @@ bool sameBits(const std::vector<T>& a, const std::vector<T>& b) {
 inline void expectSameBits(const std::vector<double>& a, const std::vector<double>& b, const char* what) {
     ASSERT_EQ(a.size(), b.size()) << what;
     for (std::size_t k = 0; k < a.size(); ++k) EXPECT_EQ(bits(a[k]), bits(b[k])) << what << "[" << k << "]";
+}
+
+inline uint64_t fnv1a(const void* data, std::size_t n, uint64_t h) {
+    return fnv1a64(std::string_view(static_cast<const char*>(data), n), h);
+}
+
+// The bits of a state's dynamical variables, for golden hashes. The seed is not FNV's offset
+// basis (a digit short): the golden hashes were taken with it.
+inline uint64_t stateHash(const WorldState& s) {
+    uint64_t h = 1469598103934665603ull;
+    const Particles& p = s.particles;
+    for (const auto* v : {&p.x, &p.y, &p.cx, &p.cy, &p.w}) h = fnv1a(v->data(), v->size() * sizeof(double), h);
+    h = fnv1a(p.id.data(), p.id.size() * sizeof(uint32_t), h);
+    for (const auto& q : s.pairs) h = fnv1a(&q.ut, sizeof(double), h);
+    return h;
 }
 
 // Every field of the two states, bit for bit (-0.0 differs from 0.0, NaNs by their payload).

@@ -236,7 +236,9 @@ TEST(Preparation, EveryStateIsInMechanicalEquilibriumWhateverTheCheckInterval) {
         EXPECT_LT(w.kineticTemperature(), spec.temperature_threshold) << "check_interval " << check;
         // A jammed packing compressed by dphi is out of balance: its relaxation takes many
         // more steps than one test, even when every step is tested.
-        if (check == 1) EXPECT_GT(last.steps, 20u);
+        if (check == 1) {
+            EXPECT_GT(last.steps, 20u);
+        }
         EXPECT_EQ(last.temperature, w.kineticTemperature());
         EXPECT_EQ(last.force_residual, fb.residual());
     }
@@ -285,7 +287,9 @@ TEST(Preparation, ResumedRecordsEqualTheUninterruptedOnes) {
         PreparationCheckpoint ck;
         int stops = 0;
         while (prepare(spec, cb, &ck) == RunStatus::Stopped) EXPECT_LT(++stops, 100000);
-        if (split) EXPECT_GT(stops, 1);
+        if (split) {
+            EXPECT_GT(stops, 1);
+        }
         return out;
     };
     const auto whole = records(false), split = records(true);
@@ -401,6 +405,58 @@ TEST(ForceBalance, NothingToBalanceBelowJamming) {
     EXPECT_EQ(fb.contacts, 1u);
     EXPECT_EQ(fb.non_rattlers, 0u);
     EXPECT_EQ(fb.residual(), 0.0);
+}
+
+// Golden hash of a preparation: the relaxed state at the last target and, for every increment,
+// its relaxation record (steps, final T, force residual). Any change to where the relaxation
+// stops (the force-balance and rattler measurements, MODEL.md §7) changes it, even one that
+// leaves the arithmetic of the step alone.
+TEST(Preparation, GoldenHash) {
+    PreparationSpec spec = smallPreparation(128, 1.0, {0.80, 0.84}, 1e-3);
+    spec.force_balance_tolerance = 1e-3;
+    WorldState last;
+    uint64_t h = 0;
+    PreparationCallbacks cb;
+    cb.on_prepared = [&](double, const WorldState& s) { last = s; };
+    cb.on_increment = [&](const CompressionIncrement& c) {
+        const RelaxationRecord& r = c.relaxation;
+        for (uint64_t v : {r.steps, r.steps_total, r.steps_max}) h = fixtures::fnv1a(&v, sizeof v, h);
+        for (double v : {r.temperature, r.force_residual}) h = fixtures::fnv1a(&v, sizeof v, h);
+    };
+    ASSERT_EQ(prepare(spec, cb, nullptr), RunStatus::Finished);
+    EXPECT_EQ(fixtures::stateHash(last) ^ h, 13521090988294085231ull) << "golden hash of the preparation changed";
+}
+
+// A row of 12 touching disks along x at height L/2: closed into a ring through the periodic
+// boundary (every disk has 2 contacts) or open, with a gap between the last disk and the first.
+World diskRow(bool closed) {
+    const std::size_t n = 12;
+    const double a = 0.99;
+    Particles p;
+    p.resize(n);
+    const double L = a * static_cast<double>(n) + (closed ? 0.0 : 0.5);
+    for (std::size_t k = 0; k < n; ++k) {
+        p.id[k] = static_cast<uint32_t>(k);
+        p.x[k] = a * (static_cast<double>(k) + 0.5);
+        p.y[k] = 0.5 * L;
+        p.cx[k] = p.cy[k] = p.w[k] = 0.0;
+        p.d[k] = p.m[k] = 1.0;
+    }
+    return World(ContactParams{}, EngineParams{}, std::move(p), L);
+}
+
+TEST(Rattlers, AnOpenChainPeelsFromItsEndsToNothingAndARingHolds) {
+    // Frictional disks need 2 contacts (MODEL.md §6). The open chain's ends have one; removing
+    // them leaves their neighbours with one, and so on inward: every disk is a rattler, found
+    // in one call however long the cascade. The ring has no end to start from.
+    const World open = diskRow(false), ring = diskRow(true);
+    EXPECT_EQ(open.measure().contacts, 11u);
+    EXPECT_EQ(open.measure().rattlers, 12u);
+    EXPECT_EQ(open.forceBalance().non_rattlers, 0u);
+    EXPECT_EQ(ring.measure().contacts, 12u);
+    EXPECT_EQ(ring.measure().rattlers, 0u);
+    EXPECT_EQ(ring.forceBalance().non_rattlers, 12u);
+    EXPECT_LT(ring.forceBalance().residual(), 1e-12);  // equal overlaps, equal and opposite pushes
 }
 
 // ---------- Placement (MODEL.md §7 step 1) ----------

@@ -8,7 +8,6 @@
 #include <optional>
 #include <set>
 
-#include "dem/fnv1a.h"
 #include "dem/world.h"
 #include "fixtures.h"
 
@@ -16,6 +15,8 @@ namespace dem {
 namespace {
 
 using fixtures::minImage;
+using fixtures::fnv1a;
+using fixtures::stateHash;
 
 Particles randomPacking(std::size_t n, double phi, uint64_t seed, double* L) {
     Particles p = makeBidisperse(n);
@@ -128,20 +129,6 @@ TEST(LeesEdwards, PairAcrossTheBoundaryFeelsTheBulkForce) {
     };
     for (uint32_t id : {0u, 1u})
         for (int c = 0; c < 3; ++c) EXPECT_NEAR(byId(edge, id)[c], byId(bulk, id)[c], 1e-11);
-}
-
-uint64_t fnv1a(const void* data, std::size_t n, uint64_t h) {
-    return fnv1a64(std::string_view(static_cast<const char*>(data), n), h);
-}
-
-uint64_t stateHash(const WorldState& s) {
-    // The seed is not FNV's offset basis (a digit short): the golden hashes below were taken with it.
-    uint64_t h = 1469598103934665603ull;
-    const Particles& p = s.particles;
-    for (const auto* v : {&p.x, &p.y, &p.cx, &p.cy, &p.w}) h = fnv1a(v->data(), v->size() * sizeof(double), h);
-    h = fnv1a(p.id.data(), p.id.size() * sizeof(uint32_t), h);
-    for (const auto& q : s.pairs) h = fnv1a(&q.ut, sizeof(double), h);
-    return h;
 }
 
 World shearedRun(int threads, bool implicit_spin_damping = true) {
