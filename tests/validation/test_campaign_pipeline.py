@@ -20,6 +20,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 REPRODUCE = os.path.join(HERE, "reproduce_paper.py")
 FIGURES = os.path.join(HERE, "figures.py")
 BISECT = os.path.join(HERE, "bisect_phi_th.py")
+LOOP_RATE = os.path.join(HERE, "loop_rate.py")
 HEADLINE_FIELDS = {"value", "stderr", "seeds", "n", "omega", "dphi", "cycles_initial", "paper"}
 
 
@@ -149,6 +150,24 @@ def test_bisection_widens_a_bracket_that_does_not_straddle(first):
     for t, u in zip(out["thetas"], right["thetas"]):
         assert t["grid_bracket"] == [0.82, 0.86] and t["start_bracket"] == [0.78, 0.86] and "failure" not in t
         assert t["lo"] <= u["value"] <= t["hi"]  # the same crossing as from the right bracket
+
+
+def test_loop_rate_reruns_the_committed_fragile_point_to_the_bit(first):
+    """loop_rate.py (Fig. 5 against omega) on another daemon: the rerun at the campaign's own omega
+    is the committed point, bit for bit, and every omega gets its loop's plateau statistics."""
+    tmp, _ = first
+    out = tmp / "loop_rate.json"
+    run(LOOP_RATE, "--db", str(tmp / "l.db"), "--data", str(tmp / "data"), "--seed", "1", "--omegas", "0.1,0.05",
+        "--plateau", "0.02", "0.08", "--out", str(out), "--figure", str(tmp / "loop_rate.png"), cwd=tmp)
+    data = json.loads(out.read_text())
+    assert data["committed_point"] is not None and [r["omega"] for r in data["runs"]] == [0.1, 0.05]
+    same, slower = data["runs"]
+    assert same["same_bits_as_committed"] is True and "same_bits_as_committed" not in slower
+    assert slower["steps"] == 2 * same["steps"]  # half the rate: twice the steps per cycle
+    for r in data["runs"]:
+        assert r["plateau_samples"] > 0 and 0 < r["plateau_median_abs_sigma"] <= r["peak_abs_sigma"]
+        assert math.isclose(r["plateau_over_rate"], r["plateau_median_abs_sigma"] / (data["gamma0_initial"] * r["omega"]))
+    assert (tmp / "loop_rate.png").stat().st_size > 0
 
 
 def test_a_rerun_elsewhere_runs_only_what_the_data_lack(first):

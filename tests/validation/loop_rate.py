@@ -1,0 +1,167 @@
+#!/usr/bin/python3
+"""Fig. 5's plateau against the rate: is sigma ~ 0 on the fragile loop's plateau at a slow enough omega?
+
+    SHEARJAMD=build/server/shearjamd SHEARJAM_PROTO_PATH=build/python nice -n 19 /usr/bin/python3 \\
+        tests/validation/loop_rate.py --data docs/data/campaign/campaign --seed 1 \\
+        --omegas 0.01,0.005,0.0025,0.00125 --out docs/data/loop_rate_n1000_s1.json \\
+        --figure docs/figures/campaign/fig05_rate.png
+
+The paper's Fig. 5 (omega = 1e-4) shows a fragile state's last initial cycle with sigma ~ 0 over a
+range of strain; the campaign's loop (omega = 1e-2) has the plateau but not sigma ~ 0 on it
+(docs/VALIDATION.md). This reruns the campaign's fragile point (its main sweep's preparation and
+oscillation spec, --phi and --gamma0 defaulting to the mode's phi_f and gamma_f, theta = 0) at each
+--omegas, and measures on the last initial cycle: the peak |sigma|, the median |sigma| on the
+plateau (--plateau, in gamma), and that median over gamma0_I omega (the peak strain rate): a
+viscous stress, eta gamma-dot, keeps the last ratio fixed as omega falls, a rate-independent one
+(friction, the paper's picture) keeps the median itself fixed. The run at the campaign's own omega
+must give the committed G' to the bit (the same specs on the same engine): a check that the rerun
+is the campaign's point.
+
+The preparation is submitted with phi as its only target, which does not change its path (the
+compression does not depend on the targets, docs/MODEL.md §7); on a daemon that holds the
+campaign's preparation it is a new job all the same (other targets, other spec).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+
+from campaign_data import Archive  # noqa: E402
+from sj_common import add_daemon_args, connect, fetch_loop, log, wait_jobs  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+FORMAT = "shearjam-loop-rate/1"
+
+
+def plateau_stats(samples: list, cycle: int, plateau: tuple[float, float]) -> dict:
+    """Peak |sigma| and median |sigma| over plateau[0] < gamma < plateau[1] on one cycle's samples
+    (each [cycle, gamma, sigma] or a dict with those keys)."""
+    rows = [(s["cycle"], s["gamma"], s["shear_stress"]) if isinstance(s, dict) else tuple(s) for s in samples]
+    a = np.array([(g, sig) for c, g, sig in rows if c == cycle])
+    if not len(a):
+        return {"samples": 0}
+    on = (a[:, 0] > plateau[0]) & (a[:, 0] < plateau[1])
+    peak = float(np.max(np.abs(a[:, 1])))
+    median = float(np.median(np.abs(a[on, 1]))) if on.any() else float("nan")
+    return {"samples": int(len(a)), "plateau_samples": int(on.sum()), "peak_abs_sigma": peak,
+            "plateau_median_abs_sigma": median, "plateau_over_peak": median / peak if peak > 0 else float("nan")}
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
+    add_daemon_args(p)
+    p.add_argument("--data", required=True, help="the campaign folder (its main sweep of --seed gives the specs)")
+    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--phi", type=float, help="default: the mode's phi_f")
+    p.add_argument("--gamma0", type=float, help="gamma0_I; default: the mode's gamma_f")
+    p.add_argument("--theta", type=float, default=0.0)
+    p.add_argument("--omegas", default="0.01,0.005,0.0025,0.00125")
+    p.add_argument("--plateau", type=float, nargs=2, default=(0.03, 0.2), metavar=("LO", "HI"),
+                   help="the plateau's strain range (default 0.03 0.2, Fig. 5's)")
+    p.add_argument("--priority", type=int, default=50)
+    p.add_argument("--out", required=True, help="JSON file to write")
+    p.add_argument("--figure", help="PNG of the loops, sigma over the peak against gamma")
+    args = p.parse_args(argv)
+
+    arch = Archive(args.data)
+    recs = [r for r in arch.records.values() if r["sweep"]["group"] == "main" and r["sweep"]["seed"] == args.seed]
+    if not recs:
+        p.error(f"--data {args.data}: no main sweep of seed {args.seed}")
+    rec = recs[0]
+    mode = rec["mode"]
+    phi = args.phi if args.phi is not None else mode["phi_f"]
+    gamma0 = args.gamma0 if args.gamma0 is not None else mode["gamma_f"]
+    spec = rec["provenance"]["sweep_spec"]["sweep"]
+    prep = dict(spec["preparation"], phi_targets=[phi])
+    osc = {k: v for k, v in spec["oscillation"].items() if v is not None}
+    omegas = [float(x) for x in args.omegas.split(",")]
+    committed = next((r for r in rec["rows"] if abs(r["phi"] - phi) < 1e-9 and abs(r["gamma0_initial"] - gamma0) < 1e-12
+                      and abs(r["theta"] - args.theta) < 1e-12), None)
+
+    client, daemon = connect(args)
+    try:
+        pj = client.submit({"preparation": prep}, priority=args.priority)
+        log(f"preparation {pj['id']} (N = {prep['n']}, seed {prep['seed']}, to phi = {phi})")
+        jobs = {}
+        for w in omegas:
+            o = dict(osc, omega=w, gamma0_initial=gamma0, theta=args.theta,
+                     preparation={"job_id": pj["id"], "phi": phi})
+            jobs[w] = client.submit({"oscillation": o}, priority=args.priority)
+            log(f"omega = {w:g}: job {jobs[w]['id']}")
+        done = wait_jobs(client, [pj["id"]] + [j["id"] for j in jobs.values()], "loop rate")
+        runs = []
+        for w, j in jobs.items():
+            entry = {"omega": w, "job_id": j["id"], "state": done[j["id"]]["state"]}
+            if entry["state"] == "SUCCEEDED":
+                row = next(r for r in client.results(phi=phi, gamma0_initial=gamma0, omega=w) if r["job_id"] == j["id"])
+                entry.update({k: row[k] for k in ("storage_modulus", "loss_modulus", "viscosity", "pressure", "steps")})
+                samples = fetch_loop(client, j["id"])
+                last = osc["cycles_initial"] - 1
+                entry.update(plateau_stats(samples, last, tuple(args.plateau)))
+                entry["plateau_over_rate"] = entry["plateau_median_abs_sigma"] / (gamma0 * w)
+                if committed is not None and abs(w - committed["omega"]) < 1e-15:
+                    entry["same_bits_as_committed"] = row["storage_modulus"] == committed["storage_modulus"]
+                entry["loop"] = [[x["cycle"], x["gamma"], x["shear_stress"]] for x in samples if x["cycle"] == last]
+            else:
+                entry["error"] = done[j["id"]].get("error", "")
+            runs.append(entry)
+            log(f"omega = {w:g}: " + ", ".join(f"{k} {entry[k]:.4g}" for k in
+                                               ("storage_modulus", "peak_abs_sigma", "plateau_median_abs_sigma",
+                                                "plateau_over_peak", "plateau_over_rate") if k in entry))
+        info = client.server_info()
+    finally:
+        if daemon:
+            daemon.stop()
+
+    out = {"format": FORMAT, "seed": args.seed, "n": prep["n"], "phi": phi, "gamma0_initial": gamma0,
+           "theta": args.theta, "plateau": list(args.plateau), "preparation": prep, "oscillation": osc,
+           "engine_version": info.get("engine_version"), "committed_point": committed and
+           {k: committed[k] for k in ("job_id", "omega", "storage_modulus")}, "runs": runs}
+    os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
+    with open(args.out, "w") as f:
+        json.dump(out, f, indent=1)
+    log(f"wrote {args.out}")
+    if args.figure:
+        draw(out, args.figure)
+        log(f"wrote {args.figure}")
+    return 0
+
+
+def draw(data: dict, path: str) -> None:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(9.5, 4.0), dpi=90)
+    FigureCanvasAgg(fig)
+    ax, bx = fig.add_subplot(1, 2, 1), fig.add_subplot(1, 2, 2)
+    ok = [r for r in data["runs"] if r.get("loop")]
+    for r in ok:
+        a = np.array(r["loop"])
+        ax.plot(a[:, 1], a[:, 2] / r["peak_abs_sigma"], lw=1, label=f"ω = {r['omega']:g}")
+    ax.axvspan(*data["plateau"], color="0.92", lw=0)
+    ax.axhline(0, color="0.7", lw=0.8)
+    ax.set(xlabel="γ", ylabel="σ / max|σ|", title="last initial cycle")
+    ax.legend(fontsize="small")
+    w = np.array([r["omega"] for r in ok])
+    bx.loglog(w, [r["plateau_median_abs_sigma"] for r in ok], "o-", label="median |σ| on the plateau")
+    bx.loglog(w, [r["peak_abs_sigma"] for r in ok], "s-", label="peak |σ|")
+    if len(w):
+        ref = ok[0]["plateau_median_abs_sigma"] * w / w[0]
+        bx.loglog(w, ref, "k:", lw=0.8, label="∝ ω (viscous)")
+    bx.set(xlabel="ω", ylabel="σ [k_n]", title="plateau against rate")
+    bx.legend(fontsize="small")
+    fig.suptitle(f"Fig. 5 against ω: N = {data['n']}, φ = {data['phi']}, γ0_I = {data['gamma0_initial']}, "
+                 f"θ = {data['theta']:g}, seed {data['seed']}", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, format="png")
+
+
+if __name__ == "__main__":
+    sys.exit(main())
