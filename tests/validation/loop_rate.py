@@ -5,6 +5,7 @@
         tests/validation/loop_rate.py --data docs/data/campaign/campaign --seed 1 \\
         --omegas 0.01,0.005,0.0025,0.00125 --out docs/data/loop_rate_n1000_s1.json \\
         --figure docs/figures/campaign/fig05_rate.png
+    /usr/bin/python3 tests/validation/loop_rate.py summary docs/data/loop_rate/*.json --figure F.png
 
 The paper's Fig. 5 (omega = 1e-4) shows a fragile state's last initial cycle with sigma ~ 0 over a
 range of strain; the campaign's loop (omega = 1e-2) has the plateau but not sigma ~ 0 on it
@@ -56,6 +57,10 @@ def plateau_stats(samples: list, cycle: int, plateau: tuple[float, float]) -> di
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
+    if argv is None:
+        argv = sys.argv[1:]
+    if argv[:1] == ["summary"]:
+        return summary(argv[1:])
     add_daemon_args(p)
     p.add_argument("--data", required=True, help="the campaign folder (its main sweep of --seed gives the specs)")
     p.add_argument("--seed", type=int, default=1)
@@ -161,6 +166,74 @@ def draw(data: dict, path: str) -> None:
                  f"θ = {data['theta']:g}, seed {data['seed']}", fontsize=9)
     fig.tight_layout()
     fig.savefig(path, format="png")
+
+
+def summary(argv) -> int:
+    """`loop_rate.py summary FILE... --figure F`: the seeds' files side by side, without a daemon. Prints
+    one line per omega (mean and standard error over seeds of the plateau's median |sigma|, of it
+    over the peak, and of G') and draws them against omega."""
+    p = argparse.ArgumentParser(prog="loop_rate.py summary")
+    p.add_argument("files", nargs="+")
+    p.add_argument("--figure")
+    args = p.parse_args(argv)
+    data = []
+    for path in args.files:
+        with open(path) as f:
+            d = json.load(f)
+        if d.get("format") != FORMAT:
+            p.error(f"{path}: format {d.get('format')!r}, this reader knows {FORMAT}")
+        data.append(d)
+    by_omega: dict = {}
+    for d in data:
+        for r in d["runs"]:
+            if "plateau_median_abs_sigma" in r:
+                by_omega.setdefault(r["omega"], []).append((d["seed"], r))
+    table = []
+    print("omega  seeds  median|sigma| on plateau  plateau/peak  G'")
+    for w in sorted(by_omega, reverse=True):
+        rs = [r for _, r in by_omega[w]]
+
+        def mse(key):
+            v = np.array([r[key] for r in rs])
+            return float(v.mean()), float(v.std(ddof=1) / np.sqrt(len(v))) if len(v) > 1 else float("nan")
+        row = {"omega": w, "seeds": [s for s, _ in by_omega[w]], "plateau": mse("plateau_median_abs_sigma"),
+               "ratio": mse("plateau_over_peak"), "storage_modulus": mse("storage_modulus")}
+        table.append(row)
+        print(f"{w:<8g} {len(rs)}  {row['plateau'][0]:.3g} ± {row['plateau'][1]:.2g}  "
+              f"{row['ratio'][0]:.3f} ± {row['ratio'][1]:.3f}  {row['storage_modulus'][0]:.4f} ± {row['storage_modulus'][1]:.4f}")
+    if args.figure:
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+
+        fig = Figure(figsize=(9.5, 4.0), dpi=90)
+        FigureCanvasAgg(fig)
+        ax, bx = fig.add_subplot(1, 2, 1), fig.add_subplot(1, 2, 2)
+        for d in data:
+            ok = sorted((r for r in d["runs"] if "plateau_over_peak" in r), key=lambda r: r["omega"])
+            ax.loglog([r["omega"] for r in ok], [r["plateau_over_peak"] for r in ok], ".-", lw=0.6, alpha=0.5,
+                      label=f"seed {d['seed']}")
+        w = np.array([t["omega"] for t in table])
+        ax.errorbar(w, [t["ratio"][0] for t in table], yerr=[np.nan_to_num(t["ratio"][1]) for t in table],
+                    fmt="o-", color="k", capsize=3, label="mean ± s.e.")
+        ax.set(xlabel="ω", ylabel="median |σ| on the plateau / max |σ|",
+               title=f"plateau γ ∈ ({data[0]['plateau'][0]:g}, {data[0]['plateau'][1]:g})")
+        ax.legend(fontsize="small")
+        slow = min(table, key=lambda t: t["omega"])  # the slowest rate's loops, seed by seed
+        for d in data:
+            r = next((r for r in d["runs"] if r["omega"] == slow["omega"] and r.get("loop")), None)
+            if r:
+                a = np.array(r["loop"])
+                bx.plot(a[:, 1], a[:, 2] / r["peak_abs_sigma"], lw=0.8, label=f"seed {d['seed']}")
+        bx.axvspan(*data[0]["plateau"], color="0.92", lw=0)
+        bx.axhline(0, color="0.7", lw=0.8)
+        bx.set(xlabel="γ", ylabel="σ / max|σ|", title=f"last initial cycle at ω = {slow['omega']:g}")
+        bx.legend(fontsize="small")
+        d0 = data[0]
+        fig.suptitle(f"Fig. 5 against ω: N = {d0['n']}, φ = {d0['phi']}, γ0_I = {d0['gamma0_initial']}, "
+                     f"θ = {d0['theta']:g}, Nc_I = {d0['oscillation']['cycles_initial']}", fontsize=9)
+        fig.tight_layout()
+        fig.savefig(args.figure, format="png")
+    return 0
 
 
 if __name__ == "__main__":

@@ -168,6 +168,8 @@ def test_loop_rate_reruns_the_committed_fragile_point_to_the_bit(first):
         assert r["plateau_samples"] > 0 and 0 < r["plateau_median_abs_sigma"] <= r["peak_abs_sigma"]
         assert math.isclose(r["plateau_over_rate"], r["plateau_median_abs_sigma"] / (data["gamma0_initial"] * r["omega"]))
     assert (tmp / "loop_rate.png").stat().st_size > 0
+    table = run(LOOP_RATE, "summary", str(out), "--figure", str(tmp / "loop_rate_summary.png"), cwd=tmp).stdout
+    assert len(table.splitlines()) == 3 and (tmp / "loop_rate_summary.png").stat().st_size > 0  # header + 2 omegas
 
 
 def test_a_rerun_elsewhere_runs_only_what_the_data_lack(first):
