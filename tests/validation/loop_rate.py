@@ -168,6 +168,89 @@ def draw(data: dict, path: str) -> None:
     fig.savefig(path, format="png")
 
 
+def load(paths) -> list[dict]:
+    out = []
+    for path in paths:
+        with open(path) as f:
+            d = json.load(f)
+        if d.get("format") != FORMAT:
+            raise ValueError(f"{path}: format {d.get('format')!r}, this reader knows {FORMAT}")
+        out.append(d)
+    return sorted(out, key=lambda d: d["seed"])
+
+
+def summarize(data: list[dict]) -> list[dict]:
+    """Per omega, fastest first: the seeds, and (mean, standard error) over them of the plateau's
+    median |sigma|, of it over the peak, and of G'."""
+    by_omega: dict = {}
+    for d in data:
+        for r in d["runs"]:
+            if "plateau_median_abs_sigma" in r:
+                by_omega.setdefault(r["omega"], []).append((d["seed"], r))
+    table = []
+    for w in sorted(by_omega, reverse=True):
+        rs = [r for _, r in by_omega[w]]
+
+        def mse(key):
+            v = np.array([r[key] for r in rs])
+            return [float(v.mean()), float(v.std(ddof=1) / np.sqrt(len(v))) if len(v) > 1 else float("nan")]
+        table.append({"omega": w, "seeds": [s for s, _ in by_omega[w]], "plateau": mse("plateau_median_abs_sigma"),
+                      "ratio": mse("plateau_over_peak"), "per_seed_ratio": [r["plateau_over_peak"] for r in rs],
+                      "storage_modulus": mse("storage_modulus")})
+    return table
+
+
+def paper_numbers(data: list[dict], table: list[dict]) -> dict:
+    """paper_numbers.json entries: the plateau's median |sigma| over the peak, per omega. The paper's
+    loop (omega = 1e-4) has sigma ~ 0 on its plateau: 0 is its value."""
+    d0 = data[0]
+    prep, osc = d0["preparation"], d0["oscillation"]
+    versions = sorted({str(d.get("engine_version")) for d in data})
+    out = {}
+    for t in table:
+        m, e = t["ratio"]
+        out[f"fig05_plateau_over_peak_w{t['omega']:g}"] = {
+            "value": m, "stderr": e if np.isfinite(e) else None, "seeds": t["seeds"], "per_seed": t["per_seed_ratio"],
+            "n": d0["n"], "omega": t["omega"], "dphi": prep["dphi"], "cycles_initial": osc["cycles_initial"],
+            "paper": 0.0, "paper_omega": 1e-4, "phi": d0["phi"], "gamma0_initial": d0["gamma0_initial"],
+            "theta": d0["theta"], "plateau": d0["plateau"], "engine_versions": versions}
+    return out
+
+
+def draw_summary(data: list[dict], table: list[dict], path: str) -> None:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(9.5, 4.0), dpi=90)
+    FigureCanvasAgg(fig)
+    ax, bx = fig.add_subplot(1, 2, 1), fig.add_subplot(1, 2, 2)
+    for d in data:
+        ok = sorted((r for r in d["runs"] if "plateau_over_peak" in r), key=lambda r: r["omega"])
+        ax.loglog([r["omega"] for r in ok], [r["plateau_over_peak"] for r in ok], ".-", lw=0.6, alpha=0.5,
+                  label=f"seed {d['seed']}")
+    w = np.array([t["omega"] for t in table])
+    ax.errorbar(w, [t["ratio"][0] for t in table], yerr=[np.nan_to_num(t["ratio"][1]) for t in table],
+                fmt="o-", color="k", capsize=3, label="mean ± s.e.")
+    ax.set(xlabel="ω", ylabel="median |σ| on the plateau / max |σ|",
+           title=f"plateau γ ∈ ({data[0]['plateau'][0]:g}, {data[0]['plateau'][1]:g})")
+    ax.legend(fontsize="small")
+    slow = min(table, key=lambda t: t["omega"])  # the slowest rate's loops, seed by seed
+    for d in data:
+        r = next((r for r in d["runs"] if r["omega"] == slow["omega"] and r.get("loop")), None)
+        if r:
+            a = np.array(r["loop"])
+            bx.plot(a[:, 1], a[:, 2] / r["peak_abs_sigma"], lw=0.8, label=f"seed {d['seed']}")
+    bx.axvspan(*data[0]["plateau"], color="0.92", lw=0)
+    bx.axhline(0, color="0.7", lw=0.8)
+    bx.set(xlabel="γ", ylabel="σ / max|σ|", title=f"last initial cycle at ω = {slow['omega']:g}")
+    bx.legend(fontsize="small")
+    d0 = data[0]
+    fig.suptitle(f"Fig. 5 against ω: N = {d0['n']}, φ = {d0['phi']}, γ0_I = {d0['gamma0_initial']}, "
+                 f"θ = {d0['theta']:g}, Nc_I = {d0['oscillation']['cycles_initial']}", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, format="png")
+
+
 def summary(argv) -> int:
     """`loop_rate.py summary FILE... --figure F`: the seeds' files side by side, without a daemon. Prints
     one line per omega (mean and standard error over seeds of the plateau's median |sigma|, of it
@@ -176,63 +259,17 @@ def summary(argv) -> int:
     p.add_argument("files", nargs="+")
     p.add_argument("--figure")
     args = p.parse_args(argv)
-    data = []
-    for path in args.files:
-        with open(path) as f:
-            d = json.load(f)
-        if d.get("format") != FORMAT:
-            p.error(f"{path}: format {d.get('format')!r}, this reader knows {FORMAT}")
-        data.append(d)
-    by_omega: dict = {}
-    for d in data:
-        for r in d["runs"]:
-            if "plateau_median_abs_sigma" in r:
-                by_omega.setdefault(r["omega"], []).append((d["seed"], r))
-    table = []
+    try:
+        data = load(args.files)
+    except ValueError as e:
+        p.error(str(e))
+    table = summarize(data)
     print("omega  seeds  median|sigma| on plateau  plateau/peak  G'")
-    for w in sorted(by_omega, reverse=True):
-        rs = [r for _, r in by_omega[w]]
-
-        def mse(key):
-            v = np.array([r[key] for r in rs])
-            return float(v.mean()), float(v.std(ddof=1) / np.sqrt(len(v))) if len(v) > 1 else float("nan")
-        row = {"omega": w, "seeds": [s for s, _ in by_omega[w]], "plateau": mse("plateau_median_abs_sigma"),
-               "ratio": mse("plateau_over_peak"), "storage_modulus": mse("storage_modulus")}
-        table.append(row)
-        print(f"{w:<8g} {len(rs)}  {row['plateau'][0]:.3g} ± {row['plateau'][1]:.2g}  "
-              f"{row['ratio'][0]:.3f} ± {row['ratio'][1]:.3f}  {row['storage_modulus'][0]:.4f} ± {row['storage_modulus'][1]:.4f}")
+    for t in table:
+        print(f"{t['omega']:<8g} {len(t['seeds'])}  {t['plateau'][0]:.3g} ± {t['plateau'][1]:.2g}  "
+              f"{t['ratio'][0]:.3f} ± {t['ratio'][1]:.3f}  {t['storage_modulus'][0]:.4f} ± {t['storage_modulus'][1]:.4f}")
     if args.figure:
-        from matplotlib.backends.backend_agg import FigureCanvasAgg
-        from matplotlib.figure import Figure
-
-        fig = Figure(figsize=(9.5, 4.0), dpi=90)
-        FigureCanvasAgg(fig)
-        ax, bx = fig.add_subplot(1, 2, 1), fig.add_subplot(1, 2, 2)
-        for d in data:
-            ok = sorted((r for r in d["runs"] if "plateau_over_peak" in r), key=lambda r: r["omega"])
-            ax.loglog([r["omega"] for r in ok], [r["plateau_over_peak"] for r in ok], ".-", lw=0.6, alpha=0.5,
-                      label=f"seed {d['seed']}")
-        w = np.array([t["omega"] for t in table])
-        ax.errorbar(w, [t["ratio"][0] for t in table], yerr=[np.nan_to_num(t["ratio"][1]) for t in table],
-                    fmt="o-", color="k", capsize=3, label="mean ± s.e.")
-        ax.set(xlabel="ω", ylabel="median |σ| on the plateau / max |σ|",
-               title=f"plateau γ ∈ ({data[0]['plateau'][0]:g}, {data[0]['plateau'][1]:g})")
-        ax.legend(fontsize="small")
-        slow = min(table, key=lambda t: t["omega"])  # the slowest rate's loops, seed by seed
-        for d in data:
-            r = next((r for r in d["runs"] if r["omega"] == slow["omega"] and r.get("loop")), None)
-            if r:
-                a = np.array(r["loop"])
-                bx.plot(a[:, 1], a[:, 2] / r["peak_abs_sigma"], lw=0.8, label=f"seed {d['seed']}")
-        bx.axvspan(*data[0]["plateau"], color="0.92", lw=0)
-        bx.axhline(0, color="0.7", lw=0.8)
-        bx.set(xlabel="γ", ylabel="σ / max|σ|", title=f"last initial cycle at ω = {slow['omega']:g}")
-        bx.legend(fontsize="small")
-        d0 = data[0]
-        fig.suptitle(f"Fig. 5 against ω: N = {d0['n']}, φ = {d0['phi']}, γ0_I = {d0['gamma0_initial']}, "
-                     f"θ = {d0['theta']:g}, Nc_I = {d0['oscillation']['cycles_initial']}", fontsize=9)
-        fig.tight_layout()
-        fig.savefig(args.figure, format="png")
+        draw_summary(data, table, args.figure)
     return 0
 
 

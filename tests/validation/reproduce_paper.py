@@ -21,6 +21,7 @@ Modes (the paper's protocol in both; only the sizes differ, see docs/VALIDATION.
 from __future__ import annotations
 
 import argparse
+import glob
 import json
 import math
 import os
@@ -929,6 +930,18 @@ def draw(folder: str, mode: Mode, sweeps: list[Sweep], out: str) -> dict:
     for v in headline.values():
         v["engine_versions"] = numbers["engine_versions"]
     headline.update(bisection_numbers(folder, asdict(mode)))  # they carry their own engine versions
+    # Fig. 5 against omega (loop_rate.py), where the folder has its runs.
+    import loop_rate  # late: it imports campaign_data and sj_common as this module does
+    runs = sorted(glob.glob(os.path.join(folder, "loop_rate", "*.json")))
+    if runs:
+        data = loop_rate.load(runs)
+        table = loop_rate.summarize(data)
+        path = os.path.join(out, "fig05_rate.png")
+        loop_rate.draw_summary(data, table, path)
+        _shrink(path)
+        numbers["figures"].append(path)
+        numbers["loop_rate"] = table
+        headline.update(loop_rate.paper_numbers(data, table))
     with open(os.path.join(out, "paper_numbers.json"), "w") as f:
         json.dump(headline, f, indent=1, default=float)
         f.write("\n")

@@ -156,7 +156,7 @@ def test_loop_rate_reruns_the_committed_fragile_point_to_the_bit(first):
     """loop_rate.py (Fig. 5 against omega) on another daemon: the rerun at the campaign's own omega
     is the committed point, bit for bit, and every omega gets its loop's plateau statistics."""
     tmp, _ = first
-    out = tmp / "loop_rate.json"
+    out = tmp / "data" / "loop_rate" / "loop_rate_s1.json"
     run(LOOP_RATE, "--db", str(tmp / "l.db"), "--data", str(tmp / "data"), "--seed", "1", "--omegas", "0.1,0.05",
         "--plateau", "0.02", "0.08", "--out", str(out), "--figure", str(tmp / "loop_rate.png"), cwd=tmp)
     data = json.loads(out.read_text())
@@ -170,6 +170,13 @@ def test_loop_rate_reruns_the_committed_fragile_point_to_the_bit(first):
     assert (tmp / "loop_rate.png").stat().st_size > 0
     table = run(LOOP_RATE, "summary", str(out), "--figure", str(tmp / "loop_rate_summary.png"), cwd=tmp).stdout
     assert len(table.splitlines()) == 3 and (tmp / "loop_rate_summary.png").stat().st_size > 0  # header + 2 omegas
+    # figures.py finds the runs in the campaign folder: the figure and one headline number per omega.
+    run(FIGURES, "--data", str(tmp / "data"), "--out", str(tmp / "with_rate"), cwd=tmp)
+    got = json.loads((tmp / "with_rate" / "paper_numbers.json").read_text())
+    assert (tmp / "with_rate" / "fig05_rate.png").exists()
+    for w, r in zip(("0.1", "0.05"), data["runs"]):
+        entry = got[f"fig05_plateau_over_peak_w{w}"]
+        assert HEADLINE_FIELDS <= set(entry) and entry["seeds"] == [1] and entry["value"] == r["plateau_over_peak"]
 
 
 def test_a_rerun_elsewhere_runs_only_what_the_data_lack(first):
