@@ -113,7 +113,8 @@ def main(argv=None) -> int:
                 entry["plateau_over_rate"] = entry["plateau_median_abs_sigma"] / (gamma0 * w)
                 if committed is not None and abs(w - committed["omega"]) < 1e-15:
                     entry["same_bits_as_committed"] = row["storage_modulus"] == committed["storage_modulus"]
-                entry["loop"] = [[x["cycle"], x["gamma"], x["shear_stress"]] for x in samples if x["cycle"] == last]
+                entry["loop"] = [[x["cycle"], float(f"{x['gamma']:.7g}"), float(f"{x['shear_stress']:.7g}")]
+                                 for x in samples if x["cycle"] == last]  # 7 digits, as the campaign files
             else:
                 entry["error"] = done[j["id"]].get("error", "")
             runs.append(entry)
@@ -131,7 +132,7 @@ def main(argv=None) -> int:
            {k: committed[k] for k in ("job_id", "omega", "storage_modulus")}, "runs": runs}
     os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
     with open(args.out, "w") as f:
-        json.dump(out, f, indent=1)
+        json.dump(out, f, separators=(",", ":"))  # compact, as the campaign's files
     log(f"wrote {args.out}")
     if args.figure:
         draw(out, args.figure)
