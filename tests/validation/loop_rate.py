@@ -197,6 +197,9 @@ def summarize(data: list[dict]) -> list[dict]:
             return [float(v.mean()), float(v.std(ddof=1) / np.sqrt(len(v))) if len(v) > 1 else float("nan")]
         table.append({"omega": w, "seeds": [s for s, _ in by_omega[w]], "plateau": mse("plateau_median_abs_sigma"),
                       "ratio": mse("plateau_over_peak"), "per_seed_ratio": [r["plateau_over_peak"] for r in rs],
+                      # The ratio spans decades between seeds where one of them is solid on the plateau:
+                      # the median says what most seeds do.
+                      "median_ratio": float(np.median([r["plateau_over_peak"] for r in rs])),
                       "storage_modulus": mse("storage_modulus")})
     return table
 
@@ -212,6 +215,7 @@ def paper_numbers(data: list[dict], table: list[dict]) -> dict:
         m, e = t["ratio"]
         out[f"fig05_plateau_over_peak_w{t['omega']:g}"] = {
             "value": m, "stderr": e if np.isfinite(e) else None, "seeds": t["seeds"], "per_seed": t["per_seed_ratio"],
+            "median": t["median_ratio"],
             "n": d0["n"], "omega": t["omega"], "dphi": prep["dphi"], "cycles_initial": osc["cycles_initial"],
             "paper": 0.0, "paper_omega": 1e-4, "phi": d0["phi"], "gamma0_initial": d0["gamma0_initial"],
             "theta": d0["theta"], "plateau": d0["plateau"], "engine_versions": versions}
@@ -230,8 +234,7 @@ def draw_summary(data: list[dict], table: list[dict], path: str) -> None:
         ax.loglog([r["omega"] for r in ok], [r["plateau_over_peak"] for r in ok], ".-", lw=0.6, alpha=0.5,
                   label=f"seed {d['seed']}")
     w = np.array([t["omega"] for t in table])
-    ax.errorbar(w, [t["ratio"][0] for t in table], yerr=[np.nan_to_num(t["ratio"][1]) for t in table],
-                fmt="o-", color="k", capsize=3, label="mean ± s.e.")
+    ax.loglog(w, [t["median_ratio"] for t in table], "o-", color="k", label="median over seeds")
     ax.set(xlabel="ω", ylabel="median |σ| on the plateau / max |σ|",
            title=f"plateau γ ∈ ({data[0]['plateau'][0]:g}, {data[0]['plateau'][1]:g})")
     ax.legend(fontsize="small")
@@ -265,10 +268,12 @@ def summary(argv) -> int:
     except ValueError as e:
         p.error(str(e))
     table = summarize(data)
-    print("omega  seeds  median|sigma| on plateau  plateau/peak  G'")
+    print("omega  seeds  median|sigma| on plateau  plateau/peak (mean; median; per seed)  G'")
     for t in table:
         print(f"{t['omega']:<8g} {len(t['seeds'])}  {t['plateau'][0]:.3g} ± {t['plateau'][1]:.2g}  "
-              f"{t['ratio'][0]:.3f} ± {t['ratio'][1]:.3f}  {t['storage_modulus'][0]:.4f} ± {t['storage_modulus'][1]:.4f}")
+              f"{t['ratio'][0]:.3f} ± {t['ratio'][1]:.3f}; {t['median_ratio']:.2g}; "
+              + " ".join(f"{x:.2g}" for x in t["per_seed_ratio"])
+              + f"  {t['storage_modulus'][0]:.4f} ± {t['storage_modulus'][1]:.4f}")
     if args.figure:
         draw_summary(data, table, args.figure)
     return 0
