@@ -336,8 +336,14 @@ def paper_numbers(numbers: dict, mode: dict) -> dict:
         mu_seeds = list(numbers.get("mu_seeds", {}).get(mu, []))
         for key in ("phi_iso", "phi_sj"):
             if key in v:
-                put(f"{key}_mu{mu}", v[key], mu_seeds or seeds, PAPER[key] if float(mu) == 1.0 else None,
+                name = f"{key}_mu{mu}"
+                put(name, v[key], mu_seeds or seeds, PAPER[key] if float(mu) == 1.0 else None,
                     phis if float(mu) == 1.0 else mu_phis, mu=float(mu))
+                if f"{key}_mid" in v:
+                    m, e, _, vals = v[f"{key}_mid"]
+                    out[name]["bracket_midpoint"] = {"value": m if np.isfinite(m) else None,
+                                                     "stderr": e if np.isfinite(e) else None,
+                                                     "per_seed": [x for x in vals if x is not None]}
     # The theta scan at the fragile point (Fig. 4 inset): G' per theta over seeds. The paper: peaks at
     # n pi, ~0 near (n + 1/2) pi; mirror symmetry makes theta and theta + pi equally likely.
     scan = numbers.get("theta_scan", {})

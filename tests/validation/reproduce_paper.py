@@ -619,7 +619,7 @@ def figures(src, mode: Mode, sweeps: list[Sweep], out: str) -> dict:
         numbers["mu_seeds"] = {f"{mu:g}": [s for s, _ in v] for mu, v in by_mu.items()}
         mus = sorted(by_mu)
         for key, color, label in (("phi_iso", "k", "φ_iso"), ("phi_sj", "tab:green", "φ_SJ")):
-            ms, es = [], []
+            ms, es, mids, mid_es = [], [], [], []
             for mu in mus:
                 g = mode.mu_gammas[0] if key == "phi_iso" else mode.mu_gammas[-1]
                 vals = [thresholds(pd, g, 0.0) for _, pd in by_mu[mu]]
@@ -627,7 +627,17 @@ def figures(src, mode: Mode, sweeps: list[Sweep], out: str) -> dict:
                 ms.append(m)
                 es.append(e if np.isfinite(e) else 0)
                 numbers["mu"].setdefault(f"{mu:g}", {})[key] = [m, e, c, vals]
-            ax.errorbar(mus, ms, yerr=es, fmt="o-", color=color, ms=5, capsize=3, label=label)
+                # The same crossings at their grid intervals' middles (bracket_midpoint: the
+                # interpolation sits at the liquid end of a jump); mu = 1 comes from the main grid.
+                grid = mode.phis if close(mu, 1.0) and not any(w.mu == mu for w in mu_sweeps) else mode.mu_phis
+                mv = [bracket_midpoint(grid, v) if v is not None else None for v in vals]
+                mm, me, mc = mean_std(mv)
+                mids.append(mm)
+                mid_es.append(me if np.isfinite(me) else 0)
+                numbers["mu"][f"{mu:g}"][f"{key}_mid"] = [mm, me, mc, mv]
+            ax.errorbar(mus, ms, yerr=es, fmt="o-", color=color, ms=5, capsize=3, label=f"{label} (interpolated)")
+            ax.errorbar(mus, mids, yerr=mid_es, fmt="s--", color=color, ms=5, mfc="none", capsize=3, lw=0.8,
+                        label=f"{label} (grid intervals' middles)")
         ax.set(xscale="symlog", xlabel="μ", ylabel="φ",
                title=f"Fig. 10: φ_iso (γ0_I = {mode.mu_gammas[0]:g}) and φ_SJ (γ0_I = {mode.mu_gammas[-1]:g}); N = {n}")
         ax.set_xscale("symlog", linthresh=0.1)
