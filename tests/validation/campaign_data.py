@@ -133,10 +133,26 @@ class Archive:
         return sorted({str(r["provenance"].get("engine_version")) for r in self.records.values()})
 
     def mode_dict(self) -> dict:
-        modes = {json.dumps(r["mode"], sort_keys=True) for r in self.records.values()}
+        """The folder's one mode. Runs that differ only in which seeds they covered (a campaign run
+        seed by seed, or on several machines) combine: their seed lists are joined."""
+        modes = {json.dumps(mode_identity(r["mode"]), sort_keys=True) for r in self.records.values()}
         if len(modes) != 1:
             raise ValueError(f"{self.folder}: {len(modes)} different modes in one campaign folder")
-        return json.loads(modes.pop())
+        out = json.loads(modes.pop())
+        for k in SEED_FIELDS:
+            lists = [r["mode"].get(k, []) for r in self.records.values()]
+            # An empty mu_seeds / nc_seeds means every seed: any run that had it so keeps it so.
+            joined = sorted({s for v in lists for s in v})
+            out[k] = [] if k in ("mu_seeds", "nc_seeds") and any(not v for v in lists) else joined
+        return out
+
+
+# Which seeds a run covered is not part of what its sweeps mean (each sweep records its own seed).
+SEED_FIELDS = ("seeds", "mu_seeds", "nc_seeds", "extra_theta_seeds")
+
+
+def mode_identity(mode: dict) -> dict:
+    return {k: v for k, v in mode.items() if k not in SEED_FIELDS}
 
 
 # ---------------------------------------------------------------- exporting
@@ -245,7 +261,7 @@ def already_done(folder: str, w, mode, engine_version: str | None) -> bool:
         rec = json.load(f)
     same_plan = {k: v for k, v in rec["sweep"].items()} == json.loads(json.dumps(
         {k: v for k, v in asdict(w).items() if k != "job"}))
-    same_mode = rec["mode"] == json.loads(json.dumps(asdict(mode)))
+    same_mode = mode_identity(rec["mode"]) == mode_identity(json.loads(json.dumps(asdict(mode))))
     same_engine = engine_version is None or rec["provenance"].get("engine_version") == engine_version
     return (bool(rec.get("complete")) and same_engine
             and same_plan and same_mode)

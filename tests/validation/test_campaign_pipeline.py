@@ -181,6 +181,12 @@ def test_loop_rate_reruns_the_committed_fragile_point_to_the_bit(first):
 
 def test_a_rerun_elsewhere_runs_only_what_the_data_lack(first):
     tmp, _ = first
+    # One seed's files as a run of that seed alone writes them (--seeds 2): its mode lists only that
+    # seed. The folder still has one mode, and nothing of it runs again.
+    for path in glob.glob(str(tmp / "data" / "*_s2_*.json")):
+        rec = json.loads(open(path).read())
+        rec["mode"].update(seeds=[2], extra_theta_seeds=[2])
+        open(path, "w").write(json.dumps(rec))
     # Another machine: a fresh database, the same committed data. Nothing runs.
     again = tiny(tmp, "b.db", "again")
     assert again["particle_steps_this_run"] == 0
