@@ -3,9 +3,12 @@
 
     SHEARJAMD=build/server/shearjamd SHEARJAM_PROTO_PATH=build/python nice -n 19 /usr/bin/python3 \\
         tests/validation/loop_rate.py --data docs/data/campaign/campaign --seed 1 \\
-        --omegas 0.01,0.005,0.0025,0.00125 --out docs/data/loop_rate_n1000_s1.json \\
-        --figure docs/figures/campaign/fig05_rate.png
-    /usr/bin/python3 tests/validation/loop_rate.py summary docs/data/loop_rate/*.json --figure F.png
+        --omegas 0.01,0.005,0.0025,0.00125,0.000625,0.0003125 \\
+        --out docs/data/campaign/campaign/loop_rate/loop_rate_n1000_s1.json --figure seed1.png
+    /usr/bin/python3 tests/validation/loop_rate.py summary docs/data/campaign/campaign/loop_rate/*.json --figure F.png
+
+figures.py draws the summary (fig05_rate.png) and its paper_numbers.json entries from the
+campaign folder's loop_rate/ files.
 
 The paper's Fig. 5 (omega = 1e-4) shows a fragile state's last initial cycle with sigma ~ 0 over a
 range of strain; the campaign's loop (omega = 1e-2) has the plateau but not sigma ~ 0 on it
@@ -33,7 +36,8 @@ import sys
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 from campaign_data import Archive  # noqa: E402
-from sj_common import add_daemon_args, connect, fetch_loop, log, wait_jobs  # noqa: E402
+from reproduce_paper import one  # noqa: E402
+from sj_common import add_daemon_args, close, connect, fetch_loop, log, mean_std, wait_jobs  # noqa: E402
 
 import numpy as np  # noqa: E402
 
@@ -41,10 +45,9 @@ FORMAT = "shearjam-loop-rate/1"
 
 
 def plateau_stats(samples: list, cycle: int, plateau: tuple[float, float]) -> dict:
-    """Peak |sigma| and median |sigma| over plateau[0] < gamma < plateau[1] on one cycle's samples
-    (each [cycle, gamma, sigma] or a dict with those keys)."""
-    rows = [(s["cycle"], s["gamma"], s["shear_stress"]) if isinstance(s, dict) else tuple(s) for s in samples]
-    a = np.array([(g, sig) for c, g, sig in rows if c == cycle])
+    """Peak |sigma| and median |sigma| over plateau[0] < gamma < plateau[1] on one cycle's loop
+    samples (fetch_loop's dicts)."""
+    a = np.array([(s["gamma"], s["shear_stress"]) for s in samples if s["cycle"] == cycle])
     if not len(a):
         return {"samples": 0}
     on = (a[:, 0] > plateau[0]) & (a[:, 0] < plateau[1])
@@ -87,8 +90,7 @@ def main(argv=None) -> int:
     prep = dict(spec["preparation"], phi_targets=[phi])
     osc = {k: v for k, v in spec["oscillation"].items() if v is not None}
     omegas = [float(x) for x in args.omegas.split(",")]
-    committed = next((r for r in rec["rows"] if abs(r["phi"] - phi) < 1e-9 and abs(r["gamma0_initial"] - gamma0) < 1e-12
-                      and abs(r["theta"] - args.theta) < 1e-12), None)
+    committed = one(rec["rows"], phi=phi, gamma=gamma0, theta=args.theta)
 
     client, daemon = connect(args)
     try:
@@ -111,7 +113,7 @@ def main(argv=None) -> int:
                 last = osc["cycles_initial"] - 1
                 entry.update(plateau_stats(samples, last, tuple(args.plateau)))
                 entry["plateau_over_rate"] = entry["plateau_median_abs_sigma"] / (gamma0 * w)
-                if committed is not None and abs(w - committed["omega"]) < 1e-15:
+                if committed is not None and close(w, committed["omega"]):
                     entry["same_bits_as_committed"] = row["storage_modulus"] == committed["storage_modulus"]
                 entry["loop"] = [[x["cycle"], float(f"{x['gamma']:.7g}"), float(f"{x['shear_stress']:.7g}")]
                                  for x in samples if x["cycle"] == last]  # 7 digits, as the campaign files
@@ -193,8 +195,7 @@ def summarize(data: list[dict]) -> list[dict]:
         rs = [r for _, r in by_omega[w]]
 
         def mse(key):
-            v = np.array([r[key] for r in rs])
-            return [float(v.mean()), float(v.std(ddof=1) / np.sqrt(len(v))) if len(v) > 1 else float("nan")]
+            return list(mean_std(r[key] for r in rs)[:2])
         table.append({"omega": w, "seeds": [s for s, _ in by_omega[w]], "plateau": mse("plateau_median_abs_sigma"),
                       "ratio": mse("plateau_over_peak"), "per_seed_ratio": [r["plateau_over_peak"] for r in rs],
                       # The ratio spans decades between seeds where one of them is solid on the plateau:

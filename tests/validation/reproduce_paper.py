@@ -941,9 +941,9 @@ def draw(folder: str, mode: Mode, sweeps: list[Sweep], out: str) -> dict:
         v["engine_versions"] = numbers["engine_versions"]
     headline.update(bisection_numbers(folder, asdict(mode)))  # they carry their own engine versions
     # Fig. 5 against omega (loop_rate.py), where the folder has its runs.
-    import loop_rate  # late: it imports campaign_data and sj_common as this module does
     runs = sorted(glob.glob(os.path.join(folder, "loop_rate", "*.json")))
     if runs:
+        import loop_rate  # late: it imports this module (for one)
         data = loop_rate.load(runs)
         table = loop_rate.summarize(data)
         path = os.path.join(out, "fig05_rate.png")
