@@ -295,6 +295,14 @@ def theta_tag(theta: float) -> str:
     return "0" if np.isclose(theta, 0.0) else ("pi2" if np.isclose(theta, np.pi / 2) else f"{theta:.4g}")
 
 
+def midpoint_entry(stats) -> dict:
+    """A crossing read at its grid intervals' middles ((mean, stderr, count, per seed), from
+    reproduce_paper.bracket_midpoint) as paper_numbers.json's bracket_midpoint field."""
+    m, e, _, vals = stats
+    return {"value": m if np.isfinite(m) else None, "stderr": e if np.isfinite(e) else None,
+            "per_seed": [v for v in vals if v is not None]}
+
+
 def paper_numbers(numbers: dict, mode: dict) -> dict:
     """The headline numbers in the layout of docs/data/paper_numbers.json: for each, value, stderr,
     seeds (those that gave a value), n, omega, dphi, cycles_initial and the paper's value (None where
@@ -329,10 +337,7 @@ def paper_numbers(numbers: dict, mode: dict) -> dict:
         # The same crossings read at the middle of their grid intervals (reproduce_paper.bracket_midpoint).
         for key in ("phi_iso", "phi_sj"):
             if f"{key}_mid" in iso and key in out:
-                m, e, _, vals = iso[f"{key}_mid"]
-                out[key]["bracket_midpoint"] = {"value": m if np.isfinite(m) else None,
-                                                "stderr": e if np.isfinite(e) else None,
-                                                "per_seed": [v for v in vals if v is not None]}
+                out[key]["bracket_midpoint"] = midpoint_entry(iso[f"{key}_mid"])
     # phi_th at every amplitude and theta of the main and large sweeps (Fig. 9; issue 14 item 4 asks
     # for gamma0_I = 1, 2, 4 at theta = 0 and pi/2), each from the seeds that reached a crossing.
     large = set(mode.get("large_gammas") or ())
@@ -356,10 +361,7 @@ def paper_numbers(numbers: dict, mode: dict) -> dict:
                 put(name, v[key], mu_seeds or seeds, PAPER[key] if float(mu) == 1.0 else None,
                     phis if float(mu) == 1.0 else mu_phis, mu=float(mu))
                 if f"{key}_mid" in v:
-                    m, e, _, vals = v[f"{key}_mid"]
-                    out[name]["bracket_midpoint"] = {"value": m if np.isfinite(m) else None,
-                                                     "stderr": e if np.isfinite(e) else None,
-                                                     "per_seed": [x for x in vals if x is not None]}
+                    out[name]["bracket_midpoint"] = midpoint_entry(v[f"{key}_mid"])
     # The theta scan at the fragile point (Fig. 4 inset): G' per theta over seeds. The paper: peaks at
     # n pi, ~0 near (n + 1/2) pi; mirror symmetry makes theta and theta + pi equally likely.
     scan = numbers.get("theta_scan", {})
