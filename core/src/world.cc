@@ -1,10 +1,12 @@
 // The step loop: Verlet list with Lees–Edwards images, the contact law, SLLOD leapfrog.
 //
 // Determinism: every floating-point sum has a fixed order that does not depend on the thread
-// count. Pair forces are computed per pair (pass 1) and summed per particle in pair order: on a
-// team, gathered in pass 2 through the incidence lists (which list a particle's pairs in pair
-// order); on one thread, added to the particle's sums as pass 1 goes. Stress sums go through
-// fixed-size blocks. Hence the same state steps to the same bits on any thread count. The 2-lane
+// count. Pair forces are computed per pair (pass 1) and added to both disks' sums in pair order.
+// On a team, member t owns a contiguous range of disks and evaluates, in pair order, every pair
+// that touches one of them, adding to its own disks' sums only: a pair whose disks have two
+// owners is evaluated twice, from the same inputs, so each disk's sum is the one-thread sum.
+// Stress sums go through fixed-size blocks of pairs, summed in order. Hence the same state steps
+// to the same bits on any thread count. The 2-lane
 // vector code (SSE2 through GCC vector extensions) does in each lane the operations the scalar
 // code does, in the same order; with -ffp-contract=off that gives the same bits.
 #include <algorithm>
@@ -26,7 +28,8 @@ namespace {
 constexpr std::size_t kStressBlock = 2048;  // pairs per stress partial sum
 // Thread fallback (see advance): a probe of 2 x 32 steps every 4096 costs at most ~5 % when the
 // team is 8x slower than one thread, and notices a change of load within 4096 steps.
-constexpr uint64_t kAdaptPeriod = 4096, kAdaptProbe = 32;
+constexpr uint64_t kAdaptPeriod = 4096;  // and World::Impl::kAdaptProbe = 32
+constexpr int kAdaptWindow = 256;
 using Clock = std::chrono::steady_clock;
 
 std::string describePosition(const Particles& p, std::size_t k) {
@@ -36,6 +39,59 @@ std::string describePosition(const Particles& p, std::size_t k) {
       << ", " << p.cy[k] << ") and spin " << p.w[k];
     return s.str();
 }
+
+// Where pass 1 puts a pair's results: added at once to the sums of its disks (pacc), in pair order.
+// The sums of the disk that is i of a run of consecutive pairs stay in registers while the run
+// lasts (no other pair of the run touches that disk); apart pairs add nothing (zeros leave a sum
+// begun at +0.0 unchanged). On a team (kAllOwned false) a member adds only to its own disks' sums,
+// so that each disk's sum is added by one thread, in pair order, as on one thread.
+template <bool kAllOwned>
+struct ScatterSink {
+    PairOut* acc;
+    uint32_t lo = 0, len = 0;  // the member's disks [lo, lo + len) (kAllOwned: every disk)
+    uint32_t cur = UINT32_MAX;  // the disk whose sums are in f, ts
+    Lanes f = {0.0, 0.0}, ts = {0.0, 0.0};
+    static constexpr Lanes minus_one = {-1.0, -1.0};  // j gets -F (MODEL.md §2) as -1.0 * F, for any value
+    void apart(std::size_t) {}
+    void put(std::size_t, uint32_t i, uint32_t j, Lanes fi, Lanes tsi) {
+        if (i != cur) {
+            flush();
+            cur = i;
+            f = acc[i].f;
+            ts = acc[i].ft_stick;
+        }
+        f += fi;
+        ts += tsi;
+        if (kAllOwned || j - lo < len) {
+            acc[j].f += minus_one * fi;
+            acc[j].ft_stick += tsi;
+        }
+    }
+    void flush() {
+        if (cur == UINT32_MAX) return;
+        acc[cur].f = f;
+        acc[cur].ft_stick = ts;
+    }
+    double ut(const NeighborPair& q, std::size_t) const { return q.ut; }
+    void setUt(NeighborPair& q, std::size_t, double v) const { q.ut = v; }
+};
+
+// A team member's foreign pairs: their first disk belongs to another member, which owns the pair's
+// history and writes it during this pass; so the evaluation here reads u_t as the step began and
+// adds only to the second disk's sums. Same inputs as the owner's evaluation: the same bits.
+struct ForeignSink {
+    PairOut* acc;
+    const double* ut_before;
+    static constexpr Lanes minus_one = {-1.0, -1.0};
+    void apart(std::size_t) {}
+    void put(std::size_t, uint32_t, uint32_t j, Lanes fi, Lanes tsi) const {
+        acc[j].f += minus_one * fi;
+        acc[j].ft_stick += tsi;
+    }
+    void flush() const {}
+    double ut(const NeighborPair&, std::size_t k) const { return ut_before[k]; }
+    void setUt(NeighborPair&, std::size_t, double) const {}
+};
 
 }  // namespace
 
@@ -195,34 +251,61 @@ void World::Impl::rebuild() {
     strain_ref = shear.strain(time);
     rebuild_pending = false;
     ++stats.rebuilds;
-    buildIncidence();
+    indexPairs();
 }
 
-void World::Impl::buildIncidence() {
+void World::Impl::indexPairs() {
     const std::size_t n = p.size();
-    inc_start.assign(n + 1, 0);
-    for (const auto& q : pairs) {
-        ++inc_start[q.i + 1];
-        ++inc_start[q.j + 1];
-    }
-    std::partial_sum(inc_start.begin(), inc_start.end(), inc_start.begin());
-    inc.resize(2 * pairs.size());
-    std::vector<uint32_t> fill(inc_start.begin(), inc_start.end() - 1);
-    for (std::size_t k = 0; k < pairs.size(); ++k) {
-        inc[fill[pairs[k].i]++] = static_cast<uint32_t>(2 * k);
-        inc[fill[pairs[k].j]++] = static_cast<uint32_t>(2 * k + 1);
-    }
-    pout.assign(2 * pairs.size(), PairOut{});
+    const std::size_t np = pairs.size();
     pacc.assign(n, PairOut{});
-    img_kxL.resize(pairs.size());
-    img_kyL.resize(pairs.size());
-    img_ky.resize(pairs.size());
-    for (std::size_t k = 0; k < pairs.size(); ++k) {
+    img_kxL.resize(np);
+    img_kyL.resize(np);
+    img_ky.resize(np);
+    for (std::size_t k = 0; k < np; ++k) {
         img_kxL[k] = pairs[k].kx * L;  // the products geometry() forms
         img_kyL[k] = pairs[k].ky * L;
         img_ky[k] = pairs[k].ky;
     }
-    stats.pairs = pairs.size();
+    stats.pairs = np;
+
+    // The team's partition: contiguous disk ranges, the same split as the particle pass. Each pair
+    // goes to the runs of its first disk's owner and, where the second disk has another owner, to
+    // that member's runs as foreign; appended in pair order, so every run list is in pair order.
+    const int members = ep.threads;
+    if (members <= 1) return;
+    member_begin.resize(members + 1);
+    for (int t = 0; t <= members; ++t) member_begin[t] = static_cast<uint32_t>(n * t / members);
+    std::vector<uint8_t> owner(n);  // members <= 256 (validate)
+    for (int t = 0; t < members; ++t)
+        std::fill(owner.begin() + member_begin[t], owner.begin() + member_begin[t + 1], static_cast<uint8_t>(t));
+    runs_of.assign(members, {});
+    shared_pairs.clear();
+    ut_before.resize(np);  // written for the shared pairs before each team step
+    auto append = [&](int t, uint32_t k, bool foreign) {
+        auto& runs = runs_of[t];
+        if (!runs.empty() && runs.back().end == k && runs.back().foreign == foreign)
+            ++runs.back().end;
+        else
+            runs.push_back({k, k + 1, foreign});
+    };
+    const std::size_t nblocks = (np + kStressBlock - 1) / kStressBlock;
+    block_slot.assign(nblocks, 0);
+    for (uint32_t k = 0; k < np; ++k) {
+        const int oi = owner[pairs[k].i], oj = owner[pairs[k].j];
+        append(oi, k, false);
+        if (oj != oi) {
+            append(oj, k, true);
+            shared_pairs.push_back(k);
+        }
+        if (owner[pairs[k / kStressBlock * kStressBlock].i] != oi) block_slot[k / kStressBlock] = 1;
+    }
+    mixed_blocks.clear();
+    for (uint32_t b = 0; b < nblocks; ++b)
+        if (block_slot[b]) {
+            mixed_blocks.push_back(b);
+            block_slot[b] = static_cast<uint32_t>(mixed_blocks.size());
+        }
+    stress_terms.resize(2 * kStressBlock * mixed_blocks.size());
 }
 
 // One leapfrog step (MODEL.md §4). Time levels:
@@ -252,7 +335,6 @@ StressTensor World::Impl::advance() {
     const ContactParams cp = this->cp;
     const double* d = p.d.data();
     NeighborPair* pr = pairs.data();
-    PairOut* out = pout.data();
     // Spin self-damping per sticking contact, dt zeta_t (d_i/2)^2 / I_i (MODEL.md §4); 0 disables.
     const double self_damping = ep.implicit_spin_damping ? dt * cp.zeta_t * 0.25 : 0.0;
 
@@ -262,50 +344,6 @@ StressTensor World::Impl::advance() {
     struct PairResult {
         double fx, fy, dx, dy, overlap;
     };
-    // Where a pair's results go. With the team: per pair and role (RecordSink), gathered per disk
-    // in pass 2 in the order of its incidence list, i.e. in pair order. On one thread: added at once
-    // to per-disk sums (ScatterSink), in pair order too, so the same sums in the same order: same
-    // bits, without the records and the gather. The sums of the disk that is i of a run of
-    // consecutive pairs stay in registers while the run lasts (no other pair of the run touches
-    // that disk); apart pairs add nothing (zeros leave a sum begun at +0.0 unchanged).
-    const Lanes minus_one = {-1.0, -1.0};  // j gets -F (MODEL.md §2) as -1.0 * F, for any value
-    struct RecordSink {
-        PairOut* out;
-        Lanes minus_one;
-        void apart(std::size_t k) { out[2 * k] = out[2 * k + 1] = PairOut{}; }
-        void put(std::size_t k, uint32_t, uint32_t, Lanes f, Lanes ts) {
-            out[2 * k].f = f;
-            out[2 * k].ft_stick = ts;
-            out[2 * k + 1].f = minus_one * f;
-            out[2 * k + 1].ft_stick = ts;
-        }
-        void flush() {}
-    };
-    struct ScatterSink {
-        PairOut* acc;
-        Lanes minus_one;
-        uint32_t cur = UINT32_MAX;  // the disk whose sums are in f, ts
-        Lanes f = {0.0, 0.0}, ts = {0.0, 0.0};
-        void apart(std::size_t) {}
-        void put(std::size_t, uint32_t i, uint32_t j, Lanes fi, Lanes tsi) {
-            if (i != cur) {
-                flush();
-                cur = i;
-                f = acc[i].f;
-                ts = acc[i].ft_stick;
-            }
-            f += fi;
-            ts += tsi;
-            acc[j].f += minus_one * fi;
-            acc[j].ft_stick += tsi;
-        }
-        void flush() {
-            if (cur == UINT32_MAX) return;
-            acc[cur].f = f;
-            acc[cur].ft_stick = ts;
-        }
-    };
-
     // Captures by value: a lambda holding references to these locals made the compiler reload
     // each of them after every store of a pair result (the stores might alias them).
     const double L = this->L;
@@ -323,15 +361,15 @@ StressTensor World::Impl::advance() {
         g.dij = 0.5 * (d[i] + d[j]);
         if (g.r2 >= g.dij * g.dij) {  // apart: no force, history erased (MODEL.md §2)
             sink.apart(k);
-            q.ut = 0.0;
+            sink.setUt(q, k, 0.0);
             return PairResult{0.0, 0.0, g.dx, g.dy, 0.0};
         }
         // Laboratory relative velocity: c_i - c_j + gdot dy e_x (MODEL.md §3).
         const double dvx = pcx[i] - pcx[j] + gdot_half * g.dy;
         const double dvy = pcy[i] - pcy[j];
         const double spin = d[i] * pw[i] + d[j] * pw[j];
-        const ContactEval c = evalContact(cp, g, dvx, dvy, spin, q.ut, dt);
-        q.ut = c.ut;
+        const ContactEval c = evalContact(cp, g, dvx, dvy, spin, sink.ut(q, k), dt);
+        sink.setUt(q, k, c.ut);
         const double fx = c.fn * c.nx - c.ft * c.ny;
         const double fy = c.fn * c.ny + c.ft * c.nx;
         sink.put(k, i, j, Lanes{fx, fy}, Lanes{c.ft, c.sliding ? 0.0 : 1.0});
@@ -365,7 +403,8 @@ StressTensor World::Impl::advance() {
         if (!touch[0] && !touch[1]) {
             sink.apart(k);
             sink.apart(k + 1);
-            q0.ut = q1.ut = 0.0;
+            sink.setUt(q0, k, 0.0);
+            sink.setUt(q1, k + 1, 0.0);
             r0 = PairResult{0.0, 0.0, dx[0], dy[0], 0.0};
             r1 = PairResult{0.0, 0.0, dx[1], dy[1], 0.0};
             return;
@@ -374,7 +413,7 @@ StressTensor World::Impl::advance() {
         const Lanes dvx = of(pcx, i0, i1) - of(pcx, j0, j1) + gdot_half * dy;
         const Lanes dvy = of(pcy, i0, i1) - of(pcy, j0, j1);
         const Lanes spin = di * of(pw, i0, i1) + dj * of(pw, j0, j1);
-        const Lanes ut = {q0.ut, q1.ut};
+        const Lanes ut = {sink.ut(q0, k), sink.ut(q1, k + 1)};
         // evalContact (world_impl.h, MODEL.md §2, §4), lane by lane.
         const Lanes r = sqrtLanes(r2);
         const Lanes inv_r = 1.0 / r;
@@ -400,40 +439,51 @@ StressTensor World::Impl::advance() {
         const Lanes fx = touch ? fx_c : zero, fy = touch ? fy_c : zero;
         const Lanes ftm = touch ? ft : zero, stick = (touch & ~sliding) ? Lanes{1.0, 1.0} : zero;
         const Lanes ut_out = touch ? ut_new : zero, overlap = touch ? overlap_c : zero;
-        q0.ut = ut_out[0];
-        q1.ut = ut_out[1];
+        sink.setUt(q0, k, ut_out[0]);
+        sink.setUt(q1, k + 1, ut_out[1]);
         sink.put(k, i0, j0, Lanes{fx[0], fy[0]}, Lanes{ftm[0], stick[0]});  // pair k first, then k + 1
         sink.put(k + 1, i1, j1, Lanes{fx[1], fy[1]}, Lanes{ftm[1], stick[1]});
         r0 = PairResult{fx[0], fy[0], dx[0], dy[0], overlap[0]};
         r1 = PairResult{fx[1], fy[1], dx[1], dy[1], overlap[1]};
     };
-    // Pass 1 over pairs [kb, ke) (kStress: over stress blocks [kb, ke)); returns the largest overlap.
-    // The stress is summed per block of kStressBlock pairs and the blocks in order afterwards, so
-    // the sum does not depend on how the blocks are shared among threads.
-    auto pairPass = [&](std::size_t kb, std::size_t ke, auto sink) {
-        const auto force = pairForce;    // local copies: their captures stay in registers
+    // Pass 1 over pairs [kb, ke), results to `sink`; returns the largest overlap. With stress the
+    // range lies in one stress block and adds its pairs' r (x) F: summed in registers and stored as
+    // the block's sum when the range is the whole block, or (terms) stored pair by pair in the
+    // block's slot of stress_terms when the block has pairs of several team members. Blocks are
+    // summed in order afterwards, so the sum does not depend on the thread count.
+    auto pairRange = [&](std::size_t kb, std::size_t ke, auto& sink_io, auto with_stress, auto terms) {
+        const auto force = pairForce;  // local copies: their captures stay in registers
         const auto force2 = pairForce2;
+        // And the sink's: through a reference, its register-held sums could alias the stores to pacc.
+        auto sink = sink_io;
         double overlap = 0.0;
-        if constexpr (kStress) {
-            for (std::size_t b = kb; b < ke; ++b) {
-                // Two lanes (F_x, F_y) per row of r (x) F: the same multiplications and sums as
-                // four scalars, lane by lane, in half the instructions.
-                Lanes sx = {0.0, 0.0}, sy = {0.0, 0.0};  // (sxx, sxy), (syx, syy)
-                auto add = [&](const PairResult& r) __attribute__((always_inline)) {
-                    overlap = std::max(overlap, r.overlap);
-                    const Lanes f = {r.fx, r.fy};
+        if constexpr (decltype(with_stress)::value) {
+            const std::size_t b = kb / kStressBlock, base = b * kStressBlock;
+            Lanes* term = nullptr;
+            if constexpr (decltype(terms)::value) term = stress_terms.data() + 2 * kStressBlock * (block_slot[b] - 1);
+            // Two lanes (F_x, F_y) per row of r (x) F: the same multiplications and sums as
+            // four scalars, lane by lane, in half the instructions.
+            Lanes sx = {0.0, 0.0}, sy = {0.0, 0.0};  // (sxx, sxy), (syx, syy)
+            auto add = [&](const PairResult& r, std::size_t k) __attribute__((always_inline)) {
+                overlap = std::max(overlap, r.overlap);
+                const Lanes f = {r.fx, r.fy};
+                if constexpr (decltype(terms)::value) {
+                    term[2 * (k - base)] = r.dx * f;
+                    term[2 * (k - base) + 1] = r.dy * f;
+                } else {
                     sx += r.dx * f;
                     sy += r.dy * f;
-                };
-                const std::size_t end = std::min(np, (b + 1) * kStressBlock);
-                std::size_t k = b * kStressBlock;
-                for (; k + 1 < end; k += 2) {
-                    PairResult r0, r1;
-                    force2(k, r0, r1, sink);
-                    add(r0);  // pair order kept: k, then k + 1
-                    add(r1);
                 }
-                if (k < end) add(force(k, sink));
+            };
+            std::size_t k = kb;
+            for (; k + 1 < ke; k += 2) {
+                PairResult r0, r1;
+                force2(k, r0, r1, sink);
+                add(r0, k);  // pair order kept: k, then k + 1
+                add(r1, k + 1);
+            }
+            if (k < ke) add(force(k, sink), k);
+            if constexpr (!decltype(terms)::value) {
                 block_sums[4 * b + 0] = sx[0];
                 block_sums[4 * b + 1] = sx[1];
                 block_sums[4 * b + 2] = sy[0];
@@ -448,14 +498,29 @@ StressTensor World::Impl::advance() {
             }
             if (k < ke) overlap = std::max(overlap, force(k, sink).overlap);
         }
-        sink.flush();
+        sink_io = sink;
+        return overlap;
+    };
+    constexpr std::bool_constant<kStress> stress_flag{};
+    // Pass 1 over pairs [kb, ke), cut at stress blocks (with stress; on one thread, and on a team
+    // in a block of one owner, the cuts fall only at a block's ends, so it is summed whole); the
+    // caller flushes the sink.
+    auto pairPass = [&](std::size_t kb, std::size_t ke, auto& sink, bool on_team) {
+        if constexpr (!kStress) return pairRange(kb, ke, sink, stress_flag, std::false_type{});
+        double overlap = 0.0;
+        for (std::size_t s = kb; s < ke;) {
+            const std::size_t b = s / kStressBlock, e = std::min(ke, (b + 1) * kStressBlock);
+            const double o = on_team && block_slot[b] ? pairRange(s, e, sink, stress_flag, std::true_type{})
+                                                      : pairRange(s, e, sink, stress_flag, std::false_type{});
+            overlap = std::max(overlap, o);
+            s = e;
+        }
         return overlap;
     };
     // ---- pass 2: gather, kick, drift (MODEL.md §4) over particles [ib, ie) ----
     // Accumulates in locals and stores once: the per-thread result slots share a cache line, and
     // writing them per particle made two threads 2.5x slower than one (false sharing).
     const double *inv_mp = inv_m.data(), *inv_Ip = inv_I.data(), *xr = x_ref.data(), *yr = y_ref.data();
-    const uint32_t *inc_s = inc_start.data(), *incp = inc.data();
     // The kick and drift of particles i (T = double) or i, i + 1 (T = Lanes, one particle per lane):
     // the same operations in the same order in every lane, so the same bits as one at a time.
     // Returns the squared non-affine displacement(s); flags a particle that is non-finite or outran
@@ -499,25 +564,15 @@ StressTensor World::Impl::advance() {
         const T uy = yn - at(yr);
         return ux * ux + uy * uy;
     };
-    // Sums of particle i's pair results in the order of its incidence list, lane by lane: (F_x, F_y)
-    // and (F_t, sticking contacts); the count is a small whole number, exact in a double.
+    // Particle i's sums from pass 1, lane by lane: (F_x, F_y) and (F_t, sticking contacts; a small
+    // whole number, exact in a double); left zero for the next step.
     PairOut* accp = pacc.data();
-    auto gather = [=](std::size_t i, Lanes& f, Lanes& ts, auto scattered) __attribute__((always_inline)) {
-        if constexpr (scattered) {  // summed in pass 1 (ScatterSink); left zero for the next step
-            f = accp[i].f;
-            ts = accp[i].ft_stick;
-            accp[i] = PairOut{};
-            return;
-        }
-        f = Lanes{0.0, 0.0};
-        ts = Lanes{0.0, 0.0};
-        for (uint32_t e = inc_s[i]; e < inc_s[i + 1]; ++e) {
-            const PairOut& o = out[incp[e]];
-            f += o.f;
-            ts += o.ft_stick;
-        }
+    auto gather = [=](std::size_t i, Lanes& f, Lanes& ts) __attribute__((always_inline)) {
+        f = accp[i].f;
+        ts = accp[i].ft_stick;
+        accp[i] = PairOut{};
     };
-    auto kickDrift = [=](std::size_t ib, std::size_t ie, double& disp2_out, int& bad_out, auto scattered) __attribute__((always_inline)) {
+    auto kickDrift = [=](std::size_t ib, std::size_t ie, double& disp2_out, int& bad_out) __attribute__((always_inline)) {
         double disp2 = 0.0;
         int bad = 0;
         Lanes disp2v = {0.0, 0.0};
@@ -525,15 +580,15 @@ StressTensor World::Impl::advance() {
         std::size_t i = ib;
         for (; i + 1 < ie; i += 2) {
             Lanes f0, ts0, f1, ts1;
-            gather(i, f0, ts0, scattered);
-            gather(i + 1, f1, ts1, scattered);
+            gather(i, f0, ts0);
+            gather(i + 1, f1, ts1);
             const Lanes fx = {f0[0], f1[0]}, fy = {f0[1], f1[1]}, ft = {ts0[0], ts1[0]}, st = {ts0[1], ts1[1]};
             const Lanes u2 = kickDriftOf(i, fx, fy, ft, st, okv);
             disp2v = disp2v < u2 ? u2 : disp2v;  // std::max per lane (a NaN is flagged by bad)
         }
         for (; i < ie; ++i) {
             Lanes f, ts;
-            gather(i, f, ts, scattered);
+            gather(i, f, ts);
             disp2 = std::max(disp2, kickDriftOf(i, f[0], f[1], ts[0], ts[1], bad));
         }
         disp2 = std::max(disp2, std::max(disp2v[0], disp2v[1]));
@@ -541,49 +596,84 @@ StressTensor World::Impl::advance() {
         bad_out |= bad | (okv[0] == 0) | (okv[1] == 0);
     };
 
-    auto particlePass = [&](std::size_t ib, std::size_t ie, double& disp2_out, int& bad_out, auto scattered) {
+    auto particlePass = [&](std::size_t ib, std::size_t ie, double& disp2_out, int& bad_out) {
         const auto body = kickDrift;  // a local copy: its captures stay in registers
-        body(ib, ie, disp2_out, bad_out, scattered);
+        body(ib, ie, disp2_out, bad_out);
     };
 
-    const std::size_t pass1_items = kStress ? nblocks : np;
     const int threads = ep.threads;
     // Thread fallback: with engine.threads > 1, every period of kAdaptPeriod steps starts by timing
     // kAdaptProbe steps on the team and kAdaptProbe on one thread, and runs the rest of the period
-    // on whichever was faster. When another process holds a core, the team waits for it at every
-    // step and one thread is faster. The choice never changes results (same bits on any count).
+    // on whichever had the shorter median step (a median, since one step that the machine delayed
+    // made a sum pick the slower way for a whole period). When another process holds a core, the
+    // team waits for it at every step and one thread is faster. A probe (a millisecond or two) is
+    // shorter than the scheduler's slice, so it can miss that the partner core is shared: the
+    // team's steps are timed on, and a window of kAdaptWindow of them that took longer than as
+    // many one-thread steps (at the probe's median) starts a new period, with a new probe. The
+    // choice never changes results (same bits on any count).
     bool single = threads == 1;
-    bool timed = false;
+    bool timed = false, watched = false;
     Clock::time_point t0{};
+    // Started before any probe: the threads' start-up is no part of a team step, and in the first
+    // probe it made the team look slower than one thread for the whole first period.
+    if (threads > 1 && (!team || team->size() != threads)) team = std::make_unique<ThreadTeam>(threads);
     if (threads > 1 && adaptive_threads) {
         const uint64_t phase = adapt_step % kAdaptPeriod;
-        if (phase == 0) adapt_team_s = adapt_single_s = 0.0;
         if (phase < 2 * kAdaptProbe) {
             single = phase >= kAdaptProbe;
             timed = true;
             t0 = Clock::now();
         } else {
-            single = adapt_single_s < adapt_team_s;
+            if (phase == 2 * kAdaptProbe) {
+                auto median = [](std::array<double, kAdaptProbe> v) {
+                    std::nth_element(v.begin(), v.begin() + kAdaptProbe / 2, v.end());
+                    return v[kAdaptProbe / 2];
+                };
+                adapt_single_median = median(adapt_single_dt);
+                adapt_single = adapt_single_median < median(adapt_team_dt);
+                adapt_window_s = 0.0;
+                adapt_window_steps = 0;
+            }
+            single = adapt_single;
+            if (!single) {
+                watched = true;
+                t0 = Clock::now();
+            }
         }
         ++adapt_step;
     }
     if (single) {
         // One thread: no team, no synchronization.
-        max_overlap = pairPass(0, pass1_items, ScatterSink{pacc.data(), minus_one});
-        particlePass(0, n, max_disp2_new, bad_particle, std::true_type{});
+        ScatterSink<true> sink{pacc.data()};
+        max_overlap = pairPass(0, np, sink, false);
+        sink.flush();
+        particlePass(0, n, max_disp2_new, bad_particle);
         if (threads > 1) ++stats.single_thread_steps;
     } else {
-        // Static contiguous chunks, one barrier between the passes. The chunking
-        // changes only who computes what, never the order of a sum: results match one thread.
+        // Each member evaluates, in pair order, the pairs of its disks (indexPairs) and adds to its
+        // own disks' sums only; one barrier, since pass 2 moves disks whose positions other members'
+        // pairs read in pass 1; then pass 2 over its own disks. Who computes what changes, never the
+        // order of a sum: results match one thread.
         constexpr int kMaxThreads = 256;
         double overlap_of[kMaxThreads] = {}, disp2_of[kMaxThreads] = {};
         int bad_of[kMaxThreads] = {};
-        if (!team || team->size() != threads) team = std::make_unique<ThreadTeam>(threads);
-        auto task = [&](int member, int members) {
-            const std::size_t t = static_cast<std::size_t>(member), nt = static_cast<std::size_t>(members);
-            overlap_of[t] = pairPass(pass1_items * t / nt, pass1_items * (t + 1) / nt, RecordSink{out, minus_one});
+        for (uint32_t k : shared_pairs) ut_before[k] = pairs[k].ut;  // before any owner writes its new u_t
+        auto task = [&](int member, int) {
+            const uint32_t lo = member_begin[member], hi = member_begin[member + 1];
+            double overlap = 0.0;
+            for (const PairRun& r : runs_of[member]) {
+                if (r.foreign) {  // no stress here: the pair's owner adds its r (x) F
+                    ForeignSink sink{pacc.data(), ut_before.data()};
+                    overlap = std::max(overlap, pairRange(r.begin, r.end, sink, std::false_type{}, std::false_type{}));
+                } else {
+                    ScatterSink<false> sink{pacc.data(), lo, hi - lo};
+                    overlap = std::max(overlap, pairPass(r.begin, r.end, sink, true));
+                    sink.flush();
+                }
+            }
+            overlap_of[member] = overlap;
             team->barrier();
-            particlePass(n * t / nt, n * (t + 1) / nt, disp2_of[t], bad_of[t], std::false_type{});
+            particlePass(lo, hi, disp2_of[member], bad_of[member]);
         };
         team->run(task);
         for (int t = 0; t < threads; ++t) {
@@ -591,8 +681,36 @@ StressTensor World::Impl::advance() {
             max_disp2_new = std::max(max_disp2_new, disp2_of[t]);
             bad_particle |= bad_of[t];
         }
+        if constexpr (kStress) {
+            // The blocks of several owners, in pair order from their stored terms: the sums that
+            // one thread forms in registers (pairRange).
+            for (uint32_t b : mixed_blocks) {
+                const Lanes* term = stress_terms.data() + 2 * kStressBlock * (block_slot[b] - 1);
+                const std::size_t count = std::min(np, (b + 1) * kStressBlock) - b * kStressBlock;
+                Lanes sx = {0.0, 0.0}, sy = {0.0, 0.0};
+                for (std::size_t k = 0; k < count; ++k) {
+                    sx += term[2 * k];
+                    sy += term[2 * k + 1];
+                }
+                block_sums[4 * b + 0] = sx[0];
+                block_sums[4 * b + 1] = sx[1];
+                block_sums[4 * b + 2] = sy[0];
+                block_sums[4 * b + 3] = sy[1];
+            }
+        }
     }
-    if (timed) (single ? adapt_single_s : adapt_team_s) += std::chrono::duration<double>(Clock::now() - t0).count();
+    if (timed) {
+        const uint64_t phase = (adapt_step - 1) % kAdaptPeriod;
+        (single ? adapt_single_dt[phase - kAdaptProbe] : adapt_team_dt[phase]) =
+            std::chrono::duration<double>(Clock::now() - t0).count();
+    } else if (watched) {
+        adapt_window_s += std::chrono::duration<double>(Clock::now() - t0).count();
+        if (++adapt_window_steps == kAdaptWindow) {
+            if (adapt_window_s > kAdaptWindow * adapt_single_median) adapt_step += kAdaptPeriod - adapt_step % kAdaptPeriod;
+            adapt_window_s = 0.0;
+            adapt_window_steps = 0;
+        }
+    }
 
     StressTensor s;
     if constexpr (kStress) {
@@ -777,7 +895,7 @@ World::World(const WorldState& s, int threads) : m_impl(std::make_unique<Impl>()
     m.m_dmax = m.maxDiameter();
     // A state without a list (e.g. imported) gets one built at the first step.
     m.rebuild_pending = m.x_ref.size() != m.p.size();
-    m.buildIncidence();
+    m.indexPairs();
 }
 
 World::~World() = default;

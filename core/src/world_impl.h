@@ -1,6 +1,7 @@
 // Private state of World, shared by the step loop (world.cc) and the measurements (measure.cc).
 #pragma once
 
+#include <array>
 #include <cmath>
 #include <vector>
 
@@ -27,11 +28,9 @@ inline Lanes sqrtLanes(Lanes v) {
 #endif
 }
 
-// A pair's force evaluation as one of its two disks gathers it (pass 2 of the step): the force on
-// that disk, the tangential force (same for both: MODEL.md §2) and 1.0 while the pair sticks (its
-// dashpot acts on the spins). Stored per pair and role at index 2 pair + role, the value the
-// incidence lists hold, so that the gather reads one 32-byte record per incidence and adds it in
-// two vector additions.
+// A disk's sums over its pairs in one step: the force on it, the tangential forces (same for both
+// disks of a pair: MODEL.md §2) and the count of its sticking contacts (their dashpot acts on the
+// spin), one 32-byte record, added in two vector additions.
 struct alignas(32) PairOut {
     Lanes f;           // (F_x, F_y) on this disk
     Lanes ft_stick;    // (F_t, sticking)
@@ -93,20 +92,31 @@ struct World::Impl {
     // Derived, per storage index.
     std::vector<double> inv_m, inv_I;
 
-    // Verlet list and its per-pair force results from the last force evaluation.
+    // Verlet list, and per disk the sums of its pair forces in the current step.
     std::vector<NeighborPair> pairs;
-    std::vector<PairOut> pout;  // 2 per pair: role 0 (i of the pair), role 1 (j)
-    std::vector<PairOut> pacc;  // 1 per disk: its sums, added in pair order on one thread (all zero between steps)
-    // Per pair, from its image (kx, ky) and L at the last rebuild or restore (buildIncidence; L only
+    std::vector<PairOut> pacc;  // 1 per disk: its sums, added in pair order (all zero between steps)
+    // Per pair, from its image (kx, ky) and L at the last rebuild or restore (indexPairs; L only
     // changes in scaleBox, which forces a rebuild): kx L, ky L and ky as doubles, the factors of the
     // image shift (kx L + ky gamma L, ky L) that do not change between rebuilds.
     std::vector<double> img_kxL, img_kyL, img_ky;
-    // Incidence lists: for particle i, inc[inc_start[i] .. inc_start[i+1]) = 2*pair + role
-    // (role 0: i of the pair, 1: j). Summation in this fixed order makes the result independent
-    // of how many threads run the loop.
-    std::vector<uint32_t> inc_start;
-    std::vector<uint32_t> inc;
 
+    // The team's partition (indexPairs, engine.threads > 1; the "Determinism" note of world.cc).
+    // Member t owns disks [member_begin[t], member_begin[t + 1]) and evaluates, in pair order, every
+    // pair that touches one of them: its own pairs (first disk owned) and its foreign ones (only
+    // the second disk owned), the latter again after their owner, for the sums of its own disk.
+    struct PairRun {
+        uint32_t begin, end;  // pairs [begin, end)
+        bool foreign;
+    };
+    std::vector<uint32_t> member_begin;
+    std::vector<std::vector<PairRun>> runs_of;  // per member, in pair order
+    std::vector<uint32_t> shared_pairs;         // pairs whose two disks have different owners
+    std::vector<double> ut_before;              // per pair: u_t as the step began, read by foreign evaluations
+    // Stress blocks whose pairs have more than one owner: each owner stores its pairs' r (x) F in
+    // stress_terms (2 per pair, in the block's slot), and the block is summed in order after the team.
+    std::vector<uint32_t> block_slot;  // per stress block: 0 if one member owns all its pairs, else 1 + slot
+    std::vector<uint32_t> mixed_blocks;
+    std::vector<Lanes> stress_terms;
     std::vector<double> x_ref, y_ref;
     double strain_ref = 0;
     bool rebuild_pending = true;
@@ -123,8 +133,13 @@ struct World::Impl {
     std::unique_ptr<ThreadTeam> team;  // created at the first step with engine.threads > 1
     // Thread fallback (advance() in world.cc): not part of the state, never changes results.
     bool adaptive_threads = true;
-    uint64_t adapt_step = 0;                       // steps since the first, on engine.threads > 1
-    double adapt_team_s = 0, adapt_single_s = 0;   // time of this period's probes
+    static constexpr std::size_t kAdaptProbe = 32;  // steps timed on each way per period
+    uint64_t adapt_step = 0;                         // steps since the first, on engine.threads > 1
+    std::array<double, kAdaptProbe> adapt_team_dt{}, adapt_single_dt{};  // this period's probe steps, s
+    bool adapt_single = false;                       // this period runs on one thread
+    double adapt_single_median = 0;                  // of this period's one-thread probe, s
+    double adapt_window_s = 0;                       // the team's steps since the probe or the last window
+    int adapt_window_steps = 0;
 
     double offset() const { return shear.strain(time) * L; }  // unwrapped image shift gamma L
     double maxDiameter() const;
@@ -133,7 +148,7 @@ struct World::Impl {
     void deriveInverseMasses();
     void maybeRebuild();
     void rebuild();
-    void buildIncidence();
+    void indexPairs();
     template <bool kStress>
     StressTensor advance();
 

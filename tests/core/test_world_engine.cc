@@ -2,10 +2,12 @@
 // restore, failure detection (docs/MODEL.md §5).
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <map>
 #include <optional>
+#include <random>
 #include <set>
 
 #include "dem/world.h"
@@ -262,6 +264,74 @@ TEST(Determinism, GoldenHashOddSizeThreeThreadsWithStress) {
         }
         EXPECT_EQ(stateHash(w.state()) ^ h, 17995630948431840528ull) << "golden hash changed, threads = " << threads;
     }
+}
+
+// A team member owns a range of disks; a stress block whose pairs all belong to one member is summed
+// in its registers, and a block with pairs of several members from their stored terms afterwards.
+// With 2500 disks (about 6000 pairs, 3 blocks) both kinds occur on 2 and 3 threads, and every
+// step's stress and the final state must be those of one thread.
+TEST(Determinism, TeamStressBlocksOfOneAndOfSeveralOwnersGiveOneThreadsBits) {
+    auto run = [](int threads) {
+        double L;
+        Particles p = randomPacking(2500, 0.84, 9, &L);
+        World w(ContactParams{}, randomStartEngine(threads), std::move(p), L);
+        w.setAdaptiveThreads(false);
+        w.step(200);
+        Oscillation osc;
+        osc.gamma0 = 0.05;
+        osc.omega = 0.01;
+        osc.t_origin = w.time();
+        w.setShear(osc);
+        uint64_t h = 0;
+        for (int k = 0; k < 150; ++k) {
+            const StressTensor s = w.stepMeasuringStress();
+            const double v[4] = {s.xx, s.xy, s.yx, s.yy};
+            h = fnv1a(v, sizeof v, h);
+        }
+        EXPECT_GT(w.stats().pairs, 2u * 2048u) << "fewer than 3 stress blocks: the test would not cover pure blocks";
+        return std::pair{stateHash(w.state()), h};
+    };
+    const auto one = run(1);
+    EXPECT_EQ(run(2), one);
+    EXPECT_EQ(run(3), one);
+}
+
+// A restored state keeps its Verlet list as stored, in any order and orientation (i > j allowed),
+// until its next rebuild. Then a member's own and foreign pairs interleave in pair order; the
+// team must still give one thread's bits.
+TEST(Determinism, TeamHandlesAStoredPairListInAnyOrder) {
+    World w = shearedRun(1);
+    w.step(100);
+    for (const uint64_t before = w.stats().rebuilds; w.stats().rebuilds == before;) w.step();  // a fresh list
+    WorldState s = w.state();
+    ASSERT_FALSE(s.x_ref.empty());
+    int steps = 0;  // as many as the list lasts (a rebuild would sort it again)
+    for (const uint64_t before = w.stats().rebuilds; w.stats().rebuilds == before && steps < 50;) w.step(), ++steps;
+    --steps;
+    ASSERT_GE(steps, 3);
+    std::mt19937_64 rng(5);
+    std::shuffle(s.pairs.begin(), s.pairs.end(), rng);
+    for (std::size_t k = 0; k < s.pairs.size(); k += 3) {  // every third pair seen from its other disk
+        NeighborPair& q = s.pairs[k];
+        std::swap(q.i, q.j);
+        q.kx = -q.kx;
+        q.ky = -q.ky;
+    }
+    uint64_t h[3] = {};
+    for (int threads : {1, 2, 3}) {
+        World r(s, threads);
+        r.setAdaptiveThreads(false);
+        uint64_t stress = 0;
+        for (int k = 0; k < steps; ++k) {
+            const StressTensor t = r.stepMeasuringStress();
+            const double v[4] = {t.xx, t.xy, t.yx, t.yy};
+            stress = fnv1a(v, sizeof v, stress);
+        }
+        EXPECT_EQ(r.stats().rebuilds, 0u);
+        h[threads - 1] = stateHash(r.state()) ^ stress;
+    }
+    EXPECT_EQ(h[1], h[0]);
+    EXPECT_EQ(h[2], h[0]);
 }
 
 // The SimulationError that `steps` steps of `w` throw; none if they run through.
