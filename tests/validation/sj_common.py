@@ -53,15 +53,40 @@ def connect(args) -> tuple[Client, LocalDaemon | None]:
     return d.client(timeout=120), d
 
 
+# A daemon that is restarted, or too busy to answer one poll, is no reason to end a campaign's
+# driver: the jobs live in the daemon's database and go on.
+TRANSIENT = ("UNAVAILABLE", "DEADLINE_EXCEEDED")
+
+
+def poll_jobs(client: Client, ids: Sequence[int], what: str, patience: float = 3600.0,
+              pause: float = 30.0) -> dict[int, dict]:
+    """The jobs in ids as the daemon has them now; on a transient error, tries again every
+    `pause` seconds for up to `patience` seconds before raising it."""
+    first_failure = None
+    while True:
+        try:
+            return {i: client.get_job(i) for i in ids}
+        except shearjam.ShearjamError as e:
+            if e.code not in TRANSIENT:
+                raise
+            now = time.monotonic()
+            first_failure = first_failure or now
+            if now - first_failure > patience:
+                raise
+            log(f"{what}: {e.code} from the daemon; trying again in {pause:.0f} s "
+                f"(for {patience - (now - first_failure):.0f} s more)")
+            time.sleep(pause)
+
+
 def wait_jobs(client: Client, ids: Sequence[int], what: str, poll: float = 5.0,
-              max_seconds: float = 0) -> dict[int, dict]:
+              max_seconds: float = 0, retry_pause: float = 30.0) -> dict[int, dict]:
     """Polls until every job in ids is terminal (or max_seconds have passed, when > 0); logs a
     progress line now and then. Returns the jobs as last seen."""
     ids = list(dict.fromkeys(int(i) for i in ids))
     last_log = 0.0
     t0 = time.monotonic()
     while True:
-        jobs = {i: client.get_job(i) for i in ids}
+        jobs = poll_jobs(client, ids, what, pause=retry_pause)
         left = [j for j in jobs.values() if j["state"] not in TERMINAL]
         if not left or time.monotonic() - last_log > 30:
             frac = np.mean([1.0 if j["state"] in TERMINAL else j["progress"]["fraction"] for j in jobs.values()])

@@ -261,3 +261,39 @@ def test_bisected_crossings_keep_theta_apart_except_for_phi_iso(tmp_path):
     assert got["phi_sj_bisected"]["value"] == pytest.approx(0.79) and got["phi_sj_bisected"]["seeds"] == [1, 2]
     assert got["phi_sj_bisected"]["paper"] == 0.795 and got["phi_th_g4_thetapi2_bisected"]["value"] == pytest.approx(0.80)
     assert got["phi_th_g1_thetapi2_bisected"]["thetas"] == [math.pi / 2]
+
+
+def test_a_driver_outlives_a_daemon_that_stops_answering_for_a_while():
+    """A long campaign's driver polls its jobs for hours; a daemon restarted meanwhile, or too busy
+    to answer one call in time, must not end it (the jobs go on in the daemon's database). Any
+    other error still ends it at once."""
+    sys.path.insert(0, HERE)
+    import sj_common  # puts the client on the path
+
+    import shearjam
+
+    class Flaky:
+        calls = 0
+
+        def get_job(self, i):
+            Flaky.calls += 1
+            if Flaky.calls <= 3:
+                raise shearjam.ShearjamError("no answer", code="DEADLINE_EXCEEDED" if Flaky.calls % 2 else "UNAVAILABLE")
+            return {"id": i, "state": "SUCCEEDED", "progress": {"fraction": 1.0}}
+
+    jobs = sj_common.wait_jobs(Flaky(), [7, 8], "test", poll=0, retry_pause=0)
+    assert sorted(jobs) == [7, 8] and all(j["state"] == "SUCCEEDED" for j in jobs.values())
+
+    class Gone:
+        def get_job(self, i):
+            raise shearjam.NotFound(f"no job {i}")
+
+    with pytest.raises(shearjam.NotFound):
+        sj_common.poll_jobs(Gone(), [7], "test", pause=0)
+
+    class Down:
+        def get_job(self, i):
+            raise shearjam.ServerUnavailable("connection refused")
+
+    with pytest.raises(shearjam.ServerUnavailable):  # past its patience it gives up
+        sj_common.poll_jobs(Down(), [7], "test", patience=0.0, pause=0)
