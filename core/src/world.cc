@@ -375,7 +375,7 @@ StressTensor World::Impl::advance() {
         sink.put(k, i, j, Lanes{fx, fy}, Lanes{c.ft, c.sliding ? 0.0 : 1.0});
         return PairResult{fx, fy, g.dx, g.dy, -c.un / g.dij};
     };
-    // Pairs k and k + 1 at once, one per lane: pairForce's operations in the same order in each
+    // Pairs k and k + 1 at once, one per lane (false when both are apart): pairForce's operations in the same order in each
     // lane (evalContact written out for Lanes), so the same bits. Both lanes compute the contact
     // law; an apart pair's lane is then replaced by pairForce's apart results (zeros, history
     // erased). The zero force of an apart pair reaches j as -0.0 here and +0.0 in pairForce: the
@@ -407,7 +407,7 @@ StressTensor World::Impl::advance() {
             sink.setUt(q1, k + 1, 0.0);
             r0 = PairResult{0.0, 0.0, dx[0], dy[0], 0.0};
             r1 = PairResult{0.0, 0.0, dx[1], dy[1], 0.0};
-            return;
+            return false;
         }
         // Laboratory relative velocity: c_i - c_j + gdot dy e_x (MODEL.md §3).
         const Lanes dvx = of(pcx, i0, i1) - of(pcx, j0, j1) + gdot_half * dy;
@@ -445,6 +445,7 @@ StressTensor World::Impl::advance() {
         sink.put(k + 1, i1, j1, Lanes{fx[1], fy[1]}, Lanes{ftm[1], stick[1]});
         r0 = PairResult{fx[0], fy[0], dx[0], dy[0], overlap[0]};
         r1 = PairResult{fx[1], fy[1], dx[1], dy[1], overlap[1]};
+        return true;
     };
     // Pass 1 over pairs [kb, ke), results to `sink`; returns the largest overlap. With stress the
     // range lies in one stress block and adds its pairs' r (x) F: summed in registers and stored as
@@ -478,9 +479,12 @@ StressTensor World::Impl::advance() {
             std::size_t k = kb;
             for (; k + 1 < ke; k += 2) {
                 PairResult r0, r1;
-                force2(k, r0, r1, sink);
-                add(r0, k);  // pair order kept: k, then k + 1
-                add(r1, k + 1);
+                // Two apart pairs add exact zeros to the sums (a sum begun at +0.0 stays as it
+                // is), so they are skipped; a stored term is written whatever it is.
+                if (force2(k, r0, r1, sink) || decltype(terms)::value) {
+                    add(r0, k);  // pair order kept: k, then k + 1
+                    add(r1, k + 1);
+                }
             }
             if (k < ke) add(force(k, sink), k);
             if constexpr (!decltype(terms)::value) {
@@ -493,8 +497,7 @@ StressTensor World::Impl::advance() {
             std::size_t k = kb;
             for (; k + 1 < ke; k += 2) {
                 PairResult r0, r1;
-                force2(k, r0, r1, sink);
-                overlap = std::max(overlap, std::max(r0.overlap, r1.overlap));
+                if (force2(k, r0, r1, sink)) overlap = std::max(overlap, std::max(r0.overlap, r1.overlap));
             }
             if (k < ke) overlap = std::max(overlap, force(k, sink).overlap);
         }
