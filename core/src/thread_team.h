@@ -43,18 +43,6 @@ public:
         for (int r; (r = m_remaining.load(std::memory_order_acquire)) != 0;) waitWhile(m_remaining, r);
     }
 
-    // All members meet here (callable from inside a task).
-    void barrier() {
-        const uint32_t gen = m_barrier_generation.load(std::memory_order_acquire);
-        if (m_barrier_count.fetch_add(1, std::memory_order_acq_rel) + 1 == m_size) {
-            m_barrier_count.store(0, std::memory_order_relaxed);
-            m_barrier_generation.fetch_add(1, std::memory_order_acq_rel);
-            m_barrier_generation.notify_all();
-        } else {
-            waitWhile(m_barrier_generation, gen);
-        }
-    }
-
 private:
     static void relax() {
 #if defined(__x86_64__) || defined(__i386__)
@@ -89,8 +77,6 @@ private:
     std::atomic<uint32_t> m_generation{0};  // 32-bit: wait/notify map straight onto a futex
     std::atomic<int> m_remaining{0};
     std::atomic<bool> m_stop{false};
-    std::atomic<int> m_barrier_count{0};
-    std::atomic<uint32_t> m_barrier_generation{0};
 };
 
 }  // namespace dem

@@ -279,6 +279,7 @@ void World::Impl::indexPairs() {
     for (int t = 0; t < members; ++t)
         std::fill(owner.begin() + member_begin[t], owner.begin() + member_begin[t + 1], static_cast<uint8_t>(t));
     runs_of.assign(members, {});
+    for (auto* v : {&next_x, &next_y, &next_cx, &next_cy, &next_w}) v->resize(n);
     shared_pairs.clear();
     ut_before.resize(np);  // written for the shared pairs before each team step
     auto append = [&](int t, uint32_t k, bool foreign) {
@@ -528,7 +529,13 @@ StressTensor World::Impl::advance() {
     // the same operations in the same order in every lane, so the same bits as one at a time.
     // Returns the squared non-affine displacement(s); flags a particle that is non-finite or outran
     // the skin (T = double: sets bad; Lanes: clears that lane of the ok mask).
-    auto kickDriftOf = [=](std::size_t i, auto fx, auto fy, auto ft, auto sticking, auto& bad) __attribute__((always_inline)) {
+    // Where the new positions and velocities go: in place on one thread; on a team into next_*,
+    // swapped in after the team, since other members' pairs read the old ones meanwhile.
+    struct StateOut {
+        double *x, *y, *cx, *cy, *w;
+    };
+    auto kickDriftOf = [=](std::size_t i, auto fx, auto fy, auto ft, auto sticking, auto& bad,
+                           const StateOut& o) __attribute__((always_inline)) {
         using T = decltype(fx);
         auto at = [i](const double* a) __attribute__((always_inline)) {
             T v;
@@ -548,11 +555,11 @@ StressTensor World::Impl::advance() {
         const T y_mid = y_old + 0.5 * dt * cy;
         const T xn = at(px) + dt * cx + dgamma * y_mid;
         const T yn = y_old + dt * cy;
-        put(pcx, cx);
-        put(pcy, cy);
-        put(pw, w);
-        put(px, xn);
-        put(py, yn);
+        put(o.cx, cx);
+        put(o.cy, cy);
+        put(o.w, w);
+        put(o.x, xn);
+        put(o.y, yn);
         const T step2 = dt * dt * (cx * cx + cy * cy);
         const T sum = xn + yn + cx + cy + w;
         if constexpr (std::is_same_v<T, double>) {
@@ -575,7 +582,8 @@ StressTensor World::Impl::advance() {
         ts = accp[i].ft_stick;
         accp[i] = PairOut{};
     };
-    auto kickDrift = [=](std::size_t ib, std::size_t ie, double& disp2_out, int& bad_out) __attribute__((always_inline)) {
+    auto kickDrift = [=](std::size_t ib, std::size_t ie, double& disp2_out, int& bad_out,
+                         const StateOut& o) __attribute__((always_inline)) {
         double disp2 = 0.0;
         int bad = 0;
         Lanes disp2v = {0.0, 0.0};
@@ -586,22 +594,22 @@ StressTensor World::Impl::advance() {
             gather(i, f0, ts0);
             gather(i + 1, f1, ts1);
             const Lanes fx = {f0[0], f1[0]}, fy = {f0[1], f1[1]}, ft = {ts0[0], ts1[0]}, st = {ts0[1], ts1[1]};
-            const Lanes u2 = kickDriftOf(i, fx, fy, ft, st, okv);
+            const Lanes u2 = kickDriftOf(i, fx, fy, ft, st, okv, o);
             disp2v = disp2v < u2 ? u2 : disp2v;  // std::max per lane (a NaN is flagged by bad)
         }
         for (; i < ie; ++i) {
             Lanes f, ts;
             gather(i, f, ts);
-            disp2 = std::max(disp2, kickDriftOf(i, f[0], f[1], ts[0], ts[1], bad));
+            disp2 = std::max(disp2, kickDriftOf(i, f[0], f[1], ts[0], ts[1], bad, o));
         }
         disp2 = std::max(disp2, std::max(disp2v[0], disp2v[1]));
         disp2_out = std::max(disp2_out, disp2);
         bad_out |= bad | (okv[0] == 0) | (okv[1] == 0);
     };
 
-    auto particlePass = [&](std::size_t ib, std::size_t ie, double& disp2_out, int& bad_out) {
+    auto particlePass = [&](std::size_t ib, std::size_t ie, double& disp2_out, int& bad_out, const StateOut& o) {
         const auto body = kickDrift;  // a local copy: its captures stay in registers
-        body(ib, ie, disp2_out, bad_out);
+        body(ib, ie, disp2_out, bad_out, o);
     };
 
     const int threads = ep.threads;
@@ -650,17 +658,19 @@ StressTensor World::Impl::advance() {
         ScatterSink<true> sink{pacc.data()};
         max_overlap = pairPass(0, np, sink, false);
         sink.flush();
-        particlePass(0, n, max_disp2_new, bad_particle);
+        particlePass(0, n, max_disp2_new, bad_particle, StateOut{px, py, pcx, pcy, pw});
         if (threads > 1) ++stats.single_thread_steps;
     } else {
         // Each member evaluates, in pair order, the pairs of its disks (indexPairs) and adds to its
-        // own disks' sums only; one barrier, since pass 2 moves disks whose positions other members'
-        // pairs read in pass 1; then pass 2 over its own disks. Who computes what changes, never the
-        // order of a sum: results match one thread.
+        // own disks' sums only, then kicks and drifts its own disks into next_*: the old positions,
+        // which other members' pairs read, stay as they are until the team has finished, so the
+        // step's one synchronisation is its end. Who computes what changes, never the order of a
+        // sum: results match one thread.
         constexpr int kMaxThreads = 256;
         double overlap_of[kMaxThreads] = {}, disp2_of[kMaxThreads] = {};
         int bad_of[kMaxThreads] = {};
         for (uint32_t k : shared_pairs) ut_before[k] = pairs[k].ut;  // before any owner writes its new u_t
+        const StateOut next{next_x.data(), next_y.data(), next_cx.data(), next_cy.data(), next_w.data()};
         auto task = [&](int member, int) {
             const uint32_t lo = member_begin[member], hi = member_begin[member + 1];
             double overlap = 0.0;
@@ -675,10 +685,14 @@ StressTensor World::Impl::advance() {
                 }
             }
             overlap_of[member] = overlap;
-            team->barrier();
-            particlePass(lo, hi, disp2_of[member], bad_of[member]);
+            particlePass(lo, hi, disp2_of[member], bad_of[member], next);
         };
         team->run(task);
+        std::swap(p.x, next_x);
+        std::swap(p.y, next_y);
+        std::swap(p.cx, next_cx);
+        std::swap(p.cy, next_cy);
+        std::swap(p.w, next_w);
         for (int t = 0; t < threads; ++t) {
             max_overlap = std::max(max_overlap, overlap_of[t]);
             max_disp2_new = std::max(max_disp2_new, disp2_of[t]);

@@ -109,6 +109,7 @@ struct World::Impl {
         bool foreign;
     };
     std::vector<uint32_t> member_begin;
+    std::vector<double> next_x, next_y, next_cx, next_cy, next_w;  // a team step's new state, swapped into p
     std::vector<std::vector<PairRun>> runs_of;  // per member, in pair order
     std::vector<uint32_t> shared_pairs;         // pairs whose two disks have different owners
     std::vector<double> ut_before;              // per pair: u_t as the step began, read by foreign evaluations
