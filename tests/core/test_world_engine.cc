@@ -244,25 +244,34 @@ TEST(Determinism, GoldenHash) {
 // team of 3 (chunks of 133 and 134 disks starting at odd indices) and the stress of every step
 // folded into the hash. The hash was taken with the engine before the vector paths (main at
 // 7c01f2c, one thread); 1 and 3 threads must both reproduce it.
+// A random packing of n disks at phi = 0.84 relaxed for `relax` steps, then sheared (gamma0 = 0.05,
+// omega = 0.01) for `steps` steps measuring the stress of each: the final state's hash and the
+// stresses' hash (begun at h).
+std::pair<uint64_t, uint64_t> shearMeasuringStress(std::size_t n, uint64_t seed, int threads, int relax, int steps,
+                                                   uint64_t h = 0) {
+    double L;
+    Particles p = randomPacking(n, 0.84, seed, &L);
+    World w(ContactParams{}, randomStartEngine(threads), std::move(p), L);
+    w.setAdaptiveThreads(false);
+    w.step(relax);
+    Oscillation osc;
+    osc.gamma0 = 0.05;
+    osc.omega = 0.01;
+    osc.t_origin = w.time();
+    w.setShear(osc);
+    for (int k = 0; k < steps; ++k) {
+        const StressTensor s = w.stepMeasuringStress();
+        const double v[4] = {s.xx, s.xy, s.yx, s.yy};
+        h = fnv1a(v, sizeof v, h);
+    }
+    EXPECT_GT(w.stats().pairs, 0u);
+    return {stateHash(w.state()), h};
+}
+
 TEST(Determinism, GoldenHashOddSizeThreeThreadsWithStress) {
     for (int threads : {1, 3}) {
-        double L;
-        Particles p = randomPacking(401, 0.84, 5, &L);
-        World w(ContactParams{}, randomStartEngine(threads), std::move(p), L);
-        w.setAdaptiveThreads(false);
-        w.step(300);
-        Oscillation osc;
-        osc.gamma0 = 0.05;
-        osc.omega = 0.01;
-        osc.t_origin = w.time();
-        w.setShear(osc);
-        uint64_t h = 0x9e3779b97f4a7c15ull;
-        for (int k = 0; k < 400; ++k) {
-            const StressTensor s = w.stepMeasuringStress();
-            const double v[4] = {s.xx, s.xy, s.yx, s.yy};
-            h = fnv1a(v, sizeof v, h);
-        }
-        EXPECT_EQ(stateHash(w.state()) ^ h, 17995630948431840528ull) << "golden hash changed, threads = " << threads;
+        const auto [state, stress] = shearMeasuringStress(401, 5, threads, 300, 400, 0x9e3779b97f4a7c15ull);
+        EXPECT_EQ(state ^ stress, 17995630948431840528ull) << "golden hash changed, threads = " << threads;
     }
 }
 
@@ -271,29 +280,14 @@ TEST(Determinism, GoldenHashOddSizeThreeThreadsWithStress) {
 // With 2500 disks (about 6000 pairs, 3 blocks) both kinds occur on 2 and 3 threads, and every
 // step's stress and the final state must be those of one thread.
 TEST(Determinism, TeamStressBlocksOfOneAndOfSeveralOwnersGiveOneThreadsBits) {
-    auto run = [](int threads) {
-        double L;
-        Particles p = randomPacking(2500, 0.84, 9, &L);
-        World w(ContactParams{}, randomStartEngine(threads), std::move(p), L);
-        w.setAdaptiveThreads(false);
-        w.step(200);
-        Oscillation osc;
-        osc.gamma0 = 0.05;
-        osc.omega = 0.01;
-        osc.t_origin = w.time();
-        w.setShear(osc);
-        uint64_t h = 0;
-        for (int k = 0; k < 150; ++k) {
-            const StressTensor s = w.stepMeasuringStress();
-            const double v[4] = {s.xx, s.xy, s.yx, s.yy};
-            h = fnv1a(v, sizeof v, h);
-        }
-        EXPECT_GT(w.stats().pairs, 2u * 2048u) << "fewer than 3 stress blocks: the test would not cover pure blocks";
-        return std::pair{stateHash(w.state()), h};
-    };
-    const auto one = run(1);
-    EXPECT_EQ(run(2), one);
-    EXPECT_EQ(run(3), one);
+    double L;
+    Particles probe = randomPacking(2500, 0.84, 9, &L);
+    World w(ContactParams{}, randomStartEngine(1), std::move(probe), L);
+    w.step(1);
+    ASSERT_GT(w.stats().pairs, 2u * 2048u) << "fewer than 3 stress blocks: the test would not cover pure blocks";
+    const auto one = shearMeasuringStress(2500, 9, 1, 200, 150);
+    EXPECT_EQ(shearMeasuringStress(2500, 9, 2, 200, 150), one);
+    EXPECT_EQ(shearMeasuringStress(2500, 9, 3, 200, 150), one);
 }
 
 // A restored state keeps its Verlet list as stored, in any order and orientation (i > j allowed),
