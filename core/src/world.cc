@@ -376,8 +376,8 @@ StressTensor World::Impl::advance() {
         sink.put(k, i, j, Lanes{fx, fy}, Lanes{c.ft, c.sliding ? 0.0 : 1.0});
         return PairResult{fx, fy, g.dx, g.dy, -c.un / g.dij};
     };
-    // Pairs k and k + 1 at once, one per lane (false when both are apart): pairForce's operations in the same order in each
-    // lane (evalContact written out for Lanes), so the same bits. Both lanes compute the contact
+    // Pairs k and k + 1 at once, one per lane (returns false when both are apart): pairForce's
+    // operations in the same order in each lane (evalContact written out for Lanes), so the same bits. Both lanes compute the contact
     // law; an apart pair's lane is then replaced by pairForce's apart results (zeros, history
     // erased). The zero force of an apart pair reaches j as -0.0 here and +0.0 in pairForce: the
     // same sums, since a sum begun at +0.0 is never -0.0 and adding a zero leaves it unchanged.
