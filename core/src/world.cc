@@ -377,9 +377,9 @@ StressTensor World::Impl::advance() {
         return PairResult{fx, fy, g.dx, g.dy, -c.un / g.dij};
     };
     // Pairs k and k + 1 at once, one per lane (returns false when both are apart): pairForce's
-    // operations in the same order in each lane (evalContact written out for Lanes), so the same bits. Both lanes compute the contact
-    // law; an apart pair's lane is then replaced by pairForce's apart results (zeros, history
-    // erased). The zero force of an apart pair reaches j as -0.0 here and +0.0 in pairForce: the
+    // operations in the same order in each lane (evalContact written out for Lanes), so the same
+    // bits. Both lanes compute the contact law; an apart pair's lane is then replaced by
+    // pairForce's apart results (zeros, history erased). The zero force of an apart pair reaches j as -0.0 here and +0.0 in pairForce: the
     // same sums, since a sum begun at +0.0 is never -0.0 and adding a zero leaves it unchanged.
     const double *kxL = img_kxL.data(), *kyL = img_kyL.data(), *kyd = img_ky.data();
     auto at2 = [](const double* a, std::size_t k) __attribute__((always_inline)) {
