@@ -27,7 +27,8 @@ namespace {
 
 constexpr std::size_t kStressBlock = 2048;  // pairs per stress partial sum
 // Thread fallback (see advance): a probe of 2 x 32 steps every 4096 costs at most ~5 % when the
-// team is 8x slower than one thread, and notices a change of load within 4096 steps.
+// team is 8x slower than one thread; a load that arrives while the team runs is noticed within a
+// window of 256 team steps, one that leaves while one thread runs within 4096 steps.
 constexpr uint64_t kAdaptPeriod = 4096;  // and World::Impl::kAdaptProbe = 32
 constexpr int kAdaptWindow = 256;
 using Clock = std::chrono::steady_clock;
@@ -300,13 +301,10 @@ void World::Impl::indexPairs() {
         }
         if (owner[pairs[k / kStressBlock * kStressBlock].i] != oi) block_slot[k / kStressBlock] = 1;
     }
-    mixed_blocks.clear();
-    for (uint32_t b = 0; b < nblocks; ++b)
-        if (block_slot[b]) {
-            mixed_blocks.push_back(b);
-            block_slot[b] = static_cast<uint32_t>(mixed_blocks.size());
-        }
-    stress_terms.resize(2 * kStressBlock * mixed_blocks.size());
+    uint32_t mixed = 0;
+    for (uint32_t& slot : block_slot)
+        if (slot) slot = ++mixed;
+    stress_terms.resize(2 * kStressBlock * mixed);
 }
 
 // One leapfrog step (MODEL.md §4). Time levels:
@@ -326,7 +324,7 @@ StressTensor World::Impl::advance() {
     const double dgamma = shear.strain(time + dt) - shear.strain(time);
     const double max_step2 = 0.25 * ep.skin * ep.skin;
     const std::size_t nblocks = kStress ? (np + kStressBlock - 1) / kStressBlock : 0;
-    if constexpr (kStress) block_sums.resize(4 * nblocks);  // grows once; no allocation in steady state
+    if constexpr (kStress) block_sums.resize(2 * nblocks);  // grows once; no allocation in steady state
 
     double max_overlap = 0.0;
     double max_disp2_new = 0.0;
@@ -379,8 +377,9 @@ StressTensor World::Impl::advance() {
     // Pairs k and k + 1 at once, one per lane (returns false when both are apart): pairForce's
     // operations in the same order in each lane (evalContact written out for Lanes), so the same
     // bits. Both lanes compute the contact law; an apart pair's lane is then replaced by
-    // pairForce's apart results (zeros, history erased). The zero force of an apart pair reaches j as -0.0 here and +0.0 in pairForce: the
-    // same sums, since a sum begun at +0.0 is never -0.0 and adding a zero leaves it unchanged.
+    // pairForce's apart results (zeros, history erased). The zero force of an apart pair reaches j
+    // as -0.0 here and +0.0 in pairForce: the same sums, since a sum begun at +0.0 is never -0.0
+    // and adding a zero leaves it unchanged.
     const double *kxL = img_kxL.data(), *kyL = img_kyL.data(), *kyd = img_ky.data();
     auto at2 = [](const double* a, std::size_t k) __attribute__((always_inline)) {
         Lanes v;
@@ -489,10 +488,8 @@ StressTensor World::Impl::advance() {
             }
             if (k < ke) add(force(k, sink), k);
             if constexpr (!decltype(terms)::value) {
-                block_sums[4 * b + 0] = sx[0];
-                block_sums[4 * b + 1] = sx[1];
-                block_sums[4 * b + 2] = sy[0];
-                block_sums[4 * b + 3] = sy[1];
+                block_sums[2 * b] = sx;
+                block_sums[2 * b + 1] = sy;
             }
         } else {
             std::size_t k = kb;
@@ -701,7 +698,8 @@ StressTensor World::Impl::advance() {
         if constexpr (kStress) {
             // The blocks of several owners, in pair order from their stored terms: the sums that
             // one thread forms in registers (pairRange).
-            for (uint32_t b : mixed_blocks) {
+            for (std::size_t b = 0; b < nblocks; ++b) {
+                if (!block_slot[b]) continue;
                 const Lanes* term = stress_terms.data() + 2 * kStressBlock * (block_slot[b] - 1);
                 const std::size_t count = std::min(np, (b + 1) * kStressBlock) - b * kStressBlock;
                 Lanes sx = {0.0, 0.0}, sy = {0.0, 0.0};
@@ -709,10 +707,8 @@ StressTensor World::Impl::advance() {
                     sx += term[2 * k];
                     sy += term[2 * k + 1];
                 }
-                block_sums[4 * b + 0] = sx[0];
-                block_sums[4 * b + 1] = sx[1];
-                block_sums[4 * b + 2] = sy[0];
-                block_sums[4 * b + 3] = sy[1];
+                block_sums[2 * b] = sx;
+                block_sums[2 * b + 1] = sy;
             }
         }
     }
@@ -733,10 +729,10 @@ StressTensor World::Impl::advance() {
     if constexpr (kStress) {
         const double a = -1.0 / (L * L);  // sigma_ab = -(1/L^2) sum r_a F_b (MODEL.md §6)
         for (std::size_t b = 0; b < nblocks; ++b) {
-            s.xx += block_sums[4 * b + 0];
-            s.xy += block_sums[4 * b + 1];
-            s.yx += block_sums[4 * b + 2];
-            s.yy += block_sums[4 * b + 3];
+            s.xx += block_sums[2 * b][0];
+            s.xy += block_sums[2 * b][1];
+            s.yx += block_sums[2 * b + 1][0];
+            s.yy += block_sums[2 * b + 1][1];
         }
         s.xx *= a;
         s.xy *= a;

@@ -116,7 +116,6 @@ struct World::Impl {
     // Stress blocks whose pairs have more than one owner: each owner stores its pairs' r (x) F in
     // stress_terms (2 per pair, in the block's slot), and the block is summed in order after the team.
     std::vector<uint32_t> block_slot;  // per stress block: 0 if one member owns all its pairs, else 1 + slot
-    std::vector<uint32_t> mixed_blocks;
     std::vector<Lanes> stress_terms;
     std::vector<double> x_ref, y_ref;
     double strain_ref = 0;
@@ -124,7 +123,7 @@ struct World::Impl {
     double max_disp2 = 0;          // largest squared non-affine displacement since the rebuild
     bool max_disp2_valid = false;  // measured by the last drift under the current schedule
     double m_dmax = 0;             // largest diameter, at the last rebuild
-    std::vector<double> block_sums;
+    std::vector<Lanes> block_sums;  // 2 per stress block: (sxx, sxy), (syx, syy)
 
     // Cell list scratch (reused between rebuilds; never touched by the step loop).
     std::vector<uint32_t> cell_start, perm;
