@@ -8,7 +8,7 @@ target_link_libraries(noise_check PRIVATE dem_protocols)
 target_compile_options(noise_check PRIVATE -O2)
 
 add_executable(relaxation_scan relaxation_scan.cc)
-target_link_libraries(relaxation_scan PRIVATE dem_protocols)
+target_link_libraries(relaxation_scan PRIVATE dem_protocols dem_codec)
 target_compile_options(relaxation_scan PRIVATE -O2)
 
 # The campaign's data pipeline (reproduce_paper.py --tiny through a real daemon, export, resume,
