@@ -28,8 +28,11 @@ namespace {
 constexpr std::size_t kStressBlock = 2048;  // pairs per stress partial sum
 // Thread fallback (see advance): a probe of 2 x 32 steps every 4096 costs at most ~5 % when the
 // team is 8x slower than one thread; a load that arrives while the team runs is noticed within a
-// window of 256 team steps, one that leaves while one thread runs within 4096 steps.
+// window of 256 team steps. A period that chose one thread lasts 512 steps, and each further
+// choice of one thread in a row doubles it up to 4096: a probe misled by a moment's load on an
+// idle machine then costs 512 one-thread steps, not 4096, and a lasting load still costs ~5 %.
 constexpr uint64_t kAdaptPeriod = 4096;  // and World::Impl::kAdaptProbe = 32
+constexpr uint64_t kAdaptFirstSinglePeriod = 512;
 constexpr int kAdaptWindow = 256;
 using Clock = std::chrono::steady_clock;
 
@@ -610,7 +613,8 @@ StressTensor World::Impl::advance() {
     };
 
     const int threads = ep.threads;
-    // Thread fallback: with engine.threads > 1, every period of kAdaptPeriod steps starts by timing
+    // Thread fallback: with engine.threads > 1, every period (kAdaptPeriod steps, shorter after a
+    // choice of one thread: kAdaptFirstSinglePeriod) starts by timing
     // kAdaptProbe steps on the team and kAdaptProbe on one thread, and runs the rest of the period
     // on whichever had the shorter median step (a median, since one step that the machine delayed
     // made a sum pick the slower way for a whole period). When another process holds a core, the
@@ -621,15 +625,17 @@ StressTensor World::Impl::advance() {
     // choice never changes results (same bits on any count).
     bool single = threads == 1;
     bool timed = false, watched = false;
+    uint64_t probe_phase = 0;  // this step's place in the probe, when timed
     Clock::time_point t0{};
     // Started before any probe: the threads' start-up is no part of a team step, and in the first
     // probe it made the team look slower than one thread for the whole first period.
     if (threads > 1 && (!team || team->size() != threads)) team = std::make_unique<ThreadTeam>(threads);
     if (threads > 1 && adaptive_threads) {
-        const uint64_t phase = adapt_step % kAdaptPeriod;
+        const uint64_t phase = adapt_phase;
         if (phase < 2 * kAdaptProbe) {
             single = phase >= kAdaptProbe;
             timed = true;
+            probe_phase = phase;
             t0 = Clock::now();
         } else {
             if (phase == 2 * kAdaptProbe) {
@@ -639,6 +645,9 @@ StressTensor World::Impl::advance() {
                 };
                 adapt_single_median = median(adapt_single_dt);
                 adapt_single = adapt_single_median < median(adapt_team_dt);
+                adapt_single_streak = adapt_single ? std::min(adapt_single_streak + 1, 4) : 0;
+                adapt_period = adapt_single ? kAdaptFirstSinglePeriod << (adapt_single_streak - 1)  // 512 ... 4096
+                                            : kAdaptPeriod;
                 adapt_window_s = 0.0;
                 adapt_window_steps = 0;
             }
@@ -648,7 +657,7 @@ StressTensor World::Impl::advance() {
                 t0 = Clock::now();
             }
         }
-        ++adapt_step;
+        if (++adapt_phase == adapt_period) adapt_phase = 0;
     }
     if (single) {
         // One thread: no team, no synchronization.
@@ -713,13 +722,12 @@ StressTensor World::Impl::advance() {
         }
     }
     if (timed) {
-        const uint64_t phase = (adapt_step - 1) % kAdaptPeriod;
-        (single ? adapt_single_dt[phase - kAdaptProbe] : adapt_team_dt[phase]) =
+        (single ? adapt_single_dt[probe_phase - kAdaptProbe] : adapt_team_dt[probe_phase]) =
             std::chrono::duration<double>(Clock::now() - t0).count();
     } else if (watched) {
         adapt_window_s += std::chrono::duration<double>(Clock::now() - t0).count();
         if (++adapt_window_steps == kAdaptWindow) {
-            if (adapt_window_s > kAdaptWindow * adapt_single_median) adapt_step += kAdaptPeriod - adapt_step % kAdaptPeriod;
+            if (adapt_window_s > kAdaptWindow * adapt_single_median) adapt_phase = 0;  // a new period, a new probe
             adapt_window_s = 0.0;
             adapt_window_steps = 0;
         }

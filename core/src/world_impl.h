@@ -134,7 +134,9 @@ struct World::Impl {
     // Thread fallback (advance() in world.cc): not part of the state, never changes results.
     bool adaptive_threads = true;
     static constexpr std::size_t kAdaptProbe = 32;  // steps timed on each way per period
-    uint64_t adapt_step = 0;                         // steps since the first, on engine.threads > 1
+    uint64_t adapt_phase = 0;                        // steps into this period
+    uint64_t adapt_period = UINT64_MAX;              // this period's length, set by its probe's choice
+    int adapt_single_streak = 0;                     // periods in a row that chose one thread
     std::array<double, kAdaptProbe> adapt_team_dt{}, adapt_single_dt{};  // this period's probe steps, s
     bool adapt_single = false;                       // this period runs on one thread
     double adapt_single_median = 0;                  // of this period's one-thread probe, s
