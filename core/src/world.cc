@@ -26,13 +26,14 @@ namespace dem {
 namespace {
 
 constexpr std::size_t kStressBlock = 2048;  // pairs per stress partial sum
-// Thread fallback (see advance): a probe of 2 x 32 steps every 4096 costs at most ~5 % when the
-// team is 8x slower than one thread; a load that arrives while the team runs is noticed within a
-// window of 256 team steps. A period that chose one thread lasts 512 steps, and each further
-// choice of one thread in a row doubles it up to 4096: a probe misled by a moment's load on an
-// idle machine then costs 512 one-thread steps, not 4096, and a lasting load still costs ~5 %.
+// Thread fallback (see advance): a probe of 32 one-thread steps, then 32 team steps (8 when all 8
+// were slower than one thread), every 4096 steps; a load that arrives while the team runs is
+// noticed within a window of 256 team steps. A period that chose one thread lasts 512 steps, and
+// each further choice of one thread in a row doubles it up to 4096: a probe misled by a moment's
+// load on an idle machine then costs 512 one-thread steps, not 4096.
 constexpr uint64_t kAdaptPeriod = 4096;  // and World::Impl::kAdaptProbe = 32
 constexpr uint64_t kAdaptFirstSinglePeriod = 512;
+constexpr std::size_t kAdaptProbeCut = 8;
 constexpr int kAdaptWindow = 256;
 using Clock = std::chrono::steady_clock;
 
@@ -615,7 +616,8 @@ StressTensor World::Impl::advance() {
     const int threads = ep.threads;
     // Thread fallback: with engine.threads > 1, every period (kAdaptPeriod steps, shorter after a
     // choice of one thread: kAdaptFirstSinglePeriod) starts by timing
-    // kAdaptProbe steps on the team and kAdaptProbe on one thread, and runs the rest of the period
+    // kAdaptProbe steps on one thread and kAdaptProbe on the team (cut short at kAdaptProbeCut
+    // when the team is plainly the slower), and runs the rest of the period
     // on whichever had the shorter median step (a median, since one step that the machine delayed
     // made a sum pick the slower way for a whole period). When another process holds a core, the
     // team waits for it at every step and one thread is faster. A probe (a millisecond or two) is
@@ -633,7 +635,7 @@ StressTensor World::Impl::advance() {
     if (threads > 1 && adaptive_threads) {
         const uint64_t phase = adapt_phase;
         if (phase < 2 * kAdaptProbe) {
-            single = phase >= kAdaptProbe;
+            single = phase < kAdaptProbe;  // one thread first, then the team
             timed = true;
             probe_phase = phase;
             t0 = Clock::now();
@@ -643,8 +645,8 @@ StressTensor World::Impl::advance() {
                     std::nth_element(v.begin(), v.begin() + kAdaptProbe / 2, v.end());
                     return v[kAdaptProbe / 2];
                 };
-                adapt_single_median = median(adapt_single_dt);
-                adapt_single = adapt_single_median < median(adapt_team_dt);
+                adapt_single = adapt_probe_cut || adapt_single_median < median(adapt_team_dt);
+                adapt_probe_cut = false;
                 adapt_single_streak = adapt_single ? std::min(adapt_single_streak + 1, 4) : 0;
                 adapt_period = adapt_single ? kAdaptFirstSinglePeriod << (adapt_single_streak - 1)  // 512 ... 4096
                                             : kAdaptPeriod;
@@ -722,8 +724,27 @@ StressTensor World::Impl::advance() {
         }
     }
     if (timed) {
-        (single ? adapt_single_dt[probe_phase - kAdaptProbe] : adapt_team_dt[probe_phase]) =
-            std::chrono::duration<double>(Clock::now() - t0).count();
+        const double dt_step = std::chrono::duration<double>(Clock::now() - t0).count();
+        if (single) {
+            adapt_single_dt[probe_phase] = dt_step;
+            if (probe_phase + 1 == kAdaptProbe) {
+                std::array<double, kAdaptProbe> v = adapt_single_dt;
+                std::nth_element(v.begin(), v.begin() + kAdaptProbe / 2, v.end());
+                adapt_single_median = v[kAdaptProbe / 2];
+            }
+        } else {
+            // A team whose first kAdaptProbeCut steps were all slower than one thread's median
+            // ends its probe there: on a busy machine each of those steps can wait for a
+            // descheduled partner, and 32 of them were most of the fallback's cost.
+            const std::size_t m = probe_phase - kAdaptProbe;
+            adapt_team_dt[m] = dt_step;
+            if (m + 1 >= kAdaptProbeCut &&
+                std::all_of(adapt_team_dt.begin(), adapt_team_dt.begin() + m + 1,
+                            [&](double t) { return t > adapt_single_median; })) {
+                adapt_probe_cut = true;
+                adapt_phase = 2 * kAdaptProbe;  // the next step decides
+            }
+        }
     } else if (watched) {
         adapt_window_s += std::chrono::duration<double>(Clock::now() - t0).count();
         if (++adapt_window_steps == kAdaptWindow) {

@@ -137,6 +137,7 @@ struct World::Impl {
     uint64_t adapt_phase = 0;                        // steps into this period
     uint64_t adapt_period = UINT64_MAX;              // this period's length, set by its probe's choice
     int adapt_single_streak = 0;                     // periods in a row that chose one thread
+    bool adapt_probe_cut = false;                    // this probe's team was cut short: one thread
     std::array<double, kAdaptProbe> adapt_team_dt{}, adapt_single_dt{};  // this period's probe steps, s
     bool adapt_single = false;                       // this period runs on one thread
     double adapt_single_median = 0;                  // of this period's one-thread probe, s
