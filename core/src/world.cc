@@ -37,6 +37,12 @@ constexpr std::size_t kAdaptProbeCut = 8;
 constexpr int kAdaptWindow = 256;
 using Clock = std::chrono::steady_clock;
 
+template <std::size_t K>
+double medianOf(std::array<double, K> v) {
+    std::nth_element(v.begin(), v.begin() + K / 2, v.end());
+    return v[K / 2];
+}
+
 std::string describePosition(const Particles& p, std::size_t k) {
     std::ostringstream s;
     s.precision(17);
@@ -641,11 +647,7 @@ StressTensor World::Impl::advance() {
             t0 = Clock::now();
         } else {
             if (phase == 2 * kAdaptProbe) {
-                auto median = [](std::array<double, kAdaptProbe> v) {
-                    std::nth_element(v.begin(), v.begin() + kAdaptProbe / 2, v.end());
-                    return v[kAdaptProbe / 2];
-                };
-                adapt_single = adapt_probe_cut || adapt_single_median < median(adapt_team_dt);
+                adapt_single = adapt_probe_cut || adapt_single_median < medianOf(adapt_team_dt);
                 adapt_probe_cut = false;
                 adapt_single_streak = adapt_single ? std::min(adapt_single_streak + 1, 4) : 0;
                 adapt_period = adapt_single ? kAdaptFirstSinglePeriod << (adapt_single_streak - 1)  // 512 ... 4096
@@ -727,11 +729,7 @@ StressTensor World::Impl::advance() {
         const double dt_step = std::chrono::duration<double>(Clock::now() - t0).count();
         if (single) {
             adapt_single_dt[probe_phase] = dt_step;
-            if (probe_phase + 1 == kAdaptProbe) {
-                std::array<double, kAdaptProbe> v = adapt_single_dt;
-                std::nth_element(v.begin(), v.begin() + kAdaptProbe / 2, v.end());
-                adapt_single_median = v[kAdaptProbe / 2];
-            }
+            if (probe_phase + 1 == kAdaptProbe) adapt_single_median = medianOf(adapt_single_dt);
         } else {
             // A team whose first kAdaptProbeCut steps were all slower than one thread's median
             // ends its probe there: on a busy machine each of those steps can wait for a
