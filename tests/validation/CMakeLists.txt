@@ -11,6 +11,10 @@ add_executable(relaxation_scan relaxation_scan.cc)
 target_link_libraries(relaxation_scan PRIVATE dem_protocols dem_codec)
 target_compile_options(relaxation_scan PRIVATE -O2)
 
+add_executable(relaxation_trace relaxation_trace.cc)
+target_link_libraries(relaxation_trace PRIVATE dem_protocols dem_codec)
+target_compile_options(relaxation_trace PRIVATE -O2)
+
 # The campaign's data pipeline (reproduce_paper.py --tiny through a real daemon, export, resume,
 # figures.py from the data alone) and the committed campaign data redrawn (docs/data/campaign).
 add_test(NAME validation_campaign_pipeline

@@ -1,0 +1,82 @@
+// What a preparation's relaxations wait for (docs/BENCHMARKS.md, "24 December 2026"; MODEL.md §7):
+// continues a compression from a relaxation_scan checkpoint (--checkpoint FILE) increment by
+// increment, as dem::prepare does (affine step, then a test every check_interval steps: T < T_th,
+// then the force residual below the tolerance), and reports for every increment when the
+// temperature test first passed, when the whole test passed, and how many disks were
+// non-rattlers meanwhile. A tool, not a test; one CSV row per increment on stdout.
+//
+//   relaxation_trace --checkpoint FILE --increments 100 [--dphi 1e-4] [--phi0 0.75] [--tth 1e-8]
+//                    [--tol 1e-4] [--check 10]
+//
+// The compression parameters must be those of the run that wrote FILE (relaxation_scan's defaults
+// are the ones here). The increments then follow that run's path, step for step, but each one is
+// only as long as the test makes it.
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <cstdio>
+#include <fstream>
+#include <map>
+#include <sstream>
+#include <string>
+
+#include "dem/codec.h"
+#include "dem/protocols.h"
+#include "dem/world.h"
+#include "tool_args.h"
+
+int main(int argc, char** argv) {
+    std::map<std::string, std::string> a = {{"checkpoint", ""}, {"increments", "100"}, {"dphi", "1e-4"},
+                                            {"phi0", "0.75"},   {"tth", "1e-8"},        {"tol", "1e-4"},
+                                            {"check", "10"}};
+    if (!tool_args::parseOptions(argc, argv, a)) return 2;
+    std::ifstream in(a["checkpoint"], std::ios::binary);
+    if (!in) {
+        std::fprintf(stderr, "cannot read --checkpoint '%s'\n", a["checkpoint"].c_str());
+        return 2;
+    }
+    std::string head;
+    std::getline(in, head);  // relaxation_scan's text line, then the encoded checkpoint
+    std::ostringstream rest;
+    rest << in.rdbuf();
+    const dem::PreparationCheckpoint ck = dem::decodePreparationCheckpoint(rest.str());
+    if (!ck.relaxed) {
+        std::fprintf(stderr, "the checkpoint is inside a relaxation: resume it with relaxation_scan first\n");
+        return 2;
+    }
+    const double phi0 = std::stod(a["phi0"]), dphi = std::stod(a["dphi"]), tth = std::stod(a["tth"]),
+                 tol = std::stod(a["tol"]);
+    const int check = std::stoi(a["check"]);
+    const long increments = std::stol(a["increments"]);
+    // MODEL.md §7 step 3: phi_k from the integer k, never accumulated.
+    auto phiAfter = [&](std::size_t k) { return phi0 + static_cast<double>(k) * dphi; };
+
+    dem::World world(ck.world);
+    std::printf("increment,phi,steps,steps_to_temperature,temperature_end,residual_end,max_non_rattlers,"
+                "checks_failing_force_only,pressure_end,z_end\n");
+    for (long n = 0; n < increments; ++n) {
+        const std::size_t k = ck.increments_done + static_cast<std::size_t>(n);
+        world.scaleBox(std::sqrt(phiAfter(k) / phiAfter(k + 1)));
+        uint64_t steps = 0, steps_to_t = 0, failing_force_only = 0;
+        std::size_t max_nr = 0;
+        double T = 0, residual = 0;
+        while (true) {
+            world.step(static_cast<uint64_t>(check));
+            steps += static_cast<uint64_t>(check);
+            T = world.kineticTemperature();
+            if (!(T < tth)) continue;
+            if (steps_to_t == 0) steps_to_t = steps;
+            const dem::ForceBalance fb = world.forceBalance();
+            max_nr = std::max(max_nr, fb.non_rattlers);
+            residual = fb.residual();
+            if (residual < tol) break;
+            ++failing_force_only;
+        }
+        const dem::Measurements m = world.measure();
+        std::printf("%zu,%.4f,%llu,%llu,%.3e,%.3e,%zu,%llu,%.4e,%.4f\n", k + 1, phiAfter(k + 1),
+                    static_cast<unsigned long long>(steps), static_cast<unsigned long long>(steps_to_t), T, residual,
+                    max_nr, static_cast<unsigned long long>(failing_force_only), m.pressure, m.z);
+        std::fflush(stdout);
+    }
+    return 0;
+}
