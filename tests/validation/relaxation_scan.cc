@@ -32,50 +32,18 @@
 
 #include "dem/codec.h"
 #include "dem/protocols.h"
+#include "prep_checkpoint_file.h"
 #include "tool_args.h"
 
 namespace {
 
+using prep_checkpoint_file::loadRun;
+using prep_checkpoint_file::saveRun;
+using prep_checkpoint_file::SavedRun;
 using tool_args::parseList;
 
 std::atomic<bool> g_stop{false};
 extern "C" void onSignal(int) { g_stop = true; }
-
-// FILE: one text line "relaxation_scan-checkpoint n seed cpu_seconds wall_seconds", then the
-// encoded PreparationCheckpoint (docs/STATE_FORMAT.md).
-struct SavedRun {
-    std::size_t n = 0;
-    unsigned long long seed = 0;
-    double cpu = 0, wall = 0;
-    dem::PreparationCheckpoint checkpoint;
-};
-
-bool loadRun(const std::string& path, SavedRun& out) {
-    std::ifstream in(path, std::ios::binary);
-    if (!in) return false;
-    std::string head;
-    std::getline(in, head);
-    std::istringstream h(head);
-    std::string tag;
-    h >> tag >> out.n >> out.seed >> out.cpu >> out.wall;
-    if (tag != "relaxation_scan-checkpoint" || !h) throw std::runtime_error(path + ": not a relaxation_scan checkpoint");
-    std::ostringstream rest;
-    rest << in.rdbuf();
-    out.checkpoint = dem::decodePreparationCheckpoint(rest.str());
-    return true;
-}
-
-void saveRun(const std::string& path, const SavedRun& r) {
-    const std::string tmp = path + ".tmp";
-    {
-        std::ofstream o(tmp, std::ios::binary | std::ios::trunc);
-        char head[200];
-        std::snprintf(head, sizeof head, "relaxation_scan-checkpoint %zu %llu %.3f %.3f\n", r.n, r.seed, r.cpu, r.wall);
-        o << head << dem::encodeCheckpoint(r.checkpoint);
-        if (!o.flush()) throw std::runtime_error("cannot write " + tmp);
-    }
-    if (std::rename(tmp.c_str(), path.c_str()) != 0) throw std::runtime_error("cannot rename " + tmp + " to " + path);
-}
 
 }  // namespace
 

@@ -15,14 +15,13 @@
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
-#include <fstream>
 #include <map>
-#include <sstream>
 #include <string>
 
 #include "dem/codec.h"
 #include "dem/protocols.h"
 #include "dem/world.h"
+#include "prep_checkpoint_file.h"
 #include "tool_args.h"
 
 int main(int argc, char** argv) {
@@ -30,16 +29,12 @@ int main(int argc, char** argv) {
                                             {"phi0", "0.75"},   {"tth", "1e-8"},        {"tol", "1e-4"},
                                             {"check", "10"}};
     if (!tool_args::parseOptions(argc, argv, a)) return 2;
-    std::ifstream in(a["checkpoint"], std::ios::binary);
-    if (!in) {
+    prep_checkpoint_file::SavedRun saved;
+    if (!prep_checkpoint_file::loadRun(a["checkpoint"], saved)) {
         std::fprintf(stderr, "cannot read --checkpoint '%s'\n", a["checkpoint"].c_str());
         return 2;
     }
-    std::string head;
-    std::getline(in, head);  // relaxation_scan's text line, then the encoded checkpoint
-    std::ostringstream rest;
-    rest << in.rdbuf();
-    const dem::PreparationCheckpoint ck = dem::decodePreparationCheckpoint(rest.str());
+    const dem::PreparationCheckpoint& ck = saved.checkpoint;
     if (!ck.relaxed) {
         std::fprintf(stderr, "the checkpoint is inside a relaxation: resume it with relaxation_scan first\n");
         return 2;
