@@ -63,22 +63,23 @@ trap - EXIT
 
 s2_light=$(ratio "$light_stress" "$light_plain")
 s2_dense=$(ratio "$dense_stress" "$dense_plain")
-n4_1=$(ns "$out/t5_threads.txt" 'shear/N:4000/threads:1/steps:10000')
-n4_2=$(ns "$out/t5_threads.txt" 'shear/N:4000/threads:2/steps:10000')
-n4_2f=$(ns "$out/t5_threads.txt" 'shear/N:4000/threads:2/steps:10000/fixed')
-n16_1=$(ns "$out/t5_threads.txt" 'shear/N:16000/threads:1/steps:10000')
-n16_2=$(ns "$out/t5_threads.txt" 'shear/N:16000/threads:2/steps:10000')
-n16_2f=$(ns "$out/t5_threads.txt" 'shear/N:16000/threads:2/steps:10000/fixed')
+# "Xx (one / two ns), verdict; team alone Yx" for N at 10,000 steps against the target MIN.
+scaling() {
+  local n=$1 min=$2 one two team x
+  one=$(ns "$out/t5_threads.txt" "shear/N:$n/threads:1/steps:10000")
+  two=$(ns "$out/t5_threads.txt" "shear/N:$n/threads:2/steps:10000")
+  team=$(ns "$out/t5_threads.txt" "shear/N:$n/threads:2/steps:10000/fixed")
+  x=$(ratio "$one" "$two")
+  echo "${x}x ($one / $two ns), $(verdict "$x" '>=' "$min"); team alone $(ratio "$one" "$team")x"
+}
 busy_1=$(ns "$out/t5_busy.txt" 'shear/N:4000/threads:1/steps:10000')
 busy_2=$(ns "$out/t5_busy.txt" 'shear/N:4000/threads:2/steps:10000')
-x4=$(ratio "$n4_1" "$n4_2")
-x16=$(ratio "$n16_1" "$n16_2")
 busy=$(ratio "$busy_2" "$busy_1")
 sizes=$(for n in 1000 4000 16000 64000 256000 1024000; do ns "$out/t6_sizes.txt" "shear/N:$n/threads:1/steps:2000"; done)
 flat=$(awk 'NR == 1 { lo = hi = $1 } { lo = $1 < lo ? $1 : lo; hi = $1 > hi ? $1 : hi } END { printf "%.3f", hi / lo }' <<<"$sizes")
 
 echo "target 1, dense jammed scene against LAMMPS (at least 4, aim 6): ${dense_x}x, $(verdict "$dense_x" '>=' 4) (aim $(verdict "$dense_x" '>=' 6)); light scene ${light_x}x"
 echo "target 2, stress every step over the plain step, one thread (<= 1.10): light ${s2_light} (${light_stress} / ${light_plain} ns), $(verdict "$s2_light" '<=' 1.10); dense ${s2_dense} (${dense_stress} / ${dense_plain} ns), $(verdict "$s2_dense" '<=' 1.10)"
-echo "target 5, 1 -> 2 threads, adaptive (>= 1.6 at N = 4000, >= 1.8 at 16,000): ${x4}x ($n4_1 / $n4_2 ns), $(verdict "$x4" '>=' 1.6); ${x16}x ($n16_1 / $n16_2 ns), $(verdict "$x16" '>=' 1.8); the team alone: $(ratio "$n4_1" "$n4_2f")x, $(ratio "$n16_1" "$n16_2f")x"
+echo "target 5, 1 -> 2 threads, adaptive (>= 1.6 at N = 4000, >= 1.8 at 16,000): N = 4000 $(scaling 4000 1.6); N = 16,000 $(scaling 16000 1.8)"
 echo "target 5, two threads beside a busy core over one thread beside it (<= 1, never slower): ${busy} ($busy_2 / $busy_1 ns), $(verdict "$busy" '<=' 1.0)"
 echo "target 6, cost per particle-step from N = 1e3 to 1.024e6, largest over smallest (<= 1.3): ${flat} ($(tr '\n' ' ' <<<"$sizes")ns), $(verdict "$flat" '<=' 1.3)"
