@@ -4,7 +4,7 @@
 //
 //   relaxation_scan --n 256 --seeds 1,2,3,4,5 --tol 1e-2 [--tth 1e-8] [--dphi 1e-4] [--check 10]
 //                   [--minimize 1] [--phis 0.79:0.84:0.005] [--gamma0 1e-3] [--omega 0.01]
-//                   [--ci 4] [--cp 2] [--osc 1] [--progress 0] [--checkpoint FILE]
+//                   [--ci 4] [--cp 2] [--osc 1] [--progress 0] [--checkpoint FILE] [--threads 1]
 //
 // --progress K > 0 writes one line to stderr every K compression increments (phi, steps so far,
 // wall and CPU seconds), so that a preparation too long to finish still reports its rate and how
@@ -16,6 +16,10 @@
 // from it bit for bit (PreparationCheckpoint), prints rows as their targets are reached, no
 // header, and counts the seconds of every segment. Work after the last checkpoint of a killed
 // segment is lost and not counted, so the seconds are those of one uninterrupted preparation.
+// Each segment starts with a line on stderr that says where it resumes and on how many threads.
+//
+// --threads T steps the compression on T threads; the states do not depend on it (the engine's
+// thread tests), but the CPU seconds do (a team spends more CPU for less wall time).
 #include <atomic>
 #include <chrono>
 #include <csignal>
@@ -52,7 +56,7 @@ int main(int argc, char** argv) {
                                             {"dphi", "1e-4"}, {"check", "10"},   {"minimize", "1"}, {"phis", "0.79:0.84:0.005"},
                                             {"gamma0", "1e-3"}, {"omega", "0.01"}, {"ci", "4"},      {"cp", "2"},
                                             {"osc", "1"},     {"phi0", "0.75"}, {"header", "1"},
-                                            {"progress", "0"},  {"checkpoint", ""}};
+                                            {"progress", "0"},  {"checkpoint", ""}, {"threads", "1"}};
     if (!tool_args::parseOptions(argc, argv, a)) return 2;
     const std::string ck_path = a["checkpoint"];
     SavedRun saved;
@@ -82,6 +86,7 @@ int main(int argc, char** argv) {
         spec.check_interval = std::stoi(a["check"]);
         spec.minimize_placement = a["minimize"] == "1";
         spec.phi_targets = parseList(a["phis"]);
+        spec.engine.threads = std::stoi(a["threads"]);
         struct Row {
             dem::WorldState state;
             dem::RelaxationRecord rec;
@@ -146,6 +151,9 @@ int main(int argc, char** argv) {
             rows.clear();
         };
         dem::PreparationCheckpoint ck = resuming ? saved.checkpoint : dem::PreparationCheckpoint{};
+        if (!ck_path.empty())
+            std::fprintf(stderr, "segment %s threads=%d after wall=%.1f cpu=%.1f\n", resuming ? "resumes" : "starts",
+                         spec.engine.threads, saved.wall, saved.cpu);
         if (!ck_path.empty()) {
             cb.on_checkpoint = [&](const dem::PreparationCheckpoint& pos) {
                 printRows();
