@@ -151,10 +151,9 @@ int main(int argc, char** argv) {
             rows.clear();
         };
         dem::PreparationCheckpoint ck = resuming ? saved.checkpoint : dem::PreparationCheckpoint{};
-        if (!ck_path.empty())
+        if (!ck_path.empty()) {
             std::fprintf(stderr, "segment %s threads=%d after wall=%.1f cpu=%.1f\n", resuming ? "resumes" : "starts",
                          spec.engine.threads, saved.wall, saved.cpu);
-        if (!ck_path.empty()) {
             cb.on_checkpoint = [&](const dem::PreparationCheckpoint& pos) {
                 printRows();
                 saveRun(ck_path, SavedRun{spec.n, spec.seed, cpu(), wall(), pos});

@@ -53,6 +53,10 @@ int main(int argc, char** argv) {
     auto phiAfter = [&](std::size_t k) { return phi0 + static_cast<double>(k) * dphi; };
 
     const uint64_t series_every = std::stoull(a["series_every"]);
+    if (series_every == 0) {
+        std::fprintf(stderr, "--series_every must be at least 1\n");
+        return 2;
+    }
     std::FILE* series = nullptr;
     if (!a["series"].empty()) {
         series = std::fopen(a["series"].c_str(), "w");
