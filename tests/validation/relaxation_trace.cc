@@ -84,9 +84,9 @@ int main(int argc, char** argv) {
             if (!(T < tth)) continue;
             if (steps_to_t == 0) steps_to_t = steps;
             const dem::ForceBalance fb = world.forceBalance();
-            max_nr = std::max(max_nr, fb.non_rattlers);
-            residual = fb.residual();
             const std::size_t nr = fb.non_rattlers;
+            max_nr = std::max(max_nr, nr);
+            residual = fb.residual();
             ++census[nr == 0 ? 0 : nr < 10 ? 1 : nr < 100 ? 2 : nr < 1000 ? 3 : 4];
             const bool passed = residual < tol;
             if (series && (passed || (failing_force_only + 1) % series_every == 0))
